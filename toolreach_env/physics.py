@@ -1,0 +1,323 @@
+"""The pymunk scene of ToolReach: a velocity-controlled 4-link arm, a free tool, a ball, walls.
+
+Units are pixels and env steps: the scene converts to pymunk's seconds internally
+(one env step lasts ``step_dt`` seconds and is split into ``frame_skip`` substeps).
+Coordinates have their origin at the arm base, the arena centre, with x right and y up.
+
+Bodies
+------
+- Links: dynamic bodies joined by ``PivotJoint`` s, each driven by a ``SimpleMotor`` with a
+  finite ``max_force`` (a velocity-controlled servo). Links have no collision shapes: the arm
+  passes through everything, as in the paper.
+- Tool: a dynamic segment with infinite moment (it never spins) that bounces elastically off
+  the walls; its body position is the tool *origin*, its angle points origin -> tip.
+- Ball: a dynamic circle with infinite moment, elastic bounces off the walls.
+- Walls: four thick static segments whose inner faces are the arena border.
+Tool and ball collide with the walls only. Elastic impacts in pymunk gain or lose a little
+energy through position correction, so after each env step the free objects' speeds are
+restored to their nominal values; a guard reflects an object that ever got outside.
+
+Grasp
+-----
+When the hand (end of the last link) comes within ``grasp_radius`` of the tool origin, checked
+after every substep, the tool is removed from the pymunk space and thereafter rides rigidly on
+the last link at the relative pose it had at that instant (its points are stored in the link's
+local frame, so the attachment is exact, with zero drift). A held tool passes through walls,
+like the arm.
+
+Substeps (``frame_skip``)
+-------------------------
+Chosen as SPEC 1.3 asks: the smallest count for which the pivot-joint drift (the distance
+between a link's end computed from its own body and the next link's joint) stays under 0.5 px
+over 3000 steps at full joint speed. Each link's motor drives its absolute angular velocity
+(the cumulative sum of the commanded relative ones) against the static body, which converges
+far better in pymunk's iterative solver than a chain of motors between neighbours.
+Measured with ``scripts/bench_env.py --drift`` (30 solver iterations, joints at
++-max_joint_speed with alternating signs, flipped every 100 steps, 3000 steps; speed error
+over steps more than 10 steps after a flip):
+
+=========== =============== ======================
+frame_skip  max drift (px)  steady joint-speed err
+=========== =============== ======================
+1           3.55            11.6 %
+2           1.77            0.98 %
+3           1.26            0.12 %
+4           0.60            0.014 %
+5           0.39            0.009 %
+=========== =============== ======================
+
+so ``DEFAULT_FRAME_SKIP = 5``. After a full reversal of all joints the commanded speed is
+reached within a few steps (the motors' finite force cap).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+DEFAULT_FRAME_SKIP = 5
+STEP_DT = 1.0 / 60.0  # seconds of simulated time per env step
+
+_WALL, _TOOL, _BALL = 0b001, 0b010, 0b100
+_WALL_THICKNESS = 40.0
+_LINK_DENSITY = 0.01  # kg per px of link: the motors' load
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Geometry and solver settings of a scene (lengths in px, time in env steps)."""
+
+    link_lengths: tuple[float, ...] = (100.0, 140.0, 180.0, 80.0)
+    tool_length: float = 150.0
+    ball_radius: float = 24.0
+    arena_size: float = 1300.0
+    grasp_radius: float = 15.0
+    frame_skip: int = DEFAULT_FRAME_SKIP
+    step_dt: float = STEP_DT
+    motor_max_force: float = 5.0e7
+    solver_iterations: int = 30
+    pivot_error_bias: float = 1e-6  # joint error left after 1 s (pymunk's default: 0.9**60)
+    joint_limits: tuple[tuple[float, float], ...] | None = None  # rad, relative, per joint
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    """Wrap angles to [-pi, pi)."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+class Scene:
+    """One episode's pymunk world.
+
+    Args:
+        config: geometry and solver settings.
+        start_angles: (n_links,) relative joint angles, rad.
+        tool_pos: tool origin, px.
+        tool_angle: direction origin -> tip, rad.
+        tool_velocity: px/step.
+        ball_pos: px.
+        ball_velocity: px/step.
+    """
+
+    def __init__(
+        self,
+        config: SceneConfig,
+        start_angles: np.ndarray,
+        tool_pos: np.ndarray,
+        tool_angle: float,
+        tool_velocity: np.ndarray,
+        ball_pos: np.ndarray,
+        ball_velocity: np.ndarray,
+    ) -> None:
+        self.config = config
+        self._n = len(config.link_lengths)
+        self._sub_dt = config.step_dt / config.frame_skip
+        self._to_px_step = config.step_dt  # px/s -> px/step
+        space = pymunk.Space()
+        space.iterations = config.solver_iterations
+        self.space = space
+        self._add_walls()
+
+        # Arm: link i's body origin is its joint, its angle the link's absolute angle.
+        self.links: list[pymunk.Body] = []
+        self.motors: list[pymunk.SimpleMotor] = []
+        parent = space.static_body
+        joint = pymunk.Vec2d(0.0, 0.0)
+        absolute = 0.0
+        for i, length in enumerate(config.link_lengths):
+            mass = _LINK_DENSITY * length
+            body = pymunk.Body(mass, mass * length * length / 12.0)  # uniform rod
+            body.center_of_gravity = (length / 2.0, 0.0)
+            absolute += float(start_angles[i])
+            body.angle = absolute  # before the position: pymunk rotates about the centre of gravity
+            body.position = joint
+            pivot = pymunk.PivotJoint(parent, body, joint)
+            pivot.error_bias = config.pivot_error_bias
+            motor = pymunk.SimpleMotor(space.static_body, body, 0.0)
+            motor.max_force = config.motor_max_force
+            space.add(body, pivot, motor)
+            if config.joint_limits is not None:
+                lo, hi = config.joint_limits[i]
+                space.add(pymunk.RotaryLimitJoint(parent, body, lo, hi))
+            self.links.append(body)
+            self.motors.append(motor)
+            parent = body
+            joint = body.local_to_world((length, 0.0))
+        self._hand_local = pymunk.Vec2d(config.link_lengths[-1], 0.0)
+
+        # Tool: body origin = tool origin; never rotates (infinite moment).
+        self.tool_body = pymunk.Body(1.0, float("inf"))
+        self.tool_body.position = tuple(map(float, tool_pos))
+        self.tool_body.angle = float(tool_angle)
+        self.tool_body.velocity = tuple(float(v) / config.step_dt for v in tool_velocity)
+        tool_shape = pymunk.Segment(self.tool_body, (0.0, 0.0), (config.tool_length, 0.0), 2.0)
+        tool_shape.elasticity, tool_shape.friction = 1.0, 0.0
+        tool_shape.filter = pymunk.ShapeFilter(categories=_TOOL, mask=_WALL)
+        space.add(self.tool_body, tool_shape)
+        self._tool_shape = tool_shape
+        self._tool_speed = float(np.hypot(*tool_velocity)) / config.step_dt  # px/s
+
+        self.ball_body = pymunk.Body(1.0, float("inf"))
+        self.ball_body.position = tuple(map(float, ball_pos))
+        self.ball_body.velocity = tuple(float(v) / config.step_dt for v in ball_velocity)
+        ball_shape = pymunk.Circle(self.ball_body, config.ball_radius)
+        ball_shape.elasticity, ball_shape.friction = 1.0, 0.0
+        ball_shape.filter = pymunk.ShapeFilter(categories=_BALL, mask=_WALL)
+        space.add(self.ball_body, ball_shape)
+        self._ball_speed = float(np.hypot(*ball_velocity)) / config.step_dt
+
+        self.grasped = False
+        self.grasp_substep = -1
+        self._tool_local: tuple[pymunk.Vec2d, pymunk.Vec2d] | None = None
+        self._substeps = 0
+
+    def _add_walls(self) -> None:
+        h = self.config.arena_size / 2.0
+        r = _WALL_THICKNESS / 2.0
+        o = h + r
+        corners = [(-o, -o), (o, -o), (o, o), (-o, o)]
+        for a, b in zip(corners, corners[1:] + corners[:1], strict=True):
+            wall = pymunk.Segment(self.space.static_body, a, b, r)
+            wall.elasticity, wall.friction = 1.0, 0.0
+            wall.filter = pymunk.ShapeFilter(categories=_WALL)
+            self.space.add(wall)
+
+    # ------------------------------------------------------------------ control and time
+    def set_joint_velocities(self, rel_velocity: np.ndarray) -> None:
+        """Command the relative angular velocity of each joint, rad/step."""
+        inv = 1.0 / self.config.step_dt
+        absolute = np.cumsum(rel_velocity)
+        for motor, w in zip(self.motors, absolute, strict=True):
+            # pymunk's SimpleMotor drives w_b - w_a towards -rate.
+            motor.rate = -float(w) * inv
+
+    def step(self) -> None:
+        """Advance one env step (``frame_skip`` substeps), grasping on contact."""
+        hand_body, hand_local = self.links[-1], self._hand_local
+        r2 = self.config.grasp_radius**2
+        for _ in range(self.config.frame_skip):
+            self.space.step(self._sub_dt)
+            self._substeps += 1
+            if not self.grasped:
+                d = hand_body.local_to_world(hand_local) - self.tool_body.position
+                if d.x * d.x + d.y * d.y <= r2:
+                    self._attach_tool()
+        self._keep_objects_nominal()
+
+    def _attach_tool(self) -> None:
+        link = self.links[-1]
+        origin = self.tool_body.position
+        tip = self.tool_body.local_to_world((self.config.tool_length, 0.0))
+        self._tool_local = (link.world_to_local(origin), link.world_to_local(tip))
+        self.space.remove(self.tool_body, self._tool_shape)
+        self.grasped = True
+        self.grasp_substep = self._substeps
+
+    def _keep_objects_nominal(self) -> None:
+        """Restore nominal speeds after impacts; reflect anything that got outside."""
+        bodies = [(self.ball_body, self._ball_speed, self.config.ball_radius)]
+        if not self.grasped:
+            bodies.append((self.tool_body, self._tool_speed, 0.0))
+        h = self.config.arena_size / 2.0
+        for body, speed, radius in bodies:
+            v = body.velocity
+            if speed > 0.0:
+                n = v.length
+                if n > 0.0 and abs(n - speed) > 1e-9 * speed:
+                    body.velocity = v * (speed / n)
+            if body is self.tool_body:
+                pts = np.array([body.position, body.local_to_world((self.config.tool_length, 0))])
+            else:
+                pts = np.array([body.position])
+            lo = pts.min(axis=0) - radius
+            hi = pts.max(axis=0) + radius
+            if (lo < -h).any() or (hi > h).any():
+                shift = np.maximum(-h - lo, 0.0) - np.maximum(hi - h, 0.0)
+                vx, vy = body.velocity
+                if shift[0] != 0.0:
+                    vx = math.copysign(vx, shift[0])
+                if shift[1] != 0.0:
+                    vy = math.copysign(vy, shift[1])
+                body.position = body.position + tuple(2.0 * shift)
+                body.velocity = (vx, vy)
+
+    # ------------------------------------------------------------------ state
+    def link_angles(self) -> np.ndarray:
+        """(n_links,) absolute link angles, rad (unwrapped)."""
+        return np.array([b.angle for b in self.links])
+
+    def joint_angles(self) -> np.ndarray:
+        """(n_links,) relative joint angles wrapped to [-pi, pi), rad."""
+        return _wrap(np.diff(self.link_angles(), prepend=0.0))
+
+    def joint_velocities(self) -> np.ndarray:
+        """(n_links,) relative joint angular velocities, rad/step."""
+        w = np.array([b.angular_velocity for b in self.links])
+        return np.diff(w, prepend=0.0) * self.config.step_dt
+
+    def link_positions(self) -> np.ndarray:
+        """(n_links, 2) end point of each link, px (the last row is the hand)."""
+        return np.array(
+            [b.local_to_world((length, 0.0)) for b, length in zip(self.links, self.config.link_lengths, strict=True)]
+        )
+
+    def joint_positions(self) -> np.ndarray:
+        """(n_links, 2) position of each link's joint (its body origin), px."""
+        return np.array([b.position for b in self.links])
+
+    def hand(self) -> np.ndarray:
+        return np.array(self.links[-1].local_to_world(self._hand_local))
+
+    def tool_points(self) -> np.ndarray:
+        """(2, 2) tool origin and tip, px."""
+        if self.grasped:
+            link = self.links[-1]
+            o, t = self._tool_local
+            return np.array([link.local_to_world(o), link.local_to_world(t)])
+        b = self.tool_body
+        return np.array([b.position, b.local_to_world((self.config.tool_length, 0.0))])
+
+    def tool_velocity(self) -> np.ndarray:
+        """(2,) velocity of the tool origin, px/step (the real one, also when held)."""
+        if self.grasped:
+            link = self.links[-1]
+            v = link.velocity_at_local_point(self._tool_local[0])
+        else:
+            v = self.tool_body.velocity
+        return np.array(v) * self._to_px_step
+
+    def ball(self) -> np.ndarray:
+        return np.array(self.ball_body.position)
+
+    def ball_velocity(self) -> np.ndarray:
+        return np.array(self.ball_body.velocity) * self._to_px_step
+
+    def snapshot(self) -> np.ndarray:
+        """Everything an observation needs in one flat float64 array (a single pass over pymunk).
+
+        Layout: link angles (n, absolute, unwrapped), link angular velocities (n, rad/step),
+        link ends (2n), tool origin and tip (4), tool velocity (2), ball (2), ball velocity (2).
+        """
+        k = self._to_px_step
+        vals: list[float] = []
+        ang = [b.angle for b in self.links]
+        vals.extend(ang)
+        vals.extend(b.angular_velocity * k for b in self.links)
+        for b, length in zip(self.links, self.config.link_lengths, strict=True):
+            vals.extend(b.local_to_world((length, 0.0)))
+        tool = self.tool_points()
+        vals.extend(tool.ravel())
+        vals.extend(self.tool_velocity())
+        bb = self.ball_body
+        vals.extend(bb.position)
+        vals.extend(bb.velocity * k)
+        return np.array(vals)
+
+    def joint_drift(self) -> float:
+        """Largest distance between a link's end and the next link's joint, px."""
+        ends = self.link_positions()[:-1]
+        joints = self.joint_positions()[1:]
+        first = float(np.hypot(*self.links[0].position))  # base pivot
+        return max(first, float(np.max(np.hypot(*(ends - joints).T))))
