@@ -286,9 +286,13 @@ class ToolReachEnv(gym.Env):
         self._tool_speed = _check_speed("tool_speed", tool_speed)
         self._ball_speed = _check_speed("ball_speed", ball_speed)
         if not self._tool_moving and self._tool_speed not in (None, 0.0):
-            raise ValueError(f"tool_speed={tool_speed!r} is invalid: condition={condition!r} keeps the tool static (expected None or 0)")
+            raise ValueError(
+                f"tool_speed={tool_speed!r} is invalid: condition={condition!r} keeps the tool static (expected None or 0)"
+            )
         if not self._ball_moving and self._ball_speed not in (None, 0.0):
-            raise ValueError(f"ball_speed={ball_speed!r} is invalid: condition={condition!r} keeps the ball static (expected None or 0)")
+            raise ValueError(
+                f"ball_speed={ball_speed!r} is invalid: condition={condition!r} keeps the ball static (expected None or 0)"
+            )
         self._tool_length = _check_positive("tool_length", tool_length)
         links = np.asarray(link_lengths, dtype=float)
         if links.shape != (4,) or not np.all(np.isfinite(links)) or not np.all(links > 0):
@@ -296,18 +300,24 @@ class ToolReachEnv(gym.Env):
         self._link_lengths = links
         if isinstance(start_angles, str):
             if start_angles != "random":
-                raise ValueError(f"start_angles={start_angles!r} is invalid: expected 4 floats (degrees) or 'random'")
+                raise ValueError(
+                    f"start_angles={start_angles!r} is invalid: expected 4 floats (degrees) or 'random'"
+                )
             self._start_angles: np.ndarray | None = None
         else:
             self._start_angles = np.deg2rad(_check_vector("start_angles", start_angles, (4,)))
         self._grasp_radius = _check_positive("grasp_radius", grasp_radius)
         self._max_joint_speed = _check_positive("max_joint_speed", max_joint_speed)
         if self._max_joint_speed > 0.5:
-            raise ValueError(f"max_joint_speed={max_joint_speed!r} is invalid: expected a float in (0, 0.5] rad/step")
+            raise ValueError(
+                f"max_joint_speed={max_joint_speed!r} is invalid: expected a float in (0, 0.5] rad/step"
+            )
         self._arena_size = _check_positive("arena_size", arena_size)
         reach = links.sum() + self._tool_length
         if self._arena_size < reach or self._arena_size > 100_000:
-            raise ValueError(f"arena_size={arena_size!r} is invalid: expected a float in [{reach:g}, 100000] px")
+            raise ValueError(
+                f"arena_size={arena_size!r} is invalid: expected a float in [{reach:g}, 100000] px"
+            )
         if not isinstance(frame_skip, (int, np.integer)) or not 1 <= frame_skip <= 100:
             raise ValueError(f"frame_skip={frame_skip!r} is invalid: expected an int in [1, 100]")
         self._frame_skip = int(frame_skip)
@@ -325,7 +335,9 @@ class ToolReachEnv(gym.Env):
         if joint_limits is not None:
             lim = np.deg2rad(_check_vector("joint_limits", joint_limits, (4, 2)))
             if np.any(lim[:, 0] >= lim[:, 1]):
-                raise ValueError(f"joint_limits={joint_limits!r} is invalid: expected (lo, hi) pairs with lo < hi")
+                raise ValueError(
+                    f"joint_limits={joint_limits!r} is invalid: expected (lo, hi) pairs with lo < hi"
+                )
             limits = tuple((float(lo), float(hi)) for lo, hi in lim)
         if not isinstance(render_size, (int, np.integer)) or not 64 <= render_size <= 4096:
             raise ValueError(f"render_size={render_size!r} is invalid: expected an int in [64, 4096]")
@@ -364,7 +376,11 @@ class ToolReachEnv(gym.Env):
 
         return spaces.Dict(
             {
-                "joint_angles": box(-math.pi - 10 * max(self._proprio_noise, 0.1), math.pi + 10 * max(self._proprio_noise, 0.1), (4,)),
+                "joint_angles": box(
+                    -math.pi - 10 * max(self._proprio_noise, 0.1),
+                    math.pi + 10 * max(self._proprio_noise, 0.1),
+                    (4,),
+                ),
                 "joint_velocities": box(-wmax, wmax, (4,)),
                 "link_positions": box(-lim, lim, (4, 2)),
                 "tool": box(-lim, lim, (2, 2)),
@@ -385,9 +401,11 @@ class ToolReachEnv(gym.Env):
             start_angles=start.start_angles,
             tool_pos=start.tool_pos,
             tool_angle=start.tool_angle,
-            tool_velocity=start.tool_speed * direction([math.cos(start.tool_direction), math.sin(start.tool_direction)]),
+            tool_velocity=start.tool_speed
+            * direction([math.cos(start.tool_direction), math.sin(start.tool_direction)]),
             ball_pos=start.ball_pos,
-            ball_velocity=start.ball_speed * direction([math.cos(start.ball_direction), math.sin(start.ball_direction)]),
+            ball_velocity=start.ball_speed
+            * direction([math.cos(start.ball_direction), math.sin(start.ball_direction)]),
         )
         self._start = start
         self._step_count = 0
@@ -424,7 +442,9 @@ class ToolReachEnv(gym.Env):
         if self._renderer is None:
             from toolreach_env.rendering import Renderer
 
-            self._renderer = Renderer(self._arena_size, self._render_size, self.render_mode, self.metadata["render_fps"])
+            self._renderer = Renderer(
+                self._arena_size, self._render_size, self.render_mode, self.metadata["render_fps"]
+            )
         return self._renderer.render(self.scene_state())
 
     def close(self) -> None:
@@ -467,7 +487,9 @@ class ToolReachEnv(gym.Env):
         if a.shape != (4,):
             raise ValueError(f"action has shape {a.shape}: expected shape (4,) of finite floats in [-1, 1]")
         if not np.all(np.isfinite(a)):
-            raise ValueError(f"action={a.tolist()} is invalid: expected finite floats in [-1, 1] (got NaN or inf)")
+            raise ValueError(
+                f"action={a.tolist()} is invalid: expected finite floats in [-1, 1] (got NaN or inf)"
+            )
         return np.clip(a, -1.0, 1.0)
 
     def _start_state(self, options: dict[str, Any]) -> StartState:
@@ -506,7 +528,9 @@ class ToolReachEnv(gym.Env):
         if "tool_pos" in options:
             pos = _check_vector("options['tool_pos']", options["tool_pos"], (2,))
             if np.any(np.abs(pos) > half):
-                raise ValueError(f"options['tool_pos']={options['tool_pos']!r} is invalid: expected a point inside the arena, |x|, |y| <= {half:g} px")
+                raise ValueError(
+                    f"options['tool_pos']={options['tool_pos']!r} is invalid: expected a point inside the arena, |x|, |y| <= {half:g} px"
+                )
             fields["tool_pos"] = pos
         for key in ("tool_angle", "tool_direction", "ball_direction"):
             if key in options:
@@ -515,7 +539,9 @@ class ToolReachEnv(gym.Env):
             pos = _check_vector("options['ball_pos']", options["ball_pos"], (2,))
             r = self._scene_config.ball_radius
             if np.any(np.abs(pos) > half - r):
-                raise ValueError(f"options['ball_pos']={options['ball_pos']!r} is invalid: expected a point with |x|, |y| <= {half - r:g} px")
+                raise ValueError(
+                    f"options['ball_pos']={options['ball_pos']!r} is invalid: expected a point with |x|, |y| <= {half - r:g} px"
+                )
             fields["ball_pos"] = pos
         if "tool_pos" in fields or "tool_angle" in fields:
             pos = fields.get("tool_pos", start.tool_pos)

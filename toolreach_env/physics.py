@@ -260,7 +260,10 @@ class Scene:
     def link_positions(self) -> np.ndarray:
         """(n_links, 2) end point of each link, px (the last row is the hand)."""
         return np.array(
-            [b.local_to_world((length, 0.0)) for b, length in zip(self.links, self.config.link_lengths, strict=True)]
+            [
+                b.local_to_world((length, 0.0))
+                for b, length in zip(self.links, self.config.link_lengths, strict=True)
+            ]
         )
 
     def joint_positions(self) -> np.ndarray:

@@ -48,7 +48,9 @@ class View:
         """(..., 2) world points -> (..., 2) surface coordinates (float)."""
         p = np.asarray(points, dtype=float)
         s = self.scale
-        return np.stack([(p[..., 0] + self.arena_size / 2) * s, (self.arena_size / 2 - p[..., 1]) * s], axis=-1)
+        return np.stack(
+            [(p[..., 0] + self.arena_size / 2) * s, (self.arena_size / 2 - p[..., 1]) * s], axis=-1
+        )
 
     def length(self, world_length: float) -> int:
         return max(1, round(world_length * self.scale))
@@ -98,7 +100,12 @@ def draw_tool(
 
 
 def draw_ball(
-    surface: pygame.Surface, view: View, ball: np.ndarray, radius: float = 24.0, color: Color = BALL, alpha: int = 255
+    surface: pygame.Surface,
+    view: View,
+    ball: np.ndarray,
+    radius: float = 24.0,
+    color: Color = BALL,
+    alpha: int = 255,
 ) -> None:
     layer = _overlay(surface, alpha)
     pygame.draw.circle(layer, (*color, alpha), view.to_screen(ball), view.length(radius))
@@ -106,7 +113,12 @@ def draw_ball(
 
 
 def draw_marker(
-    surface: pygame.Surface, view: View, point: np.ndarray, color: Color, alpha: int = 255, radius: float = 10.0
+    surface: pygame.Surface,
+    view: View,
+    point: np.ndarray,
+    color: Color,
+    alpha: int = 255,
+    radius: float = 10.0,
 ) -> None:
     """A ring at a world point (e.g. where a belief puts the hand)."""
     layer = _overlay(surface, alpha)
@@ -127,7 +139,9 @@ def draw_trail(surface: pygame.Surface, view: View, points: np.ndarray, color: C
     surface.blit(layer, (0, 0))
 
 
-def draw_scene(surface: pygame.Surface, view: View, state: dict[str, np.ndarray], trails: dict | None = None) -> None:
+def draw_scene(
+    surface: pygame.Surface, view: View, state: dict[str, np.ndarray], trails: dict | None = None
+) -> None:
     """Arena, trails, ball, tool and arm from a ``ToolReachEnv.scene_state()`` dict."""
     surface.fill(BACKGROUND)
     pygame.draw.rect(surface, WALL, surface.get_rect(), max(2, view.length(8)))
