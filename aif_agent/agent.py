@@ -1,0 +1,309 @@
+"""The deep hybrid active-inference agent: state, one step (Algorithm 3), thin shell.
+
+Algorithm 3 of Appendix A, per env step: every ``n_tau`` steps the discrete model is
+updated (Algorithm 4, with the hidden causes from Bayesian model comparison); then
+``n_iter`` inference sweeps update every intrinsic and extrinsic unit (Algorithms 5, 6) of
+the 5 levels x 3 entities at once; log evidence is accumulated (Algorithm 2); finally the
+action follows the proprioceptive prediction errors, ``a_dot = -dg_p/da^T Pi_p eps_p``.
+
+Entities: 0 arm, 1 tool pathway, 2 ball pathway. Levels 0-3 are the joints, level 4 the
+virtual (tool) level, which has no arm entity (masked out).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from . import bmr, discrete, intentions, units
+from .config import AgentConfig
+from .kinematics import ANGLE_SCALE, chain_forward, wrap_angle
+
+N_LEVEL, N_ENTITY, N_JOINT = 5, 3, 4
+ARM, TOOL, BALL = 0, 1, 2
+
+
+@dataclass
+class Inputs:
+    """Normalised observations (angles / 180 deg, lengths / arm length).
+
+    y_prop ``(B, 4)``; y_prop1 ``(B, 4)`` joint velocities per env step; y_vis ``(B, L, E,
+    2)`` observed positions placed at their level/entity; y_vis1 same for velocities per env
+    step; vis1_mask ``(B, L, E)`` which velocities are observed; touch ``(B,)``.
+    """
+
+    y_prop: np.ndarray
+    y_prop1: np.ndarray
+    y_vis: np.ndarray
+    y_vis1: np.ndarray
+    vis1_mask: np.ndarray
+    touch: np.ndarray
+
+
+@dataclass
+class Params:
+    """Static arrays derived from the config (built once)."""
+
+    cfg: AgentConfig
+    ent_mask: np.ndarray  # (L, E)
+    vis_mask: np.ndarray  # (L, E)
+    pi_vis: np.ndarray  # (L, E)
+    pi_ext: np.ndarray  # (L, E, 3)
+    eta_len: np.ndarray  # (L, E)
+    base: np.ndarray  # (1, 1, E, 3)
+    model: discrete.DiscreteModel
+
+
+@dataclass
+class AgentState:
+    """Beliefs and discrete variables, all arrays with a leading batch axis."""
+
+    mu_int: np.ndarray  # (B, L, E, 2) [theta, l]
+    mu_int1: np.ndarray  # (B, L, E, 2)
+    mu_ext: np.ndarray  # (B, L, E, 3) [p_x, p_y, phi]
+    mu_ext1: np.ndarray  # (B, L, E, 3)
+    log_ev4: np.ndarray  # (B, 3) accumulated log evidence, level 4 (stay, tool, ball)
+    log_ev5: np.ndarray  # (B, 2) level 5 (stay, ball)
+    v4: np.ndarray  # (B, 3) hidden causes
+    v5: np.ndarray  # (B, 2)
+    s: np.ndarray  # (B, 6) discrete posterior
+    D: np.ndarray  # (B, 6) discrete prior for the next step
+    G: np.ndarray  # (B, n_policies)
+    q_pi: np.ndarray  # (B, n_policies)
+    t: int = 0
+    last: dict = field(default_factory=dict)  # last prediction errors etc. (for trace)
+
+
+def make_params(cfg: AgentConfig) -> Params:
+    """Masks, precisions and priors as arrays over (level, entity)."""
+    ent_mask = np.ones((N_LEVEL, N_ENTITY))
+    ent_mask[4, ARM] = 0.0
+    vis_mask = np.zeros((N_LEVEL, N_ENTITY))
+    vis_mask[:4, ARM] = 1.0
+    vis_mask[3, TOOL] = 1.0  # tool origin at the hand level
+    vis_mask[4, TOOL] = 1.0  # tool tip at the virtual level
+    vis_mask[4, BALL] = 1.0  # ball at the virtual level
+    pi_vis = vis_mask * cfg.pi_vis_obj
+    pi_vis[:4, ARM] = cfg.pi_vis_arm
+    pi_ext = np.empty((N_LEVEL, N_ENTITY, 3))
+    pi_ext[..., :2] = cfg.pi_ext_pos
+    pi_ext[..., 2] = cfg.pi_ext_phi
+    pi_ext *= ent_mask[..., None]
+    lengths = np.array(cfg.link_lengths) / cfg.arm_length
+    eta_len = np.empty((N_LEVEL, N_ENTITY))
+    eta_len[:4] = lengths[:, None]
+    eta_len[4] = cfg.tool_length / cfg.arm_length
+    base = np.zeros((1, 1, N_ENTITY, 3))
+    model = discrete.build_model(horizon=cfg.horizon)
+    return Params(cfg, ent_mask, vis_mask, pi_vis, pi_ext, eta_len, base, model)
+
+
+def init_state(params: Params, inp: Inputs) -> AgentState:
+    """Beliefs start at the observed arm configuration for every entity (paper, Analysis),
+    the virtual link straight with the prior tool length; then ``n_settle`` perception-only
+    sweeps infer the potential configurations."""
+    cfg = params.cfg
+    b = inp.y_prop.shape[0]
+    mu_int = np.zeros((b, N_LEVEL, N_ENTITY, 2))
+    mu_int[:, :4, :, 0] = inp.y_prop[:, :, None]
+    mu_int[:, :, :, 1] = params.eta_len
+    mu_int *= params.ent_mask[None, :, :, None]
+    mu_ext = chain_forward(mu_int) * params.ent_mask[None, :, :, None]
+    n_pi = len(params.model.policies)
+    D = np.broadcast_to(params.model.D0, (b, discrete.N_STATES)).copy()
+    state = AgentState(
+        mu_int=mu_int,
+        mu_int1=np.zeros_like(mu_int),
+        mu_ext=mu_ext,
+        mu_ext1=np.zeros_like(mu_ext),
+        log_ev4=np.zeros((b, 3)),
+        log_ev5=np.zeros((b, 2)),
+        v4=np.broadcast_to(params.model.A4 @ params.model.D0, (b, 3)).copy(),
+        v5=np.broadcast_to(params.model.A5 @ params.model.D0, (b, 2)).copy(),
+        s=D.copy(),
+        D=D,
+        G=np.zeros((b, n_pi)),
+        q_pi=np.full((b, n_pi), 1.0 / n_pi),
+    )
+    stay4 = np.zeros((b, 3))
+    stay4[:, 0] = 1.0
+    stay5 = np.zeros((b, 2))
+    stay5[:, 0] = 1.0
+    for _ in range(cfg.n_settle):
+        inference_sweep(state, inp, params, stay4, stay5)
+    state.mu_int1[:] = 0.0
+    state.mu_ext1[:] = 0.0
+    return state
+
+
+def _dynamics(state: AgentState, params: Params, v4: np.ndarray, v5: np.ndarray) -> dict:
+    """Potential dynamics of every level group and their mixtures (``eta'``)."""
+    cfg = params.cfg
+    f4_ext = intentions.potential_dynamics(
+        state.mu_ext[:, 3:4], intentions.K_LEVEL4, cfg.lambda_ext, (2,)
+    )  # (B, 3, 1, E, 3)
+    f5_ext = intentions.potential_dynamics(
+        state.mu_ext[:, 4:5], intentions.K_LEVEL5_EXT, cfg.lambda_ext, (2,)
+    )  # (B, 2, 1, E, 3)
+    eta_ext1 = np.zeros_like(state.mu_ext)
+    eta_ext1[:, 3:4] = intentions.mixture(f4_ext, v4)
+    eta_ext1[:, 4:5] = intentions.mixture(f5_ext, v5)
+    eta_int1 = np.zeros_like(state.mu_int)
+    if cfg.intrinsic_intentions:
+        f4_int = intentions.potential_dynamics(
+            state.mu_int[:, :4, :, :1], intentions.K_LEVEL4, cfg.lambda_int, (0,)
+        )  # (B, 3, 4, E, 1)
+        f5_int = intentions.potential_dynamics(
+            state.mu_int[:, 4:5], intentions.K_LEVEL5_INT, cfg.lambda_int, (0,)
+        )  # (B, 2, 1, E, 2)
+        eta_int1[:, :4, :, :1] = intentions.mixture(f4_int, v4)
+        eta_int1[:, 4:5] = intentions.mixture(f5_int, v5)
+    return {"f4_ext": f4_ext, "f5_ext": f5_ext, "eta_ext1": eta_ext1, "eta_int1": eta_int1}
+
+
+def inference_sweep(
+    state: AgentState, inp: Inputs, params: Params, v4: np.ndarray, v5: np.ndarray
+) -> dict:
+    """One Euler step of every unit (Algorithms 5 and 6), in place. Returns the errors."""
+    cfg = params.cfg
+    mu_int, mu_ext = state.mu_int, state.mu_ext
+    err = units.prediction_errors(mu_int, mu_ext, params.base, inp.y_prop, inp.y_vis,
+                                  params.vis_mask)
+    w_ext = params.pi_ext * err.eps_ext
+    dyn = _dynamics(state, params, v4, v5)
+    eps_x_ext = state.mu_ext1 - dyn["eta_ext1"]
+    eps_x_int = state.mu_int1 - dyn["eta_int1"]
+    w_x_ext = cfg.pi_x_ext * eps_x_ext
+    w_x_int = cfg.pi_x_int * eps_x_int
+
+    # d eta'/d mu^T Pi_x eps_x (backward dynamics errors)
+    g_ext = np.zeros_like(mu_ext)
+    g_ext[:, 3:4] = intentions.mixture_gradient(
+        w_x_ext[:, 3:4], intentions.K_LEVEL4, v4, cfg.lambda_ext, cfg.pull_target)
+    g_ext[:, 4:5] = intentions.mixture_gradient(
+        w_x_ext[:, 4:5], intentions.K_LEVEL5_EXT, v5, cfg.lambda_ext, cfg.pull_target)
+    g_int = np.zeros_like(mu_int)
+    if cfg.intrinsic_intentions:
+        g_int[:, :4, :, :1] = intentions.mixture_gradient(
+            w_x_int[:, :4, :, :1], intentions.K_LEVEL4, v4, cfg.lambda_int, cfg.pull_target)
+        g_int[:, 4:5] = intentions.mixture_gradient(
+            w_x_int[:, 4:5], intentions.K_LEVEL5_INT, v5, cfg.lambda_int, cfg.pull_target)
+    prior_int = np.zeros_like(mu_int)
+    prior_int[..., 1] = cfg.pi_len * (params.eta_len - mu_int[..., 1])
+
+    d_int, d_int1 = units.intrinsic_update(
+        mu_int, state.mu_int1, err, w_ext, cfg.pi_prop, w_x_int, g_int, prior_int)
+    d_ext, d_ext1 = units.extrinsic_update(
+        mu_int, state.mu_ext1, err, w_ext, params.pi_vis, w_x_ext, g_ext)
+    # first-order observations: object velocities (per env step -> per time unit)
+    if cfg.pi_vel_obs > 0:
+        d_ext1[..., :2] += cfg.pi_vel_obs * inp.vis1_mask[..., None] * (
+            inp.y_vis1 / cfg.step_time - state.mu_ext1[..., :2])
+
+    m = params.ent_mask[None, :, :, None]
+    mu_int += cfg.dt * d_int * m
+    state.mu_int1 += cfg.dt * d_int1 * m
+    mu_ext += cfg.dt * d_ext * m
+    state.mu_ext1 += cfg.dt * d_ext1 * m
+    mu_int[..., 0] = wrap_angle(mu_int[..., 0])
+    mu_ext[..., 2] = wrap_angle(mu_ext[..., 2])
+    np.clip(mu_int[..., 1], 0.02, 2.0, out=mu_int[..., 1])
+    return {"err": err, "dyn": dyn, "eps_x_ext": eps_x_ext, "eps_x_int": eps_x_int}
+
+
+def accumulate_evidence(state: AgentState, params: Params, dyn: dict) -> None:
+    """Algorithm 2 on the first temporal order of the extrinsic units of levels 4 and 5."""
+    cfg = params.cfg
+    P, Pi = cfg.pi_bmr_post, cfg.pi_x_ext
+    state.log_ev4 += cfg.step_time * bmr.log_evidence(
+        state.mu_ext1[:, 3], dyn["eta_ext1"][:, 3], dyn["f4_ext"][:, :, 0], P, Pi, Pi,
+        include_logdet=False)
+    state.log_ev5 += cfg.step_time * bmr.log_evidence(
+        state.mu_ext1[:, 4, 1:], dyn["eta_ext1"][:, 4, 1:], dyn["f5_ext"][:, :, 0, 1:], P, Pi,
+        Pi, include_logdet=False)
+
+
+def discrete_step(state: AgentState, inp: Inputs, params: Params) -> None:
+    """Algorithm 4: hidden causes by model comparison, state inference, planning, prior."""
+    cfg, model = params.cfg, params.model
+    v4 = bmr.hidden_causes(model.A4, state.s, state.log_ev4, cfg.gain_prior, cfg.gain_evidence)
+    v5 = bmr.hidden_causes(model.A5, state.s, state.log_ev5, cfg.gain_prior, cfg.gain_evidence)
+    s, G, q_pi, D = discrete.update(state.D, v4, v5, inp.touch, model, cfg.w_bmc,
+                                    cfg.gamma_policy)
+    state.s, state.G, state.q_pi, state.D = s, G, q_pi, D
+    state.v4 = D @ model.A4.T
+    state.v5 = D @ model.A5.T
+    state.log_ev4[:] = 0.0
+    state.log_ev5[:] = 0.0
+
+
+def step(state: AgentState, inp: Inputs, params: Params) -> np.ndarray:
+    """One env step of Algorithm 3. Returns the env action ``(B, 4)`` in [-1, 1]."""
+    cfg = params.cfg
+    if state.t % cfg.n_tau == 0:
+        discrete_step(state, inp, params)
+    out = None
+    for _ in range(cfg.n_iter):
+        out = inference_sweep(state, inp, params, state.v4, state.v5)
+    accumulate_evidence(state, params, out["dyn"])
+    state.t += 1
+    # action: a_dot = -dy_p/da^T Pi_p eps_p with eps_p = y_p - theta_0 (dy_p/da = 1), plus
+    # the feed-forward of the belief's first order (generalised proprioceptive prediction)
+    eps_p = wrap_angle(inp.y_prop - state.mu_int[:, :N_JOINT, ARM, 0])
+    cmd = -cfg.action_gain * cfg.pi_prop * eps_p + cfg.action_ff * cfg.step_time * (
+        state.mu_int1[:, :N_JOINT, ARM, 0])
+    action = np.clip(cmd * ANGLE_SCALE / cfg.max_joint_speed, -1.0, 1.0)
+    state.last = {**out, "eps_prop": eps_p, "action": action}
+    return action
+
+
+class AIFAgent:
+    """Deep hybrid active-inference agent for a batch of ToolReach trials (SPEC 2.3).
+
+    ``reset(obs)`` and ``act(obs)`` take env dict observations with a leading batch axis
+    (as ``gym.make_vec`` returns them; a single unbatched observation also works for
+    ``batch_size=1``); ``act`` returns ``(batch, 4)`` actions in [-1, 1]; ``trace()``
+    returns beliefs, errors, evidences, hidden causes, discrete states and policies.
+    """
+
+    def __init__(self, config: AgentConfig | None = None, batch_size: int = 1) -> None:
+        self.config = config or AgentConfig()
+        self.batch_size = int(batch_size)
+        self.params = make_params(self.config)
+        self.state: AgentState | None = None
+
+    def _inputs(self, obs: dict) -> Inputs:
+        from .adapter import observation_to_inputs
+
+        return observation_to_inputs(obs, self.config, self.batch_size)
+
+    def reset(self, obs: dict) -> None:
+        """Start new trials from their first observations."""
+        self.state = init_state(self.params, self._inputs(obs))
+
+    def act(self, obs: dict) -> np.ndarray:
+        """One env step of perception, planning and action; ``(batch, 4)`` actions."""
+        if self.state is None:
+            self.reset(obs)
+        return step(self.state, self._inputs(obs), self.params)
+
+    def trace(self) -> dict[str, np.ndarray]:
+        """Copies of the current beliefs and discrete variables (for plots).
+
+        Keys: ``mu_int, mu_int1, mu_ext, mu_ext1`` (normalised units), ``hand_px`` (arm
+        entity's belief of the hand, px), ``log_ev4, log_ev5, v4, v5, s, D, G, q_pi``,
+        ``eps_ext, eps_vis, eps_prop`` (last sweep), ``action``.
+        """
+        if self.state is None:
+            return {}
+        st = self.state
+        out = {f.name: np.array(getattr(st, f.name)) for f in fields(st)
+               if isinstance(getattr(st, f.name), np.ndarray)}
+        out["hand_px"] = st.mu_ext[:, 3, ARM, :2] * self.config.arm_length
+        if st.last:
+            out["eps_ext"] = st.last["err"].eps_ext.copy()
+            out["eps_vis"] = st.last["err"].eps_vis.copy()
+            out["eps_prop"] = st.last["eps_prop"].copy()
+            out["action"] = st.last["action"].copy()
+        return out

@@ -1,0 +1,63 @@
+"""Bayesian model reduction / comparison between potential trajectories.
+
+Paper, Methods "Bayesian model comparison" and Appendix A, Algorithm 2. For Gaussian full
+prior ``N(eta, Pi^-1)``, reduced priors ``N(eta_m, Pi_m^-1)`` and full posterior
+``N(mu, P^-1)`` (all diagonal here), the reduced posterior is
+
+    P_m  = P - Pi + Pi_m
+    mu_m = P_m^-1 (P mu - Pi eta + Pi_m eta_m)
+
+and the log evidence of model ``m`` relative to the full model increases by
+
+    dL_m = (mu_m P_m mu_m - eta_m Pi_m eta_m - mu P mu + eta Pi eta) / 2
+           [+ ln|Pi_m P / (P_m Pi)| / 2, zero when Pi_m = Pi]
+
+summed over the independent dimensions. Hidden causes are then
+``v = softmax(gain_prior ln(A s) + gain_evidence l)`` (paper eq. ``causes``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def log_evidence(
+    mu: np.ndarray,
+    eta: np.ndarray,
+    eta_m: np.ndarray,
+    P: float | np.ndarray,
+    Pi: float | np.ndarray,
+    Pi_m: float | np.ndarray,
+    include_logdet: bool = True,
+) -> np.ndarray:
+    """Log-evidence increment of every reduced model (Algorithm 2), elementwise.
+
+    mu, eta: ``(batch, ...)``; eta_m: ``(batch, cause, ...)``. Precisions broadcast.
+    Returns ``(batch, cause)``: the increment summed over all trailing dimensions.
+    """
+    mu = mu[:, None]
+    eta = eta[:, None]
+    P_m = P - Pi + Pi_m
+    mu_m = (P * mu - Pi * eta + Pi_m * eta_m) / P_m
+    dl = 0.5 * (mu_m * P_m * mu_m - eta_m * Pi_m * eta_m - mu * P * mu + eta * Pi * eta)
+    if include_logdet:
+        dl = dl + 0.5 * np.log(np.broadcast_to(Pi_m * P / (P_m * Pi), dl.shape))
+    return dl.reshape(dl.shape[0], dl.shape[1], -1).sum(axis=-1)
+
+
+def softmax(z: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Numerically safe softmax."""
+    z = z - z.max(axis=axis, keepdims=True)
+    e = np.exp(z)
+    return e / e.sum(axis=axis, keepdims=True)
+
+
+def hidden_causes(
+    A: np.ndarray, s: np.ndarray, log_ev: np.ndarray, gain_prior: float, gain_evidence: float
+) -> np.ndarray:
+    """``v = softmax(gain_prior ln(A s) + gain_evidence l)`` (Algorithm 4, first loop).
+
+    A: ``(cause, state)``; s: ``(batch, state)``; log_ev: ``(batch, cause)``.
+    """
+    prior = np.log(np.maximum(s @ A.T, 1e-16))
+    return softmax(gain_prior * prior + gain_evidence * log_ev)

@@ -1,0 +1,105 @@
+"""Agent configuration: a frozen dataclass whose defaults are the tuned values.
+
+Each field says the paper / reference value (SPEC 2.2) and the tuned one, with the reason.
+Units inside the agent: angles in units of 180 deg, lengths in units of the arm length,
+time in inference time units (``n_iter * dt`` of them per env step).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Parameters of the deep hybrid agent (defaults = tuned values)."""
+
+    # --- body and env geometry (px, rad/step): must match the env -----------------------
+    link_lengths: tuple[float, ...] = (100.0, 140.0, 180.0, 80.0)
+    """Arm link lengths in px (SPEC 1.1). Their sum is the length unit."""
+    tool_length: float = 150.0
+    """Prior mean of the virtual link's length, px (SPEC 1.1); the tool pathway infers it."""
+    max_joint_speed: float = 0.05
+    """Env's joint speed at action 1, rad/step (SPEC 1.3); used to scale actions."""
+
+    # --- integration ---------------------------------------------------------------------
+    dt: float = 0.1
+    """Euler learning rate per inference iteration. ref 0.3 -> 0.1: with 0.3 any kinematic
+    precision above ~1 diverges (SPEC 2.4); 0.1 is stable with the precisions below."""
+    n_iter: int = 3
+    """Inference iterations per env step. ref 1 -> 3 (so n_iter * dt = 0.3 time units per
+    env step, the reference's step)."""
+    n_settle: int = 60
+    """Perception-only iterations at reset (no intention, no action), so that the potential
+    configurations start already inferred. ref 0."""
+
+    # --- precisions ----------------------------------------------------------------------
+    pi_prop: float = 1.0
+    """Proprioceptive precision (joint angles). ref 1.0."""
+    pi_vis_arm: float = 1.0
+    """Visual precision of the arm's link ends. ref 0.1 -> 1.0: at 0.1 the hand belief
+    drifts 40-80 px from the real hand (SPEC 2.4)."""
+    pi_vis_obj: float = 1.0
+    """Visual precision of tool origin, tool tip and ball. ref 1.0."""
+    pi_ext_pos: float = 2.0
+    """Extrinsic likelihood precision, positions. ref 0.5 -> 2.0 (tighter kinematic
+    coupling between levels, stable with dt 0.1)."""
+    pi_ext_phi: float = 2.0
+    """Extrinsic likelihood precision, orientation. ref 1.0 -> 2.0."""
+    pi_len: float = 4.0
+    """Prior precision of link lengths towards the known body (levels 1-4) and tool length
+    (level 5). ref: not given (lengths are beliefs); keeps potential bodies rigid."""
+    pi_x_ext: float = 1.0
+    """Extrinsic dynamics precision. ref 1.0."""
+    pi_x_int: float = 1.0
+    """Intrinsic dynamics precision. ref 1.0."""
+    pi_vel_obs: float = 4.0
+    """Precision of observed object velocities on the first temporal order of the observed
+    extrinsic units (ball, free tool). ref 0 (not used)."""
+    pi_bmr_post: float = 2.0
+    """Posterior precision P of the first order in Bayesian model reduction. ref 2.0."""
+
+    # --- intentions ----------------------------------------------------------------------
+    lambda_ext: float = 0.8
+    """Gain of extrinsic potential dynamics (levels 4, 5). ref 0.8."""
+    lambda_int: float = 0.5
+    """Gain of intrinsic potential dynamics (joint space, levels 1-5). ref 0.5."""
+    intrinsic_intentions: bool = True
+    """Intentions also at the intrinsic level: the arm's joint beliefs pursue the potential
+    configuration's (paper: 'similar functions can be defined at every level')."""
+    pull_target: bool = False
+    """Whether an intention's dynamics error also pulls the target entity's belief.
+    Paper's gradient: yes; tuned: no (the target belief stays on its observations)."""
+
+    # --- discrete model and model comparison --------------------------------------------
+    n_tau: int = 10
+    """Continuous steps per discrete step. ref/paper 10."""
+    horizon: int = 3
+    """Policy length. ref/paper 3."""
+    gain_prior: float = 0.5
+    """Gain on ln(A s) in the hidden causes. ref 0.5."""
+    gain_evidence: float = 15.0
+    """Gain on accumulated log evidence in the hidden causes. ref 15."""
+    w_bmc: float = 2.0
+    """Weight of the hidden causes' message ln A^T v in the discrete state update. ref 2."""
+    gamma_policy: float = 4.0
+    """Precision of the policy posterior softmax(-gamma G). ref 1 (implicit) -> 4: sharper
+    commitment to the best plan."""
+
+    # --- action --------------------------------------------------------------------------
+    action_gain: float = 1.0
+    """Step of the action update a_dot = -dg_p/da^T Pi_p eps_p per env step (joint angle
+    command, units 180 deg). ref dt 0.3 (applied in deg as rad, a bug)."""
+    action_ff: float = 1.0
+    """Feed-forward of the arm belief's first-order (velocity) prediction to the motor
+    command (generalised proprioceptive prediction). ref 0."""
+
+    @property
+    def arm_length(self) -> float:
+        """Total arm length (px), the length unit."""
+        return float(sum(self.link_lengths))
+
+    @property
+    def step_time(self) -> float:
+        """Inference time per env step."""
+        return self.n_iter * self.dt

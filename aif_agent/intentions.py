@@ -1,0 +1,92 @@
+"""Potential dynamics (intentions) and their Bayesian model average.
+
+SPEC 2.1 / paper "Implementation details": an intention ``m`` defines an intentional state
+``i_m(x)`` in which some entities take the value of another entity, and the potential
+dynamics ``f_m(x) = lambda (i_m(x) - x)``. Because every intentional state used here copies
+whole entity states, ``f_m`` is linear in the belief: for each entity ``e`` that pursues a
+target ``tgt_m(e)``,
+
+    f_m(x)_e = lambda (x_tgt - x_e),      f_m(x)_e = 0 for the others.
+
+An intention is therefore encoded by an entity map ``W_m`` (``(entity, entity)``, one 1 per
+pursuing row at the target column) minus the diagonal of pursuing rows,
+``K_m = W_m - diag(rows(W_m))``, and ``f_m(x) = lambda K_m x``. Angle components are
+differenced wrap-safely. The top-down prior over the first temporal order is the average
+``eta' = sum_m v_m f_m(mu)`` (paper eq. for ``eta'_{x,e}``), and its gradient
+``d eta'/d mu^T Pi eps`` is ``lambda K(v)^T Pi eps`` with ``K(v) = sum_m v_m K_m``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .kinematics import wrap_angle
+
+STAY, TOOL, BALL = 0, 1, 2
+ARM, TOOL_E, BALL_E = 0, 1, 2
+
+
+def intention_matrices(targets: list[dict[int, int]], n_entity: int = 3) -> np.ndarray:
+    """Build ``K_m`` matrices, ``(cause, entity, entity)``, from ``{pursuer: target}`` maps."""
+    k = np.zeros((len(targets), n_entity, n_entity))
+    for m, mapping in enumerate(targets):
+        for e, tgt in mapping.items():
+            k[m, e, tgt] += 1.0
+            k[m, e, e] -= 1.0
+    return k
+
+
+# Level 4 (end effector) causes: stay, reach tool, reach ball (paper eqs. i_e,s / i_e,t / i_e,b).
+K_LEVEL4 = intention_matrices([{}, {ARM: TOOL_E}, {ARM: BALL_E, TOOL_E: BALL_E}])
+# Level 5 (virtual) causes: stay, reach ball (tool tip pulled to the ball configuration).
+K_LEVEL5_EXT = intention_matrices([{}, {TOOL_E: BALL_E}])
+# Level 5 intrinsic, reach ball: the ball configuration adopts the tool's grip (its virtual
+# link copies the tool pathway's one), so that reaching the ball uses the real tool pose.
+K_LEVEL5_INT = intention_matrices([{}, {BALL_E: TOOL_E}])
+
+
+def entity_differences(mu: np.ndarray, angle_dims: tuple[int, ...]) -> np.ndarray:
+    """``d[..., e, j, :] = mu[..., j, :] - mu[..., e, :]``, angles wrapped.
+
+    mu: ``(..., entity, dim)``. Returns ``(..., entity, entity, dim)``.
+    """
+    d = mu[..., None, :, :] - mu[..., :, None, :]
+    for k in angle_dims:
+        d[..., k] = wrap_angle(d[..., k])
+    return d
+
+
+def potential_dynamics(
+    mu: np.ndarray, k_m: np.ndarray, lam: float, angle_dims: tuple[int, ...]
+) -> np.ndarray:
+    """All reduced dynamics ``f_m(mu)`` of one level group (SPEC 2.1).
+
+    mu: ``(batch, level, entity, dim)``; k_m: ``(cause, entity, entity)``.
+    Returns ``(batch, cause, level, entity, dim)``.
+    """
+    d = entity_differences(mu, angle_dims)  # (B, L, E, E, D)
+    return lam * np.einsum("mej,blejd->bmled", k_m, d)
+
+
+def mixture(f_m: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Bayesian model average ``eta' = sum_m v_m f_m(mu)``.
+
+    f_m: ``(batch, cause, level, entity, dim)``; v: ``(batch, cause)``.
+    Returns ``(batch, level, entity, dim)``.
+    """
+    return np.einsum("bm,bmled->bled", v, f_m)
+
+
+def mixture_gradient(
+    w_eps: np.ndarray, k_m: np.ndarray, v: np.ndarray, lam: float, pull_target: bool
+) -> np.ndarray:
+    """``d eta'/d mu^T Pi_x eps_x`` for the 0th-order update (Algorithms 5 and 6).
+
+    w_eps: precision-weighted dynamics errors ``(batch, level, entity, dim)``.
+    With ``pull_target=False`` the target entity's belief receives no force from the
+    pursuing entity's dynamics error (stop-gradient), only the pursuers' own term remains.
+    """
+    k_v = np.einsum("bm,mej->bej", v, k_m)  # (B, E, E)
+    if not pull_target:
+        k_v = k_v * np.eye(k_m.shape[-1])
+    return lam * np.einsum("bej,bled->bljd", k_v, w_eps)

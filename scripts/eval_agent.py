@@ -1,0 +1,143 @@
+"""Evaluate the AIF agent (and the true-state oracle) on protocol trials, batched.
+
+A simple loop until the protocol runner is used for the agent: trial layouts come from
+``toolreach_env.protocol.make_trial`` (so every agent faces identical trials); each
+condition/speed group runs as one batch of envs driven by one policy. Reports per
+condition and speed: success (tool picked and mean tip-ball distance over the last
+``window`` steps < 100 px), pick rate, and for the agent the hand-belief error (median over
+trials of the median, over reaching steps, of |belief hand - true hand|, px).
+
+    .venv/bin/python scripts/eval_agent.py --conditions static --speeds 0 --n 30
+    .venv/bin/python scripts/eval_agent.py --conditions moving_ball --speeds 0 2 4 6 8 \
+        --n 10 --oracle --json results/eval_agent.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from aif_agent import make_policy  # noqa: E402
+from toolreach_env import ToolReachEnv  # noqa: E402
+from toolreach_env.protocol import ProtocolConfig, make_trial  # noqa: E402
+
+
+def parse_value(text: str):
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    if text in ("True", "False"):
+        return text == "True"
+    return text
+
+
+def run_group(policy_factory, specs, condition, n_steps, window, env_kwargs, trace_hand=False):
+    """Run ``specs`` as one batch; returns per-trial dicts."""
+    b = len(specs)
+    envs = [ToolReachEnv(condition=condition, **env_kwargs) for _ in specs]
+    obs_list = [env.reset(seed=s.seed, options=s.reset_options())[0] for env, s in zip(envs, specs)]
+    keys = list(obs_list[0])
+    obs = {k: np.stack([o[k] for o in obs_list]) for k in keys}
+    policy = policy_factory(b)
+    policy.reset(obs)
+    tip = np.empty((b, n_steps))
+    grasped = np.zeros((b, n_steps), bool)
+    hand_err = np.full((b, n_steps), np.nan)
+    nan_seen = False
+    for t in range(n_steps):
+        act = np.asarray(policy.act(obs))
+        if not np.all(np.isfinite(act)):
+            nan_seen = True
+            act = np.nan_to_num(act)
+        if trace_hand:
+            hand_b = policy.trace()["hand_px"]
+            hand_err[:, t] = np.linalg.norm(hand_b - obs["link_positions"][:, 3], axis=1)
+        outs = [env.step(act[i]) for i, env in enumerate(envs)]
+        for i, (_, _, _, _, info) in enumerate(outs):
+            tip[i, t] = info["tip_to_ball"]
+            grasped[i, t] = info["grasped"]
+        obs = {k: np.stack([o[0][k] for o in outs]) for k in keys}
+    for env in envs:
+        env.close()
+    res = []
+    for i, s in enumerate(specs):
+        picked = bool(grasped[i, -1])
+        err = float(tip[i, -window:].mean())
+        pick_step = int(np.argmax(grasped[i])) if picked else -1
+        r = {"index": s.index, "speed": s.speed, "picked": picked, "pick_step": pick_step,
+             "error": err, "success": picked and err < 100.0, "nan": nan_seen}
+        if trace_hand:
+            # reaching steps: the whole trial before the grasp and 300 steps after it
+            end = n_steps if not picked else min(n_steps, pick_step + 300)
+            r["hand_err_median"] = float(np.median(hand_err[i, :end]))
+        res.append(r)
+    return res
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--conditions", nargs="+", default=["static"])
+    ap.add_argument("--speeds", nargs="+", type=int, default=[0])
+    ap.add_argument("--n", type=int, default=10, help="trials per condition and speed")
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--window", type=int, default=300)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--oracle", action="store_true", help="also run baselines.oracle")
+    ap.add_argument("--no-agent", action="store_true")
+    ap.add_argument("--opt", nargs="*", default=[], help="AgentConfig overrides key=value")
+    ap.add_argument("--env-opt", nargs="*", default=[], help="env kwargs key=value")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    options = {k: parse_value(v) for k, v in (o.split("=", 1) for o in args.opt)}
+    env_kwargs = {k: parse_value(v) for k, v in (o.split("=", 1) for o in args.env_opt)}
+    proto = ProtocolConfig.create(env_kwargs=env_kwargs, n_steps=args.steps, seed=args.seed)
+    out = {"options": options, "env_kwargs": env_kwargs, "n": args.n, "steps": args.steps,
+           "results": []}
+    for cond in args.conditions:
+        speeds = [0] if cond == "static" else args.speeds
+        for speed in speeds:
+            if cond == "static":
+                idx = list(range(args.n))
+            else:
+                idx = [speed + 9 * k for k in range(args.n)]
+            specs = [make_trial(proto, cond, i) for i in idx]
+            row = {"condition": cond, "speed": speed, "n": len(specs)}
+            if not args.no_agent:
+                t0 = time.perf_counter()
+                res = run_group(lambda b: make_policy(b, env_kwargs, **options), specs, cond,
+                                args.steps, args.window, env_kwargs, trace_hand=True)
+                row["agent_time_s"] = time.perf_counter() - t0
+                row["agent_success"] = float(np.mean([r["success"] for r in res]))
+                row["agent_picked"] = float(np.mean([r["picked"] for r in res]))
+                row["agent_error_median"] = float(np.median([r["error"] for r in res]))
+                row["hand_err_median"] = float(np.median([r["hand_err_median"] for r in res]))
+                row["agent_nan"] = any(r["nan"] for r in res)
+                row["agent_trials"] = res
+            if args.oracle:
+                from baselines.oracle import make_policy as oracle_policy
+
+                res_o = run_group(lambda b: oracle_policy(b, env_kwargs), specs, cond,
+                                  args.steps, args.window, env_kwargs)
+                row["oracle_success"] = float(np.mean([r["success"] for r in res_o]))
+                row["oracle_picked"] = float(np.mean([r["picked"] for r in res_o]))
+                row["oracle_trials"] = res_o
+            out["results"].append(row)
+            summary = {k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()
+                       if not k.endswith("trials")}
+            print(json.dumps(summary), flush=True)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
