@@ -441,8 +441,13 @@ def t_quantile(probability: float, df: int) -> float:
     return 0.5 * (low + high)
 
 
-def mean_interval(values: Sequence[float] | np.ndarray) -> tuple[float | None, float | None, float | None]:
-    """Mean and 95 % Student t interval; ``(None, None, None)`` for no values, a point for one."""
+def mean_interval(
+    values: Sequence[float] | np.ndarray, *, lower_bound: float | None = None
+) -> tuple[float | None, float | None, float | None]:
+    """Mean and 95 % Student t interval; ``(None, None, None)`` for no values, a point for one.
+
+    ``lower_bound`` clips the interval of a quantity that cannot go below it (time, error).
+    """
     data = np.asarray(values, dtype=np.float64)
     if data.size == 0:
         return None, None, None
@@ -450,7 +455,8 @@ def mean_interval(values: Sequence[float] | np.ndarray) -> tuple[float | None, f
     if data.size == 1:
         return mean, mean, mean
     half = t_quantile(0.975, data.size - 1) * float(data.std(ddof=1)) / math.sqrt(data.size)
-    return mean, mean - half, mean + half
+    low = mean - half if lower_bound is None else max(lower_bound, mean - half)
+    return mean, low, mean + half
 
 
 def _group_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
@@ -459,8 +465,8 @@ def _group_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     picks = sum(bool(r["picked"]) for r in records)
     times = [r["time"] for r in records if r["success"] and r["time"] is not None]
     errors = [r["error"] for r in records]
-    time_mean, time_low, time_high = mean_interval(times)
-    error_mean, error_low, error_high = mean_interval(errors)
+    time_mean, time_low, time_high = mean_interval(times, lower_bound=0.0)
+    error_mean, error_low, error_high = mean_interval(errors, lower_bound=0.0)
     return {
         "n": n,
         "accuracy": successes / n if n else None,

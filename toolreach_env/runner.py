@@ -42,6 +42,7 @@ import numpy as np
 from toolreach_env.policy import (
     AgentNotFoundError,
     Policy,
+    PolicyFactory,
     load_factory,
     resolve_agent,
     stack_observations,
@@ -63,11 +64,13 @@ __all__ = [
     "RunError",
     "RunInterrupted",
     "RunResult",
+    "check_agent",
     "load_records",
     "load_run",
     "plot_scores",
     "run",
     "run_trials",
+    "validate",
 ]
 
 DEFAULT_ENV = "toolreach_env.env:ToolReachEnv"
@@ -103,7 +106,7 @@ class RunConfig:
         batch_size: envs per policy instance; None picks one that balances the workers.
         workers: worker processes; None = the number of CPU cores; 1 runs in-process.
         env: the env class as ``"module:attribute"``.
-        progress: show a tqdm progress bar on stderr.
+        progress: show a tqdm progress bar on stderr (when it is a terminal).
     """
 
     protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
@@ -131,7 +134,12 @@ class RunConfig:
         return self.workers or os.cpu_count() or 1
 
     def fingerprint(self) -> dict[str, Any]:
-        """Everything that determines the results (not workers, batch size or progress)."""
+        """Everything that determines the results (not workers, batch size or progress).
+
+        Raises:
+            RunError: the agent is unknown or cannot be loaded, or its model file is missing.
+        """
+        check_agent(self)
         options = {}
         for key, value in self.agent_options:
             options[key] = str(value) if isinstance(value, os.PathLike) else value
@@ -477,22 +485,20 @@ def _check_run_dir(out: Path, config: RunConfig, resume: bool) -> list[dict[str,
     return existing
 
 
-def _differences(a: Any, b: Any, prefix: str = "") -> Iterator[str]:
+def _differences(a: Any, b: Any, path: str = "") -> Iterator[str]:
+    """Dotted paths (``protocol.`` dropped) where two JSON values differ."""
     if isinstance(a, dict) and isinstance(b, dict):
         for key in set(a) | set(b):
-            yield from _differences(a.get(key), b.get(key), f"{prefix}{key}." if prefix or True else key)
+            yield from _differences(a.get(key), b.get(key), f"{path}.{key}" if path else key)
     elif a != b:
-        yield prefix.rstrip(".").removeprefix("protocol.")
+        yield path.removeprefix("protocol.")
 
 
-def validate(config: RunConfig) -> None:
-    """Fail early, with one clear message, on what would make the run fail later.
-
-    Checks the agent (known, importable), its ``model`` option (given when needed, an
-    existing file), and that env and policy can be built with the protocol's env arguments.
+def check_agent(config: RunConfig) -> PolicyFactory:
+    """The agent's factory, after checking its ``model`` option (given when needed, a file).
 
     Raises:
-        RunError: with the message to show the user.
+        RunError: the agent is unknown or cannot be imported, or the model is missing.
     """
     options = config.options
     try:
@@ -503,6 +509,20 @@ def validate(config: RunConfig) -> None:
         raise RunError(f"agent {config.agent!r} needs --model PATH (a trained model file)")
     if "model" in options and not Path(options["model"]).is_file():
         raise RunError(f"model file {options['model']} does not exist")
+    return factory
+
+
+def validate(config: RunConfig) -> None:
+    """Fail early, with one clear message, on what would make the run fail later.
+
+    Checks the agent (:func:`check_agent`) and that env and policy can be built with the
+    protocol's env arguments.
+
+    Raises:
+        RunError: with the message to show the user.
+    """
+    options = config.options
+    factory = check_agent(config)
     condition = config.protocol.conditions[0]
     env_kwargs = {"condition": condition, **config.protocol.env_kwargs_dict}
     try:
@@ -546,10 +566,7 @@ def run(config: RunConfig, out: str | os.PathLike[str], *, resume: bool = False)
     """
     start = time.perf_counter()
     out = Path(out)
-    try:
-        fingerprint = config.fingerprint()
-    except (AgentNotFoundError, OSError) as exc:
-        raise RunError(str(exc)) from exc
+    fingerprint = config.fingerprint()
     existing = _check_run_dir(out, config, resume)
     validate(config)
     specs = make_trials(config.protocol)
@@ -578,7 +595,7 @@ def run(config: RunConfig, out: str | os.PathLike[str], *, resume: bool = False)
             initial=len(done),
             unit="trial",
             desc=f"{config.agent}",
-            disable=not config.progress,
+            disable=None if config.progress else True,
             dynamic_ncols=True,
         ) as bar,
     ):
