@@ -1,0 +1,159 @@
+"""The runner: reproducible results, resumable run directories, interruption by SIGTERM."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+
+from toolreach_env.protocol import ProtocolConfig, make_trials  # noqa: E402
+from toolreach_env.runner import (  # noqa: E402
+    RunConfig,
+    RunError,
+    load_records,
+    run,
+    run_trials,
+)
+
+SMALL = ProtocolConfig(conditions=("static", "moving_both"), n_trials=4, n_steps=120)
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _config(agent="random", protocol=SMALL, **kwargs):
+    return RunConfig(protocol=protocol, agent=agent, progress=False, **kwargs)
+
+
+def _by_key(records):
+    return {(r["condition"], r["trial"]): r for r in records}
+
+
+def test_same_seed_gives_identical_per_trial_results():
+    specs = make_trials(SMALL)
+    first = run_trials(_config(batch_size=4), specs)
+    second = run_trials(_config(batch_size=4), specs)
+    assert first == second
+    other = run_trials(_config(protocol=ProtocolConfig(**{**SMALL.to_dict(), "seed": 1})), specs)
+    assert other == first  # the specs, not the config seed, fix the trials of run_trials
+    assert run_trials(_config(), make_trials(ProtocolConfig(**{**SMALL.to_dict(), "seed": 1}))) != first
+
+
+def test_results_do_not_depend_on_batch_size_or_workers(tmp_path):
+    specs = make_trials(SMALL)
+    reference = _by_key(run_trials(_config(batch_size=4), specs))
+    assert _by_key(run_trials(_config(batch_size=3), specs)) == reference
+    result = run(_config(workers=2, batch_size=2), tmp_path / "parallel")
+    assert _by_key(result.records) == reference
+    assert len(load_records(tmp_path / "parallel" / "trials.jsonl")) == len(specs)
+
+
+def test_every_agent_sees_the_same_trials(tmp_path):
+    random_run = run(_config("random", workers=1), tmp_path / "random")
+    oracle_run = run(_config("oracle", workers=1), tmp_path / "oracle")
+    specs = {k: r["spec"] for k, r in _by_key(random_run.records).items()}
+    assert specs == {k: r["spec"] for k, r in _by_key(oracle_run.records).items()}
+    assert specs == {s.key: s.to_dict() for s in make_trials(SMALL)}
+
+
+def test_run_writes_config_records_summary_table_and_plot(tmp_path):
+    out = tmp_path / "run"
+    result = run(_config(workers=1), out)
+    for name in ("config.json", "trials.jsonl", "summary.json", "summary.md", "scores.png"):
+        assert (out / name).is_file(), name
+    stored = json.loads((out / "summary.json").read_text())
+    assert stored["summary"] == json.loads(json.dumps(result.summary))
+    assert stored["config"]["protocol"]["n_trials"] == 4
+    assert "| moving_both | 4 |" in (out / "summary.md").read_text()
+
+
+def test_refuses_a_directory_with_results_and_never_overwrites_them(tmp_path):
+    out = tmp_path / "run"
+    run(_config(workers=1), out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    with pytest.raises(RunError, match="--resume"):
+        run(_config(workers=1), out)
+    other = ProtocolConfig(**{**SMALL.to_dict(), "n_steps": 121})
+    with pytest.raises(RunError, match="different configuration.*n_steps"):
+        run(_config(protocol=other, workers=1), out, resume=True)
+    with pytest.raises(RunError, match="different configuration.*agent"):
+        run(_config("oracle", workers=1), out, resume=True)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_resume_of_a_complete_run_recomputes_nothing(tmp_path):
+    out = tmp_path / "run"
+    first = run(_config(workers=1), out)
+    again = run(_config(workers=1), out, resume=True)
+    assert again.new_trials == 0 and again.summary == first.summary
+
+
+def test_torn_last_line_is_detected_and_its_trial_rerun(tmp_path):
+    reference = run(_config(workers=1, batch_size=1), tmp_path / "whole")
+    out = tmp_path / "torn"
+    run(_config(workers=1, batch_size=1), out)
+    path = out / "trials.jsonl"
+    lines = path.read_bytes().splitlines(keepends=True)
+    path.write_bytes(b"".join(lines[:5]) + lines[5][: len(lines[5]) // 2])
+    assert len(load_records(path)) == 5
+    resumed = run(_config(workers=1, batch_size=1), out, resume=True)
+    assert resumed.new_trials == len(lines) - 5
+    on_disk = load_records(path)
+    assert len(on_disk) == len(lines) and len(_by_key(on_disk)) == len(lines)
+    assert _by_key(on_disk) == _by_key(reference.records)
+    assert resumed.summary == reference.summary
+
+
+def test_damaged_line_in_the_middle_is_an_error(tmp_path):
+    out = tmp_path / "run"
+    run(_config(workers=1), out)
+    path = out / "trials.jsonl"
+    lines = path.read_bytes().splitlines(keepends=True)
+    path.write_bytes(lines[0] + b"{not json\n" + b"".join(lines[1:]))
+    with pytest.raises(RunError, match="line 2"):
+        run(_config(workers=1), out, resume=True)
+
+
+def _cli(*args):
+    return [sys.executable, "-m", "toolreach_env.cli", *args]
+
+
+def test_sigterm_mid_run_then_resume_gives_the_uninterrupted_summary(tmp_path):
+    args = ["evaluate", "--agent", "random", "--conditions", "moving_ball", "--trials", "8"]
+    args += ["--steps", "1500", "--batch-size", "1", "--workers", "2", "--no-progress"]
+    env = {**os.environ, "SDL_VIDEODRIVER": "dummy"}
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(_cli(*args, "--out", str(out)), cwd=REPO, env=env, stdout=subprocess.DEVNULL)
+    path = out / "trials.jsonl"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and (not path.exists() or len(path.read_bytes().splitlines()) < 2):
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=30) != 0
+    written = load_records(path)
+    assert 2 <= len(written) < 8, "the run should have been stopped mid-way"
+    assert not (out / "summary.json").exists()
+    resumed = subprocess.run(_cli(*args, "--out", str(out), "--resume"), cwd=REPO, env=env, capture_output=True)
+    assert resumed.returncode == 0, resumed.stderr.decode()
+    whole = tmp_path / "whole"
+    subprocess.run(_cli(*args, "--out", str(whole)), cwd=REPO, env=env, check=True, capture_output=True)
+    records = load_records(path)
+    assert len(records) == 8 and len(_by_key(records)) == 8
+    assert _by_key(records) == _by_key(load_records(whole / "trials.jsonl"))
+    summary = json.loads((out / "summary.json").read_text())["summary"]
+    assert summary == json.loads((whole / "summary.json").read_text())["summary"]
+
+
+def test_toolreach_env_imports_no_agent_code():
+    code = (
+        "import sys, toolreach_env, toolreach_env.cli, toolreach_env.runner, toolreach_env.policy;"
+        "bad = [m for m in sys.modules if m.split('.')[0] in ('baselines', 'aif_agent', 'torch')];"
+        "assert not bad, bad"
+    )
+    subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True)
