@@ -95,7 +95,7 @@ def make_params(cfg: AgentConfig) -> Params:
     eta_len[:4] = lengths[:, None]
     eta_len[4] = cfg.tool_length / cfg.arm_length
     base = np.zeros((1, 1, N_ENTITY, 3))
-    model = discrete.build_model(horizon=cfg.horizon)
+    model = discrete.build_model(a_precision=cfg.a_precision, horizon=cfg.horizon)
     return Params(cfg, ent_mask, vis_mask, pi_vis, pi_ext, eta_len, base, model)
 
 
@@ -191,6 +191,9 @@ def inference_sweep(
             w_x_int[:, 4:5], intentions.K_LEVEL5_INT, v5, cfg.lambda_int, cfg.pull_target)
     prior_int = np.zeros_like(mu_int)
     prior_int[..., 1] = cfg.pi_len * (params.eta_len - mu_int[..., 1])
+    if cfg.pi_body > 0:
+        theta = mu_int[:, :N_JOINT, :, 0]
+        prior_int[:, :N_JOINT, 1:, 0] = cfg.pi_body * wrap_angle(theta[..., :1] - theta[..., 1:])
 
     d_int, d_int1 = units.intrinsic_update(
         mu_int, state.mu_int1, err, w_ext, cfg.pi_prop, w_x_int, g_int, prior_int)

@@ -60,13 +60,22 @@ class AgentConfig:
     """Posterior precision P of the first order in Bayesian model reduction. ref 2.0."""
 
     # --- intentions ----------------------------------------------------------------------
-    lambda_ext: float = 0.8
-    """Gain of extrinsic potential dynamics (levels 4, 5). ref 0.8."""
+    lambda_ext: float = 0.1
+    """Gain of extrinsic potential dynamics (levels 4, 5). ref 0.8 -> 0.1: a linear
+    attractor to a target hundreds of px away drags the observed beliefs (hand, tool) far
+    from their observations (the reference's 45-110 px hand-belief drift, and the tool
+    pathway losing the tool after the grasp); the arm is moved by the intrinsic
+    intentions instead, the extrinsic ones mainly feed model comparison."""
     lambda_int: float = 0.5
     """Gain of intrinsic potential dynamics (joint space, levels 1-5). ref 0.5."""
     intrinsic_intentions: bool = True
     """Intentions also at the intrinsic level: the arm's joint beliefs pursue the potential
     configuration's (paper: 'similar functions can be defined at every level')."""
+    pi_body: float = 0.2
+    """Precision of a static prior pulling the potential configurations' joint angles
+    (levels 1-4, tool and ball pathways) towards the arm's joint beliefs: a potential
+    configuration is a posture of this body, so the inverse kinematics is the nearest one
+    (no drift in the redundant null space). Not in the paper (0); tuned 0.2."""
     pull_target: bool = False
     """Whether an intention's dynamics error also pulls the target entity's belief.
     Paper's gradient: yes; tuned: no (the target belief stays on its observations)."""
@@ -76,6 +85,11 @@ class AgentConfig:
     """Continuous steps per discrete step. ref/paper 10."""
     horizon: int = 3
     """Policy length. ref/paper 3."""
+    a_precision: float = 0.999
+    """Probability that a discrete state predicts its own hidden cause in A (the rest is
+    spread over the other causes). Tuned 0.95 -> 0.999: the leaked weight of the other
+    intentions (e.g. 2.5 % of 'reach ball' while reaching the tool) pulls the arm off its
+    target by tens of px and stops the grasp short."""
     gain_prior: float = 0.5
     """Gain on ln(A s) in the hidden causes. ref 0.5."""
     gain_evidence: float = 15.0
@@ -90,9 +104,10 @@ class AgentConfig:
     action_gain: float = 1.0
     """Step of the action update a_dot = -dg_p/da^T Pi_p eps_p per env step (joint angle
     command, units 180 deg). ref dt 0.3 (applied in deg as rad, a bug)."""
-    action_ff: float = 1.0
+    action_ff: float = 0.0
     """Feed-forward of the arm belief's first-order (velocity) prediction to the motor
-    command (generalised proprioceptive prediction). ref 0."""
+    command (generalised proprioceptive prediction). ref 0; 1 fights the P term when the
+    belief lags the arm (measured worse), so 0."""
 
     @property
     def arm_length(self) -> float:
