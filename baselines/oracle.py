@@ -63,18 +63,31 @@ def planar_jacobian(joints: np.ndarray, effector: np.ndarray) -> np.ndarray:
     return np.stack([-offset[..., 1], offset[..., 0]], axis=1)
 
 
-def dls_step(jacobian: np.ndarray, error: np.ndarray, damping: float) -> tuple[np.ndarray, np.ndarray]:
-    """Damped least-squares joint step and the matching null-space projector.
+def dls_step(
+    jacobian: np.ndarray, error: np.ndarray, damping: float, secondary: np.ndarray | None = None
+) -> np.ndarray:
+    """Damped least-squares joint step for a 2-D task, plus a null-space secondary motion.
 
-    Returns ``dtheta = J^T (J J^T + damping^2 I)^-1 error`` ``(B, n)`` and
-    ``N = I - J^+ J`` ``(B, n, n)``.
+    Returns ``dtheta = J^+ error + (I - J^+ J) secondary`` ``(B, n)`` with the damped
+    pseudo-inverse ``J^+ = J^T (J J^T + damping^2 I)^-1`` (the 2 x 2 inverse in closed form).
+    ``jacobian`` is ``(B, 2, n)``, ``error`` ``(B, 2)``, ``secondary`` ``(B, n)``.
     """
-    jt = np.swapaxes(jacobian, 1, 2)
-    gram = jacobian @ jt + damping**2 * np.eye(jacobian.shape[1])
-    pinv = jt @ np.linalg.inv(gram)
-    dtheta = np.einsum("bij,bj->bi", pinv, error)
-    null = np.eye(jacobian.shape[2]) - pinv @ jacobian
-    return dtheta, null
+    j0, j1 = jacobian[:, 0], jacobian[:, 1]
+    a = np.einsum("bi,bi->b", j0, j0) + damping**2
+    b = np.einsum("bi,bi->b", j0, j1)
+    c = np.einsum("bi,bi->b", j1, j1) + damping**2
+    det = a * c - b * b
+
+    def pinv(vector: np.ndarray) -> np.ndarray:
+        y0 = (c * vector[:, 0] - b * vector[:, 1]) / det
+        y1 = (a * vector[:, 1] - b * vector[:, 0]) / det
+        return j0 * y0[:, None] + j1 * y1[:, None]
+
+    dtheta = pinv(error)
+    if secondary is not None:
+        task = np.stack([np.einsum("bi,bi->b", j0, secondary), np.einsum("bi,bi->b", j1, secondary)], 1)
+        dtheta = dtheta + secondary - pinv(task)
+    return dtheta
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
@@ -131,14 +144,14 @@ class OraclePolicy:
         hand_target = np.where(go_in[:, None], origin, standoff_point)
         tool_velocity = np.asarray(obs["tool_velocity"], dtype=np.float64)
         error = cfg.gain * (hand_target - hand) + tool_velocity
-        dtheta_hand, null = dls_step(planar_jacobian(joints, hand), error, cfg.damping)
-        dtheta_hand += cfg.align_gain * np.einsum("bij,bj->bi", null, align_error[:, None] * np.ones((1, 4)))
+        secondary = np.repeat(cfg.align_gain * align_error[:, None], 4, axis=1)
+        dtheta_hand = dls_step(planar_jacobian(joints, hand), error, cfg.damping, secondary)
 
         # Phase 2: tool tip to the ball.
         ball = np.asarray(obs["ball"], dtype=np.float64)
         ball_velocity = np.asarray(obs["ball_velocity"], dtype=np.float64)
         error = cfg.gain * (ball - tip) + ball_velocity
-        dtheta_tip, _ = dls_step(planar_jacobian(joints, tip), error, cfg.damping)
+        dtheta_tip = dls_step(planar_jacobian(joints, tip), error, cfg.damping)
 
         dtheta = np.where(held[:, None], dtheta_tip, dtheta_hand)
         return scale_to_action(dtheta, self.max_joint_speed)

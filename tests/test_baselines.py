@@ -68,10 +68,14 @@ def test_planar_jacobian_matches_finite_differences():
 def test_dls_step_moves_toward_the_target_and_null_space_leaves_the_effector():
     jacobian = np.array([[[-100.0, -80.0, -50.0, -10.0], [300.0, 200.0, 100.0, 40.0]]])
     error = np.array([[5.0, -3.0]])
-    dtheta, null = dls_step(jacobian, error, damping=1.0)
+    dtheta = dls_step(jacobian, error, damping=1.0)
     np.testing.assert_allclose(jacobian[0] @ dtheta[0], error[0], atol=0.05)
-    direct = np.linalg.norm(jacobian[0] @ np.ones(4))
-    assert np.linalg.norm(jacobian[0] @ null[0] @ np.ones(4)) < 1e-3 * direct  # damped: not exact
+    pinv = jacobian[0].T @ np.linalg.inv(jacobian[0] @ jacobian[0].T + np.eye(2))
+    np.testing.assert_allclose(dtheta[0], pinv @ error[0], rtol=1e-9)
+    secondary = np.ones((1, 4))
+    null_motion = dls_step(jacobian, np.zeros((1, 2)), 1.0, secondary)
+    direct = np.linalg.norm(jacobian[0] @ secondary[0])
+    assert np.linalg.norm(jacobian[0] @ null_motion[0]) < 1e-3 * direct  # damped: not exact
 
 
 def test_scale_to_action_keeps_direction_within_bounds():

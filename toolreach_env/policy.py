@@ -148,8 +148,8 @@ def stack_observations(observations: Sequence[Any]) -> Any:
         raise ValueError("stack_observations needs at least one observation")
     first = observations[0]
     if isinstance(first, Mapping):
-        return {key: np.stack([np.asarray(o[key]) for o in observations]) for key in first}
-    return np.stack([np.asarray(o) for o in observations])
+        return {key: np.array([o[key] for o in observations]) for key in first}
+    return np.array(list(observations))
 
 
 def scale_to_action(joint_velocity: np.ndarray, max_joint_speed: float) -> np.ndarray:

@@ -257,9 +257,9 @@ class _BatchRunner:
                 tip_to_ball[i, t] = info["tip_to_ball"]
                 grasped[i, t] = info["grasped"]
             if keys is not None:
-                obs = {key: np.stack([o[key] for o in step_obs]) for key in keys}
+                obs = {key: np.array([o[key] for o in step_obs]) for key in keys}
             else:
-                obs = np.stack(step_obs)
+                obs = np.array(step_obs)
             if t % 256 == 255 and self.stop_check():
                 raise RunInterrupted("stopped")
         records = []
