@@ -421,7 +421,8 @@ class ToolReachEnv(gym.Env):
         if self._scene is None:
             raise RuntimeError("call reset() before step()")
         a = self._check_action(action)
-        self._scene.set_joint_velocities(a * self._max_joint_speed)
+        speed = self._max_joint_speed
+        self._scene.set_joint_velocities([v * speed for v in a])
         self._scene.step()
         self._step_count += 1
         if self._scene.grasped and self._grasp_step < 0:
@@ -479,18 +480,21 @@ class ToolReachEnv(gym.Env):
             "step": np.array(self._step_count),
         }
 
-    def _check_action(self, action: Any) -> np.ndarray:
+    def _check_action(self, action: Any) -> list[float]:
         try:
-            a = np.asarray(action, dtype=np.float64)
+            a = action if type(action) is np.ndarray else np.asarray(action, dtype=np.float64)
+            if a.dtype.kind not in "fiu":
+                raise TypeError(a.dtype)
         except (TypeError, ValueError) as err:
             raise ValueError(f"action={action!r} is invalid: expected 4 finite floats in [-1, 1]") from err
         if a.shape != (4,):
             raise ValueError(f"action has shape {a.shape}: expected shape (4,) of finite floats in [-1, 1]")
-        if not np.all(np.isfinite(a)):
+        values = a.tolist()
+        if not all(map(math.isfinite, values)):
             raise ValueError(
-                f"action={a.tolist()} is invalid: expected finite floats in [-1, 1] (got NaN or inf)"
+                f"action={values} is invalid: expected finite floats in [-1, 1] (got NaN or inf)"
             )
-        return np.clip(a, -1.0, 1.0)
+        return [min(1.0, max(-1.0, v)) for v in values]  # out-of-range values are clipped
 
     def _start_state(self, options: dict[str, Any]) -> StartState:
         unknown = set(options) - set(RESET_OPTION_KEYS)
@@ -556,20 +560,25 @@ class ToolReachEnv(gym.Env):
     def _observe(self) -> tuple[Any, dict[str, Any]]:
         s = self._scene
         assert s is not None
-        snap = s.snapshot()
-        n = 4
-        ang = snap[:n]
-        joint_angles = np.diff(ang, prepend=0.0)
-        joint_angles = (joint_angles + math.pi) % (2 * math.pi) - math.pi
-        joint_velocities = np.diff(snap[n : 2 * n], prepend=0.0)
-        links = snap[2 * n : 4 * n].reshape(n, 2)
-        tool = snap[4 * n : 4 * n + 4].reshape(2, 2)
-        tool_vel = snap[4 * n + 4 : 4 * n + 6]
-        ball = snap[4 * n + 6 : 4 * n + 8]
-        ball_vel = snap[4 * n + 8 : 4 * n + 10]
+        st = s.state  # layout: see Scene._read
+        pi, two_pi = math.pi, 2.0 * math.pi
+        a0, a1, a2, a3 = st[0:4]
+        w0, w1, w2, w3 = st[4:8]
         grasped = s.grasped
-        hand_to_origin = math.hypot(links[-1, 0] - tool[0, 0], links[-1, 1] - tool[0, 1])
-        tip_to_ball = math.hypot(tool[1, 0] - ball[0], tool[1, 1] - ball[1])
+        flat = [
+            (a0 + pi) % two_pi - pi,
+            (a1 - a0 + pi) % two_pi - pi,
+            (a2 - a1 + pi) % two_pi - pi,
+            (a3 - a2 + pi) % two_pi - pi,
+            w0,
+            w1 - w0,
+            w2 - w1,
+            w3 - w2,
+            *st[8:26],
+            1.0 if grasped else 0.0,
+        ]  # joint angles, joint velocities, links, tool, tool vel, ball, ball vel, touch
+        hand_to_origin = math.hypot(st[14] - st[16], st[15] - st[17])
+        tip_to_ball = math.hypot(st[18] - st[22], st[19] - st[23])
         info = {
             "grasped": grasped,
             "grasp_step": self._grasp_step,
@@ -580,23 +589,25 @@ class ToolReachEnv(gym.Env):
             "ball_speed": self._start.ball_speed,
         }
         if self._vision_noise > 0.0 or self._proprio_noise > 0.0:
+            arr = np.array(flat)
             rng = self.np_random
-            sv, sp = self._vision_noise, self._proprio_noise
-            if sp > 0.0:
-                joint_angles = joint_angles + rng.normal(0.0, sp, size=n)
-            if sv > 0.0:
-                links = links + rng.normal(0.0, sv, size=links.shape)
-                tool = tool + rng.normal(0.0, sv, size=tool.shape)
-                ball = ball + rng.normal(0.0, sv, size=2)
+            if self._proprio_noise > 0.0:
+                arr[0:4] += rng.normal(0.0, self._proprio_noise, size=4)
+            if self._vision_noise > 0.0:
+                arr[8:20] += rng.normal(0.0, self._vision_noise, size=12)  # links and tool
+                arr[22:24] += rng.normal(0.0, self._vision_noise, size=2)  # ball
+            buf = arr.astype(np.float32)
+        else:
+            buf = np.array(flat, dtype=np.float32)
         obs = {
-            "joint_angles": joint_angles.astype(np.float32),
-            "joint_velocities": joint_velocities.astype(np.float32),
-            "link_positions": links.astype(np.float32),
-            "tool": tool.astype(np.float32),
-            "tool_velocity": tool_vel.astype(np.float32),
-            "ball": ball.astype(np.float32),
-            "ball_velocity": ball_vel.astype(np.float32),
-            "touch": np.array([1.0 if grasped else 0.0], dtype=np.float32),
+            "joint_angles": buf[0:4],
+            "joint_velocities": buf[4:8],
+            "link_positions": buf[8:16].reshape(4, 2),
+            "tool": buf[16:20].reshape(2, 2),
+            "tool_velocity": buf[20:22],
+            "ball": buf[22:24],
+            "ball_velocity": buf[24:26],
+            "touch": buf[26:27],
         }
         if self._obs_mode == "vector":
             return vector_observation(obs, self._half, self._max_joint_speed), info

@@ -52,11 +52,13 @@ reached within a few steps (the motors' finite force cap).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 import pymunk
+import pymunk.batch
 
 DEFAULT_FRAME_SKIP = 5
 STEP_DT = 1.0 / 60.0  # seconds of simulated time per env step
@@ -64,6 +66,13 @@ STEP_DT = 1.0 / 60.0  # seconds of simulated time per env step
 _WALL, _TOOL, _BALL = 0b001, 0b010, 0b100
 _WALL_THICKNESS = 40.0
 _LINK_DENSITY = 0.01  # kg per px of link: the motors' load
+_FIELDS = (
+    pymunk.batch.BodyFields.ANGLE
+    | pymunk.batch.BodyFields.POSITION
+    | pymunk.batch.BodyFields.VELOCITY
+    | pymunk.batch.BodyFields.ANGULAR_VELOCITY
+)
+_HAND_TRAVEL_SAFETY = 1.5  # x the hand-travel bound sum|w| * reach, for skipping substep grasp checks
 
 
 @dataclass(frozen=True)
@@ -113,6 +122,8 @@ class Scene:
     ) -> None:
         self.config = config
         self._n = len(config.link_lengths)
+        if self._n != 4:
+            raise ValueError(f"link_lengths={config.link_lengths!r} is invalid: expected 4 lengths (px)")
         self._sub_dt = config.step_dt / config.frame_skip
         self._to_px_step = config.step_dt  # px/s -> px/step
         space = pymunk.Space()
@@ -146,6 +157,8 @@ class Scene:
             parent = body
             joint = body.local_to_world((length, 0.0))
         self._hand_local = pymunk.Vec2d(config.link_lengths[-1], 0.0)
+        # the rate property's setter, bound per motor: skips pymunk's generic __setattr__ hook
+        self._set_rates = [functools.partial(pymunk.SimpleMotor.rate.fset, m) for m in self.motors]
 
         # Tool: body origin = tool origin; never rotates (infinite moment).
         self.tool_body = pymunk.Body(1.0, float("inf"))
@@ -171,7 +184,17 @@ class Scene:
         self.grasped = False
         self.grasp_substep = -1
         self._tool_local: tuple[pymunk.Vec2d, pymunk.Vec2d] | None = None
+        self._tool_local_np = np.zeros((2, 2))
         self._substeps = 0
+        self._lengths_list = [float(x) for x in config.link_lengths]
+        self._reach = sum(self._lengths_list)
+        self._cmd_spin = 0.0  # sum of |commanded absolute link speeds|, rad/step
+        # a body farther than this from every wall cannot have touched one during the last step
+        self._wall_margin = (
+            config.ball_radius + 2.0 * (self._ball_speed + self._tool_speed) * config.step_dt + 5.0
+        )
+        self._buffer = pymunk.batch.Buffer()
+        self.state = self._read()
 
     def _add_walls(self) -> None:
         h = self.config.arena_size / 2.0
@@ -188,60 +211,139 @@ class Scene:
     def set_joint_velocities(self, rel_velocity: np.ndarray) -> None:
         """Command the relative angular velocity of each joint, rad/step."""
         inv = 1.0 / self.config.step_dt
-        absolute = np.cumsum(rel_velocity)
-        for motor, w in zip(self.motors, absolute, strict=True):
+        absolute = 0.0
+        spin = 0.0
+        for set_rate, w in zip(self._set_rates, rel_velocity, strict=True):
+            absolute += w
+            spin += abs(absolute)
             # pymunk's SimpleMotor drives w_b - w_a towards -rate.
-            motor.rate = -float(w) * inv
+            set_rate(-absolute * inv)
+        self._cmd_spin = spin
 
     def step(self) -> None:
-        """Advance one env step (``frame_skip`` substeps), grasping on contact."""
-        hand_body, hand_local = self.links[-1], self._hand_local
-        r2 = self.config.grasp_radius**2
-        for _ in range(self.config.frame_skip):
-            self.space.step(self._sub_dt)
-            self._substeps += 1
-            if not self.grasped:
-                d = hand_body.local_to_world(hand_local) - self.tool_body.position
-                if d.x * d.x + d.y * d.y <= r2:
-                    self._attach_tool()
-        self._keep_objects_nominal()
+        """Advance one env step (``frame_skip`` substeps), grasping on contact; refresh ``state``."""
+        cfg = self.config
+        check = False
+        if not self.grasped:
+            # Substep grasp checks only when contact is possible within this step.
+            st = self.state
+            d = math.hypot(st[14] - st[16], st[15] - st[17])
+            spin = max(self._cmd_spin, abs(st[4]) + abs(st[5]) + abs(st[6]) + abs(st[7]))
+            travel = _HAND_TRAVEL_SAFETY * spin * self._reach
+            travel += 2.0 * self._tool_speed * cfg.step_dt + 1.0
+            check = d <= cfg.grasp_radius + travel
+        if check:
+            hand_body, hand_local = self.links[-1], self._hand_local
+            r2 = cfg.grasp_radius**2
+            for _ in range(cfg.frame_skip):
+                self.space.step(self._sub_dt)
+                self._substeps += 1
+                if not self.grasped:
+                    d = hand_body.local_to_world(hand_local) - self.tool_body.position
+                    if d.x * d.x + d.y * d.y <= r2:
+                        self._attach_tool()
+        else:
+            step, dt = self.space.step, self._sub_dt
+            for _ in range(cfg.frame_skip):
+                step(dt)
+            self._substeps += cfg.frame_skip
+        self.state = self._read()
+        if self._keep_objects_nominal():
+            self.state = self._read()
 
     def _attach_tool(self) -> None:
         link = self.links[-1]
         origin = self.tool_body.position
         tip = self.tool_body.local_to_world((self.config.tool_length, 0.0))
         self._tool_local = (link.world_to_local(origin), link.world_to_local(tip))
+        self._tool_local_np = np.array(self._tool_local)
         self.space.remove(self.tool_body, self._tool_shape)
         self.grasped = True
         self.grasp_substep = self._substeps
 
-    def _keep_objects_nominal(self) -> None:
-        """Restore nominal speeds after impacts; reflect anything that got outside."""
-        bodies = [(self.ball_body, self._ball_speed, self.config.ball_radius)]
+    def _keep_objects_nominal(self) -> bool:
+        """Restore nominal speeds after impacts; reflect anything that got outside.
+
+        Returns whether a body was changed (the cached ``state`` is then stale).
+        """
+        st, cfg = self.state, self.config
+        h, k = cfg.arena_size / 2.0, cfg.step_dt
+        # Impacts (and escapes) happen only near a wall: skip the checks elsewhere.
+        clear = h - self._wall_margin
+        if abs(st[22]) < clear and abs(st[23]) < clear:
+            if self.grasped or max(abs(st[16]), abs(st[17]), abs(st[18]), abs(st[19])) < clear:
+                return False
+        changed = False
+        objects = [(self.ball_body, self._ball_speed, 22, 22, cfg.ball_radius, 24)]
         if not self.grasped:
-            bodies.append((self.tool_body, self._tool_speed, 0.0))
-        h = self.config.arena_size / 2.0
-        for body, speed, radius in bodies:
-            v = body.velocity
-            if speed > 0.0:
-                n = v.length
-                if n > 0.0 and abs(n - speed) > 1e-9 * speed:
-                    body.velocity = v * (speed / n)
-            if body is self.tool_body:
-                pts = np.array([body.position, body.local_to_world((self.config.tool_length, 0))])
-            else:
-                pts = np.array([body.position])
-            lo = pts.min(axis=0) - radius
-            hi = pts.max(axis=0) + radius
-            if (lo < -h).any() or (hi > h).any():
-                shift = np.maximum(-h - lo, 0.0) - np.maximum(hi - h, 0.0)
+            objects.append((self.tool_body, self._tool_speed, 16, 18, 0.0, 20))
+        for body, speed, i0, i1, radius, iv in objects:
+            n = math.hypot(st[iv], st[iv + 1]) / k
+            if speed > 0.0 and n > 0.0 and abs(n - speed) > 1e-9 * speed:
+                body.velocity = body.velocity * (speed / n)
+                changed = True
+            shift = [0.0, 0.0]
+            for ax in (0, 1):
+                lo = min(st[i0 + ax], st[i1 + ax]) - radius
+                hi = max(st[i0 + ax], st[i1 + ax]) + radius
+                shift[ax] = max(-h - lo, 0.0) - max(hi - h, 0.0)
+            if shift[0] != 0.0 or shift[1] != 0.0:
                 vx, vy = body.velocity
                 if shift[0] != 0.0:
                     vx = math.copysign(vx, shift[0])
                 if shift[1] != 0.0:
                     vy = math.copysign(vy, shift[1])
-                body.position = body.position + tuple(2.0 * shift)
+                body.position = body.position + (2.0 * shift[0], 2.0 * shift[1])
                 body.velocity = (vx, vy)
+                changed = True
+        return changed
+
+    def _read(self) -> list[float]:
+        """All bodies in one batched pymunk call -> the flat ``state`` list.
+
+        Layout (26 floats): link angles (0:4, absolute, unwrapped, rad), link angular
+        velocities (4:8, rad/step), link ends (8:16, px, x/y pairs; 14:16 is the hand), tool
+        origin and tip (16:20), tool-origin velocity (20:22, px/step), ball (22:24), ball
+        velocity (24:26). Plain floats: for 6 bodies Python arithmetic beats NumPy's overhead.
+        """
+        buf = self._buffer
+        buf.clear()
+        pymunk.batch.get_space_bodies(self.space, _FIELDS, buf)
+        v = memoryview(buf.float_buf()).cast("d").tolist()  # rows of angle, x, y, vx, vy, w
+        k = self.config.step_dt
+        cos, sin = math.cos, math.sin
+        l0, l1, l2, l3 = self._lengths_list
+        a0, a1, a2, a3 = v[0], v[6], v[12], v[18]
+        ang = [a0, a1, a2, a3]
+        spin = [v[5] * k, v[11] * k, v[17] * k, v[23] * k]
+        ends = [
+            v[1] + l0 * cos(a0),
+            v[2] + l0 * sin(a0),
+            v[7] + l1 * cos(a1),
+            v[8] + l1 * sin(a1),
+            v[13] + l2 * cos(a2),
+            v[14] + l2 * sin(a2),
+            v[19] + l3 * cos(a3),
+            v[20] + l3 * sin(a3),
+        ]
+        last = 6 * (self._n - 1)
+        if self.grasped:
+            a, x, y, vx, vy, w = v[last : last + 6]
+            c, s = math.cos(a), math.sin(a)
+            (ox, oy), (tx, ty) = self._tool_local
+            tool = [x + c * ox - s * oy, y + s * ox + c * oy, x + c * tx - s * ty, y + s * tx + c * ty]
+            half = 0.5 * self._lengths_list[-1]
+            rx, ry = tool[0] - (x + half * c), tool[1] - (y + half * s)  # from the centre of gravity
+            tool_vel = [(vx - w * ry) * k, (vy + w * rx) * k]
+            b = 6 * self._n
+        else:
+            t = 6 * self._n
+            a, x, y = v[t], v[t + 1], v[t + 2]
+            tl = self.config.tool_length
+            tool = [x, y, x + tl * math.cos(a), y + tl * math.sin(a)]
+            tool_vel = [v[t + 3] * k, v[t + 4] * k]
+            b = t + 6
+        return ang + spin + ends + tool + tool_vel + [v[b + 1], v[b + 2], v[b + 3] * k, v[b + 4] * k]
 
     # ------------------------------------------------------------------ state
     def link_angles(self) -> np.ndarray:
@@ -296,27 +398,6 @@ class Scene:
 
     def ball_velocity(self) -> np.ndarray:
         return np.array(self.ball_body.velocity) * self._to_px_step
-
-    def snapshot(self) -> np.ndarray:
-        """Everything an observation needs in one flat float64 array (a single pass over pymunk).
-
-        Layout: link angles (n, absolute, unwrapped), link angular velocities (n, rad/step),
-        link ends (2n), tool origin and tip (4), tool velocity (2), ball (2), ball velocity (2).
-        """
-        k = self._to_px_step
-        vals: list[float] = []
-        ang = [b.angle for b in self.links]
-        vals.extend(ang)
-        vals.extend(b.angular_velocity * k for b in self.links)
-        for b, length in zip(self.links, self.config.link_lengths, strict=True):
-            vals.extend(b.local_to_world((length, 0.0)))
-        tool = self.tool_points()
-        vals.extend(tool.ravel())
-        vals.extend(self.tool_velocity())
-        bb = self.ball_body
-        vals.extend(bb.position)
-        vals.extend(bb.velocity * k)
-        return np.array(vals)
 
     def joint_drift(self) -> float:
         """Largest distance between a link's end and the next link's joint, px."""
