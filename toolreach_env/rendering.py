@@ -127,16 +127,16 @@ def draw_marker(
 
 
 def draw_trail(surface: pygame.Surface, view: View, points: np.ndarray, color: Color) -> None:
-    """A fading polyline through ``points`` (k, 2), oldest first."""
+    """A polyline through ``points`` (k, 2), oldest first, fading into the background."""
     k = len(points)
     if k < 2:
         return
-    layer = pygame.Surface(surface.get_size(), pygame.SRCALPHA)
     pts = view.to_screen(points)
+    c = np.asarray(color, dtype=float)
+    bg = np.asarray(BACKGROUND, dtype=float)
     for i in range(1, k):
-        alpha = int(200 * i / k)
-        pygame.draw.line(layer, (*color, alpha), pts[i - 1], pts[i], 2)
-    surface.blit(layer, (0, 0))
+        f = 0.8 * i / k
+        pygame.draw.line(surface, tuple(int(x) for x in bg + f * (c - bg)), pts[i - 1], pts[i], 2)
 
 
 def draw_scene(
@@ -152,11 +152,14 @@ def draw_scene(
     draw_ball(surface, view, state["ball"], float(state.get("ball_radius", 24.0)))
     draw_tool(surface, view, state["tool"])
     draw_arm(surface, view, state["joints"])
+    base = view.to_screen(np.zeros(2))
+    pygame.draw.rect(surface, JOINT, pygame.Rect(base[0] - 6, base[1] - 6, 12, 12))
 
 
 def surface_to_array(surface: pygame.Surface) -> np.ndarray:
     """(H, W, 3) uint8 copy of a surface."""
-    return np.ascontiguousarray(np.transpose(pygame.surfarray.array3d(surface), (1, 0, 2)))
+    w, h = surface.get_size()
+    return np.frombuffer(pygame.image.tobytes(surface, "RGB"), dtype=np.uint8).reshape(h, w, 3).copy()
 
 
 class Renderer:
