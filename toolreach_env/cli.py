@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -324,6 +325,8 @@ def _agents(_: argparse.Namespace) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``toolreach`` console script; returns the exit code."""
     args = build_parser().parse_args(argv)
+    if os.getcwd() not in sys.path:  # so that --agent mymodule:make_policy finds ./mymodule.py
+        sys.path.insert(0, os.getcwd())
     handlers = {"evaluate": _evaluate, "compare": _compare, "demo": _demo, "agents": _agents}
     try:
         return handlers[args.command](args)

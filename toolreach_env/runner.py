@@ -678,6 +678,18 @@ def _series(block: Mapping[str, Any], key: str, ci_key: str, scale: float) -> tu
     return tuple(np.asarray(v, dtype=float) for v in (speeds, values, low, high))
 
 
+def _set_limits(ax: Any, key: str, peak: float) -> None:
+    """Accuracy on 0-100 %; time and error up to a little over the highest mean.
+
+    The intervals of a few trials per speed can be far wider than the data; they are drawn
+    but do not set the scale.
+    """
+    if key == "accuracy":
+        ax.set_ylim(-3, 103)
+    elif np.isfinite(peak) and peak > 0:
+        ax.set_ylim(0, 1.3 * peak)
+
+
 def plot_scores(summaries: Mapping[str, Mapping[str, Any]], path: str | os.PathLike[str]) -> None:
     """Accuracy, time and error against speed (the paper's score figure) as a PNG.
 
@@ -696,28 +708,37 @@ def plot_scores(summaries: Mapping[str, Mapping[str, Any]], path: str | os.PathL
         (summary,) = summaries.values()
         for column, (key, ci_key, label, scale) in enumerate(_METRICS):
             ax = axes[0, column]
+            peak = 0.0
             for condition in conditions:
                 speeds, values, low, high = _series(summary[condition], key, ci_key, scale)
                 (line,) = ax.plot(speeds, values, marker="o", label=condition)
                 ax.fill_between(speeds, low, high, color=line.get_color(), alpha=0.2)
+                peak = np.nanmax([peak, *values]) if column else peak
+            _set_limits(ax, key, peak)
             ax.set_xlabel("speed (px/step)")
             ax.set_ylabel(label)
             ax.grid(alpha=0.3)
-        axes[0, 0].legend()
+        axes[0, 0].legend(fontsize="small")
         fig.suptitle(next(iter(summaries)))
     else:
         fig, axes = plt.subplots(
             3, len(conditions), figsize=(4.2 * len(conditions), 9), squeeze=False, sharex=True
         )
+        handles: dict[str, Any] = {}
         for column, condition in enumerate(conditions):
             for row, (key, ci_key, label, scale) in enumerate(_METRICS):
                 ax = axes[row, column]
+                peak = 0.0
                 for name, summary in summaries.items():
                     if condition not in summary:
                         continue
                     speeds, values, low, high = _series(summary[condition], key, ci_key, scale)
-                    (line,) = ax.plot(speeds, values, marker="o", label=name)
-                    ax.fill_between(speeds, low, high, color=line.get_color(), alpha=0.2)
+                    color = f"C{list(summaries).index(name)}"
+                    (line,) = ax.plot(speeds, values, marker="o", label=name, color=color)
+                    ax.fill_between(speeds, low, high, color=color, alpha=0.2)
+                    handles.setdefault(name, line)
+                    peak = np.nanmax([peak, *values])
+                _set_limits(ax, key, peak)
                 ax.grid(alpha=0.3)
                 if column == 0:
                     ax.set_ylabel(label)
@@ -725,7 +746,9 @@ def plot_scores(summaries: Mapping[str, Mapping[str, Any]], path: str | os.PathL
                     ax.set_title(condition)
                 if row == 2:
                     ax.set_xlabel("speed (px/step)")
-        axes[0, 0].legend()
-    fig.tight_layout()
+        fig.legend(list(handles.values()), list(handles), loc="upper center", ncol=len(handles))
+        fig.tight_layout(rect=(0, 0, 1, 0.96))
+    if single:
+        fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
