@@ -161,11 +161,17 @@ def test_out_of_range_actions_are_clipped() -> None:
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        (dict(condition="flying"), r"condition='flying' is invalid: expected one of static, moving_tool, moving_ball, moving_both"),
+        (
+            dict(condition="flying"),
+            r"condition='flying' is invalid: expected one of static, moving_tool, moving_ball, moving_both",
+        ),
         (dict(ball_speed=-1.0), r"ball_speed=-1.0 is invalid: expected a float in \[0, 20\] px/step or None"),
         (dict(tool_speed=25.0), r"tool_speed=25.0 is invalid: expected a float in \[0, 20\]"),
         (dict(tool_speed=float("nan")), r"tool_speed=nan is invalid"),
-        (dict(condition="static", ball_speed=2.0), r"ball_speed=2.0 is invalid: condition='static' keeps the ball static"),
+        (
+            dict(condition="static", ball_speed=2.0),
+            r"ball_speed=2.0 is invalid: condition='static' keeps the ball static",
+        ),
         (dict(reward_mode="shaped"), r"reward_mode='shaped' is invalid: expected one of dense, sparse"),
         (dict(obs_mode="pixels"), r"obs_mode='pixels' is invalid: expected one of dict, vector"),
         (dict(render_mode="ascii"), r"render_mode='ascii' is invalid"),
@@ -185,13 +191,25 @@ def test_bad_constructor_arguments_raise_value_error(kwargs: dict, message: str)
 @pytest.mark.parametrize(
     "options, message",
     [
-        (dict(tool_position=[0, 0]), r"options has unknown keys \['tool_position'\]: accepted keys are tool_pos, tool_angle"),
-        (dict(ball_speed=-2), r"options\['ball_speed'\]=-2 is invalid: expected a float in \[0, 20\] px/step"),
+        (
+            dict(tool_position=[0, 0]),
+            r"options has unknown keys \['tool_position'\]: accepted keys are tool_pos, tool_angle",
+        ),
+        (
+            dict(ball_speed=-2),
+            r"options\['ball_speed'\]=-2 is invalid: expected a float in \[0, 20\] px/step",
+        ),
         (dict(ball_speed=21), r"options\['ball_speed'\]=21 is invalid"),
         (dict(tool_pos=[900, 0]), r"options\['tool_pos'\]=.* is invalid: expected a point inside the arena"),
         (dict(tool_pos=[640, 0], tool_angle=0.0), r"tool tip at .* outside the arena"),
-        (dict(ball_pos=[0, np.nan]), r"options\['ball_pos'\]=.* is invalid: expected finite values of shape \(2,\)"),
-        (dict(start_angles=[0, 0]), r"options\['start_angles'\]=.* is invalid: expected finite values of shape \(4,\)"),
+        (
+            dict(ball_pos=[0, np.nan]),
+            r"options\['ball_pos'\]=.* is invalid: expected finite values of shape \(2,\)",
+        ),
+        (
+            dict(start_angles=[0, 0]),
+            r"options\['start_angles'\]=.* is invalid: expected finite values of shape \(4,\)",
+        ),
     ],
 )
 def test_bad_reset_options_raise_value_error(options: dict, message: str) -> None:
@@ -202,5 +220,8 @@ def test_bad_reset_options_raise_value_error(options: dict, message: str) -> Non
 
 def test_speed_option_for_a_static_object_is_rejected() -> None:
     env = ToolReachEnv(condition="moving_ball")
-    with pytest.raises(ValueError, match=r"options\['tool_speed'\]=3 is invalid: condition='moving_ball' keeps the tool static"):
+    with pytest.raises(
+        ValueError,
+        match=r"options\['tool_speed'\]=3 is invalid: condition='moving_ball' keeps the tool static",
+    ):
         env.reset(seed=0, options={"tool_speed": 3})

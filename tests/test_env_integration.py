@@ -28,7 +28,9 @@ def test_make_vec_steps_a_batch(vectorization_mode: str) -> None:
 def test_record_video_writes_an_mp4(tmp_path: Path) -> None:
     pytest.importorskip("moviepy")
     env = gym.make("toolreach/ToolReachStatic-v0", render_mode="rgb_array", max_episode_steps=30)
-    env = gym.wrappers.RecordVideo(env, str(tmp_path / "videos"), episode_trigger=lambda e: True, disable_logger=True)
+    env = gym.wrappers.RecordVideo(
+        env, str(tmp_path / "videos"), episode_trigger=lambda e: True, disable_logger=True
+    )
     env.reset(seed=0)
     for _ in range(30):
         _, _, terminated, truncated, _ = env.step(env.action_space.sample())

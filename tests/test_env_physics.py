@@ -31,7 +31,9 @@ def test_commanded_joint_velocity_is_tracked_within_one_percent() -> None:
         moved = (angles - prev + np.pi) % (2 * np.pi) - np.pi
         prev = angles
         if k >= 5:  # after the motors' start-up transient
-            errors.append(np.abs(moved - command * env.max_joint_speed) / (np.abs(command) * env.max_joint_speed))
+            errors.append(
+                np.abs(moved - command * env.max_joint_speed) / (np.abs(command) * env.max_joint_speed)
+            )
             np.testing.assert_allclose(obs["joint_velocities"], command * env.max_joint_speed, rtol=0.01)
     assert np.max(errors) < 0.01
 
@@ -117,3 +119,12 @@ def test_no_nan_after_100k_random_steps() -> None:
     assert np.isfinite(reward) and -2.0 <= reward <= 2.0
     assert env.observation_space.contains(obs)
     assert np.all(np.abs(obs["ball"]) <= 650.0)
+
+
+def test_joint_limits_option_bounds_the_joints() -> None:
+    env = ToolReachEnv(condition="static", joint_limits=[(-90, 90), (-30, 30), (-30, 30), (-30, 30)])
+    obs, _ = env.reset(seed=0)
+    for _ in range(300):
+        obs, *_ = env.step(np.array([-1.0, 1.0, 1.0, -1.0]))
+    angles = np.rad2deg(obs["joint_angles"])
+    np.testing.assert_allclose(angles, [-90, 30, 30, -30], atol=1.5)

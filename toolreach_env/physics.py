@@ -208,8 +208,20 @@ class Scene:
             self.space.add(wall)
 
     # ------------------------------------------------------------------ control and time
-    def set_joint_velocities(self, rel_velocity: np.ndarray) -> None:
-        """Command the relative angular velocity of each joint, rad/step."""
+    def set_joint_velocities(self, rel_velocity: list[float]) -> None:
+        """Command the relative angular velocity of each joint, rad/step.
+
+        With joint limits, a command that would drive a joint past its limit within this step
+        is reduced to reach the limit exactly (the motors drive absolute link speeds, so they
+        must agree with the limits instead of fighting them).
+        """
+        if self.config.joint_limits is not None:
+            st = self.state
+            rel = [st[0], st[1] - st[0], st[2] - st[1], st[3] - st[2]]
+            rel_velocity = [
+                min(max(w, lo - q), hi - q)
+                for w, q, (lo, hi) in zip(rel_velocity, rel, self.config.joint_limits, strict=True)
+            ]
         inv = 1.0 / self.config.step_dt
         absolute = 0.0
         spin = 0.0
