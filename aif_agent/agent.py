@@ -50,6 +50,10 @@ class Params:
     vis_mask: np.ndarray  # (L, E)
     pi_vis: np.ndarray  # (L, E)
     pi_ext: np.ndarray  # (L, E, 3)
+    pi_x_int: np.ndarray  # (E,) intrinsic dynamics precision per entity
+    pi_x_ext: np.ndarray  # (L,) extrinsic dynamics precision per level
+    curv_int: np.ndarray  # (L, E, 2) curvature of proprioceptive and static priors
+    curv_ext: np.ndarray  # (L, E, 3) curvature of visual likelihoods
     eta_len: np.ndarray  # (L, E)
     base: np.ndarray  # (1, 1, E, 3)
     model: discrete.DiscreteModel
@@ -96,7 +100,19 @@ def make_params(cfg: AgentConfig) -> Params:
     eta_len[4] = cfg.tool_length / cfg.arm_length
     base = np.zeros((1, 1, N_ENTITY, 3))
     model = discrete.build_model(a_precision=cfg.a_precision, horizon=cfg.horizon)
-    return Params(cfg, ent_mask, vis_mask, pi_vis, pi_ext, eta_len, base, model)
+    pi_x_int = np.array([cfg.pi_x_int, cfg.pi_x_pot, cfg.pi_x_pot])
+    pi_x_ext = np.full(N_LEVEL, cfg.pi_x_free)
+    pi_x_ext[3:] = cfg.pi_x_ext
+    curv_int = np.zeros((N_LEVEL, N_ENTITY, 2))
+    curv_int[:N_JOINT, ARM, 0] += cfg.pi_prop
+    curv_int[:N_JOINT, 1:, 0] += cfg.pi_body
+    curv_int[..., 1] += cfg.pi_len
+    curv_ext = np.zeros((N_LEVEL, N_ENTITY, 3))
+    curv_ext[..., :2] += pi_vis[..., None]
+    curv_int += 1e-6
+    curv_ext += 1e-6
+    return Params(cfg, ent_mask, vis_mask, pi_vis, pi_ext, pi_x_int, pi_x_ext, curv_int, curv_ext,
+                  eta_len, base, model)
 
 
 def init_state(params: Params, inp: Inputs) -> AgentState:
@@ -140,11 +156,12 @@ def init_state(params: Params, inp: Inputs) -> AgentState:
 def _dynamics(state: AgentState, params: Params, v4: np.ndarray, v5: np.ndarray) -> dict:
     """Potential dynamics of every level group and their mixtures (``eta'``)."""
     cfg = params.cfg
+    ff = cfg.intention_ff
     f4_ext = intentions.potential_dynamics(
-        state.mu_ext[:, 3:4], intentions.K_LEVEL4, cfg.lambda_ext, (2,)
+        state.mu_ext[:, 3:4], intentions.K_LEVEL4, cfg.lambda_ext, (2,),
     )  # (B, 3, 1, E, 3)
     f5_ext = intentions.potential_dynamics(
-        state.mu_ext[:, 4:5], intentions.K_LEVEL5_EXT, cfg.lambda_ext, (2,)
+        state.mu_ext[:, 4:5], intentions.K_LEVEL5_EXT, cfg.lambda_ext, (2,),
     )  # (B, 2, 1, E, 3)
     eta_ext1 = np.zeros_like(state.mu_ext)
     eta_ext1[:, 3:4] = intentions.mixture(f4_ext, v4)
@@ -152,10 +169,12 @@ def _dynamics(state: AgentState, params: Params, v4: np.ndarray, v5: np.ndarray)
     eta_int1 = np.zeros_like(state.mu_int)
     if cfg.intrinsic_intentions:
         f4_int = intentions.potential_dynamics(
-            state.mu_int[:, :4, :, :1], intentions.K_LEVEL4, cfg.lambda_int, (0,)
+            state.mu_int[:, :4, :, :1], intentions.K_LEVEL4, cfg.lambda_int, (0,),
+            state.mu_int1[:, :4, :, :1] if ff else None,
         )  # (B, 3, 4, E, 1)
         f5_int = intentions.potential_dynamics(
-            state.mu_int[:, 4:5], intentions.K_LEVEL5_INT, cfg.lambda_int, (0,)
+            state.mu_int[:, 4:5], intentions.K_LEVEL5_INT, cfg.lambda_int, (0,),
+            state.mu_int1[:, 4:5] if ff else None,
         )  # (B, 2, 1, E, 2)
         eta_int1[:, :4, :, :1] = intentions.mixture(f4_int, v4)
         eta_int1[:, 4:5] = intentions.mixture(f5_int, v5)
@@ -174,8 +193,8 @@ def inference_sweep(
     dyn = _dynamics(state, params, v4, v5)
     eps_x_ext = state.mu_ext1 - dyn["eta_ext1"]
     eps_x_int = state.mu_int1 - dyn["eta_int1"]
-    w_x_ext = cfg.pi_x_ext * eps_x_ext
-    w_x_int = cfg.pi_x_int * eps_x_int
+    w_x_ext = params.pi_x_ext[:, None, None] * eps_x_ext
+    w_x_int = params.pi_x_int[:, None] * eps_x_int
 
     # d eta'/d mu^T Pi_x eps_x (backward dynamics errors)
     g_ext = np.zeros_like(mu_ext)
@@ -199,16 +218,39 @@ def inference_sweep(
         mu_int, state.mu_int1, err, w_ext, cfg.pi_prop, w_x_int, g_int, prior_int)
     d_ext, d_ext1 = units.extrinsic_update(
         mu_int, state.mu_ext1, err, w_ext, params.pi_vis, w_x_ext, g_ext)
+    if cfg.pi_ext1 > 0:
+        eps_ext1 = units.first_order_errors(mu_int, state.mu_int1, state.mu_ext1,
+                                            params.base, err)
+        a1, b1 = units.first_order_update(mu_int, err, cfg.pi_ext1 * eps_ext1)
+        d_int1 += a1
+        d_ext1 += b1
     # first-order observations: object velocities (per env step -> per time unit)
     if cfg.pi_vel_obs > 0:
         d_ext1[..., :2] += cfg.pi_vel_obs * inp.vis1_mask[..., None] * (
             inp.y_vis1 / cfg.step_time - state.mu_ext1[..., :2])
 
     m = params.ent_mask[None, :, :, None]
-    mu_int += cfg.dt * d_int * m
-    state.mu_int1 += cfg.dt * d_int1 * m
-    mu_ext += cfg.dt * d_ext * m
-    state.mu_ext1 += cfg.dt * d_ext1 * m
+    if cfg.precondition:
+        # per-variable learning rate = lr / (Gershgorin bound of the local curvature); the
+        # first temporal order mu' still advances mu by dt (the D operator, not a gradient)
+        c_int, c_ext = units.curvature_bounds(mu_int, err, params.pi_ext)
+        lam2 = 2.0 * max(cfg.lambda_int, cfg.lambda_ext) ** 2
+        D_int = c_int + params.curv_int + lam2 * params.pi_x_int[:, None]
+        D_ext = c_ext + params.curv_ext + lam2 * params.pi_x_ext[:, None, None]
+        D_int1 = params.pi_x_int[:, None] + cfg.pi_ext1 * c_int / np.maximum(
+            params.pi_ext[..., :2], 1e-12)
+        D_ext1 = params.pi_x_ext[:, None, None] + cfg.pi_ext1 * c_ext / np.maximum(params.pi_ext, 1e-12)
+        D_ext1[..., :2] += cfg.pi_vel_obs * inp.vis1_mask[..., None]
+        lr = cfg.lr
+        mu_int += (cfg.dt * state.mu_int1 + lr * (d_int - state.mu_int1) / D_int) * m
+        mu_ext += (cfg.dt * state.mu_ext1 + lr * (d_ext - state.mu_ext1) / D_ext) * m
+        state.mu_int1 += lr * d_int1 / D_int1 * m
+        state.mu_ext1 += lr * d_ext1 / D_ext1 * m
+    else:
+        mu_int += cfg.dt * d_int * m
+        state.mu_int1 += cfg.dt * d_int1 * m
+        mu_ext += cfg.dt * d_ext * m
+        state.mu_ext1 += cfg.dt * d_ext1 * m
     mu_int[..., 0] = wrap_angle(mu_int[..., 0])
     mu_ext[..., 2] = wrap_angle(mu_ext[..., 2])
     np.clip(mu_int[..., 1], 0.02, 2.0, out=mu_int[..., 1])

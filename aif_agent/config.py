@@ -29,6 +29,14 @@ class AgentConfig:
     n_iter: int = 3
     """Inference iterations per env step. ref 1 -> 3 (so n_iter * dt = 0.3 time units per
     env step, the reference's step)."""
+    precondition: bool = True
+    """Scale each belief's gradient step by the inverse Gershgorin bound of its local
+    curvature (a diagonal preconditioner that dominates the Gauss-Newton curvature, so it
+    cannot diverge), instead of one learning rate for all. The first temporal order still
+    moves the 0th by ``dt * mu'``. Paper/ref: plain Euler (False)."""
+    lr: float = 1.0
+    """Fraction of the preconditioned step taken per iteration (1 = the Gershgorin-safe
+    step)."""
     n_settle: int = 60
     """Perception-only iterations at reset (no intention, no action), so that the potential
     configurations start already inferred. ref 0."""
@@ -51,11 +59,27 @@ class AgentConfig:
     (level 5). ref: not given (lengths are beliefs); keeps potential bodies rigid."""
     pi_x_ext: float = 1.0
     """Extrinsic dynamics precision. ref 1.0."""
+    pi_x_free: float = 0.01
+    """Extrinsic dynamics precision at levels 1-3, which have no intentions (their 'stay'
+    prior of zero velocity would brake every velocity of the chain). ref 1.0."""
     pi_x_int: float = 1.0
     """Intrinsic dynamics precision. ref 1.0."""
     pi_vel_obs: float = 4.0
     """Precision of observed object velocities on the first temporal order of the observed
     extrinsic units (ball, free tool). ref 0 (not used)."""
+    pi_ext1: float = 2.0
+    """Precision of the first-order (generalised) extrinsic likelihood
+    ``x' = dT/dx_i x_i' + dT/dx_e x_e'``: velocities of every link follow the chain, so an
+    observed object velocity moves the whole potential configuration along (no lag of the
+    inverse kinematics for a target at constant velocity). Not in Algorithms 5-6 (0)."""
+    pi_x_pot: float = 0.1
+    """Dynamics precision of the potential configurations' intrinsic first order (the arm
+    keeps pi_x_int). Low, so that their velocity is set by the first-order likelihood rather
+    than by the 'stay' prior of zero velocity. ref 1.0."""
+    intention_ff: bool = True
+    """Potential dynamics carry the target's own first order:
+    ``f_m = lambda (i_m(x) - x) + i_m(x')`` (the intentional state moves with its target).
+    Not in the paper (False)."""
     pi_bmr_post: float = 2.0
     """Posterior precision P of the first order in Bayesian model reduction. ref 2.0."""
 

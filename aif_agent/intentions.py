@@ -57,15 +57,26 @@ def entity_differences(mu: np.ndarray, angle_dims: tuple[int, ...]) -> np.ndarra
 
 
 def potential_dynamics(
-    mu: np.ndarray, k_m: np.ndarray, lam: float, angle_dims: tuple[int, ...]
+    mu: np.ndarray,
+    k_m: np.ndarray,
+    lam: float,
+    angle_dims: tuple[int, ...],
+    mu1: np.ndarray | None = None,
 ) -> np.ndarray:
     """All reduced dynamics ``f_m(mu)`` of one level group (SPEC 2.1).
 
-    mu: ``(batch, level, entity, dim)``; k_m: ``(cause, entity, entity)``.
+    mu: ``(batch, level, entity, dim)``; k_m: ``(cause, entity, entity)``. With ``mu1`` (the
+    first temporal order, same shape) the intentional state's own motion is added,
+    ``f_m = lambda (i_m(mu) - mu) + i_m(mu')`` restricted to the pursuing entities, so that
+    a pursuer follows a moving target without lag.
     Returns ``(batch, cause, level, entity, dim)``.
     """
     d = entity_differences(mu, angle_dims)  # (B, L, E, E, D)
-    return lam * np.einsum("mej,blejd->bmled", k_m, d)
+    f = lam * np.einsum("mej,blejd->bmled", k_m, d)
+    if mu1 is not None:
+        off = k_m * (1.0 - np.eye(k_m.shape[-1]))
+        f = f + np.einsum("mej,bljd->bmled", off, mu1)
+    return f
 
 
 def mixture(f_m: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import forward_and_vjp, vjp_ext, vjp_int, wrap_angle
+from .kinematics import ANGLE_SCALE, forward_and_vjp, vjp_ext, vjp_int, wrap_angle
 
 
 @dataclass
@@ -118,3 +118,81 @@ def extrinsic_update(
     d0[:, :-1] += vjp_ext(w_ext[:, 1:], mu_int[:, 1:, :, 1], err.c[:, 1:], err.s[:, 1:])
     d0[..., :2] += pi_vis[..., None] * err.eps_vis
     return d0, -w_dyn
+
+
+def first_order_errors(
+    mu_int: np.ndarray,
+    mu_int1: np.ndarray,
+    mu_ext1: np.ndarray,
+    base1: np.ndarray,
+    err: Errors,
+) -> np.ndarray:
+    """First-order extrinsic prediction error of generalised coordinates (Methods, eq. of
+    the generalised likelihood ``g~ = [g, g']``): ``eps_ext1 = mu_ext1 - g_e'`` with
+
+    ``g_e' = dT/dx_i mu_int1 + dT/dx_e mu_ext1_parent``
+    ``     = [px' + l' c - pi l s (theta' + phi'), py' + l' s + pi l c (theta' + phi'),
+              phi' + theta']``.
+
+    Shapes as in :func:`prediction_errors`; returns ``(B, L, E, 3)``.
+    """
+    par1 = parent_extrinsic(mu_ext1, base1)
+    length = mu_int[..., 1]
+    rate = ANGLE_SCALE * length * (mu_int1[..., 0] + par1[..., 2])
+    pred1 = np.stack(
+        (par1[..., 0] + mu_int1[..., 1] * err.c - rate * err.s,
+         par1[..., 1] + mu_int1[..., 1] * err.s + rate * err.c,
+         par1[..., 2] + mu_int1[..., 0]),
+        axis=-1,
+    )
+    return mu_ext1 - pred1
+
+
+def first_order_update(
+    mu_int: np.ndarray, err: Errors, w_ext1: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gradients of the first-order extrinsic likelihood on the first temporal orders.
+
+    ``dmu_int1 += dg_e'/dmu_int1^T Pi eps1 = (dT/dx_i)^T Pi eps1``,
+    ``dmu_ext1 += -Pi eps1 + (dT/dx_e)^T Pi eps1_child`` (the same transposed Jacobians as
+    the 0th order, :func:`extrinsic_update`). Returns ``(d_int1, d_ext1)``.
+    """
+    d_int1 = vjp_int(w_ext1, mu_int[..., 1], err.c, err.s)
+    d_ext1 = -w_ext1
+    d_ext1[:, :-1] += vjp_ext(w_ext1[:, 1:], mu_int[:, 1:, :, 1], err.c[:, 1:], err.s[:, 1:])
+    return d_int1, d_ext1
+
+
+def _factor_row_sums(length: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Row sums of |J| of one extrinsic factor ``x_i - T(x_int, x_parent)`` over all the
+    variables it touches (``x_i``, ``x_int``, ``x_parent``): ``(..., 3)``."""
+    rs, rc = np.abs(ANGLE_SCALE * length * s), np.abs(ANGLE_SCALE * length * c)
+    return np.stack((2.0 + 2.0 * rs + np.abs(c), 2.0 + 2.0 * rc + np.abs(s),
+                     np.full_like(c, 3.0)), axis=-1)
+
+
+def curvature_bounds(
+    mu_int: np.ndarray, err: Errors, pi_ext: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gershgorin bounds of the Gauss-Newton curvature of the extrinsic likelihoods.
+
+    For every intrinsic and extrinsic variable ``v`` returns
+    ``D_v = sum_factors sum_k |J_kv| Pi_k sum_u |J_ku|`` (over all variables ``u`` of the
+    factor), which dominates the curvature matrix (``D >= H``), so that a step
+    ``D^-1 grad`` of the quadratic part never diverges (the properly damped diagonal
+    preconditioner of SPEC 2.4). The first-order likelihood has the same Jacobians, so the
+    same bounds scaled by its precision apply to the first temporal orders.
+    pi_ext: ``(L, E, 3)`` (zero where masked). Returns ``(D_int (B, L, E, 2),
+    D_ext (B, L, E, 3))``.
+    """
+    length, c, s = mu_int[..., 1], err.c, err.s
+    S = pi_ext * _factor_row_sums(length, c, s)  # Pi_k * row sums, (B, L, E, 3)
+    rs, rc = np.abs(ANGLE_SCALE * length * s), np.abs(ANGLE_SCALE * length * c)
+    d_int = np.stack((rs * S[..., 0] + rc * S[..., 1] + S[..., 2],
+                      np.abs(c) * S[..., 0] + np.abs(s) * S[..., 1]), axis=-1)
+    d_ext = S.copy()
+    child = np.stack((S[:, 1:, :, 0], S[:, 1:, :, 1],
+                      rs[:, 1:] * S[:, 1:, :, 0] + rc[:, 1:] * S[:, 1:, :, 1] + S[:, 1:, :, 2]),
+                     axis=-1)
+    d_ext[:, :-1] += child
+    return d_int, d_ext
