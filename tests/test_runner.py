@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
@@ -157,3 +158,54 @@ def test_toolreach_env_imports_no_agent_code():
         "assert not bad, bad"
     )
     subprocess.run([sys.executable, "-c", code], cwd=REPO, check=True)
+
+
+class _VectorPolicy:
+    """Records the observation shapes it is given (a vector-observation policy)."""
+
+    obs_mode = "vector"
+
+    def __init__(self, batch_size):
+        self.shapes = []
+
+    def reset(self, obs):
+        self.shapes.append(obs.shape)
+
+    def act(self, obs):
+        self.shapes.append(obs.shape)
+        return np.zeros((obs.shape[0], 4), dtype=np.float32)
+
+
+def make_vector_policy(batch_size, env_kwargs, **options):
+    return _VectorPolicy(batch_size)
+
+
+def test_vector_observation_policies_get_a_batch_array():
+    protocol = ProtocolConfig(conditions=("static",), n_trials=3, n_steps=5)
+    config = _config(f"{__name__}:make_vector_policy", protocol=protocol, batch_size=3)
+    records = run_trials(config, make_trials(protocol))
+    assert len(records) == 3 and not any(r["picked"] for r in records)
+
+
+def test_a_policy_returning_wrong_shapes_is_a_clear_error():
+    protocol = ProtocolConfig(conditions=("static",), n_trials=2, n_steps=5)
+    config = _config(f"{__name__}:make_bad_policy", protocol=protocol)
+    with pytest.raises(ValueError, match=r"shape \(3,\)"):
+        run_trials(config, make_trials(protocol))
+
+
+def make_bad_policy(batch_size, env_kwargs, **options):
+    policy = _VectorPolicy(batch_size)
+    policy.act = lambda obs: np.zeros(3)
+    return policy
+
+
+def test_results_of_changed_agent_code_are_not_mixed_in(tmp_path):
+    out = tmp_path / "run"
+    run(_config(workers=1), out)
+    stored = json.loads((out / "config.json").read_text())
+    assert stored["code"]["agent"] and stored["code"]["env"]
+    stored["code"]["agent"] = "0" * 64
+    (out / "config.json").write_text(json.dumps(stored))
+    with pytest.raises(RunError, match="the agent's code"):
+        run(_config(workers=1), out, resume=True)

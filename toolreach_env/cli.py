@@ -117,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument(
         "--out",
         type=Path,
-        help="run directory (default: results/AGENT-<hash of the configuration>)",
+        help="run directory (default: results/AGENT-<hash of the configuration and code>)",
     )
     evaluate.add_argument(
         "--resume", action="store_true", help="continue the run in --out, rerunning nothing"
@@ -160,7 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--agent", help="agent to run instead of the best available")
     _add_protocol_arguments(demo, trials=DEMO_TRIALS, steps=DEMO_STEPS)
     demo.add_argument(
-        "--out", type=Path, help="run directory (default: results/demo-AGENT)"
+        "--out", type=Path, help="run directory (default: results/demo-AGENT-<hash of the configuration and code>)"
     )
 
     commands.add_parser(
@@ -252,7 +252,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _demo(args: argparse.Namespace) -> int:
     agent = args.agent or ("aif" if agent_available("aif") else "oracle")
     config = _run_config(args, agent)
-    out = args.out or Path("results") / f"demo-{agent}"
+    out = args.out or _default_out(config, f"demo-{agent}")
     print(
         f"toolreach demo: agent {agent!r}, {len(config.protocol.conditions)} conditions x"
         f" {config.protocol.n_trials} trials x {config.protocol.n_steps} steps -> {out}/",

@@ -23,6 +23,7 @@ import contextlib
 import fcntl
 import hashlib
 import importlib
+import importlib.util
 import json
 import math
 import multiprocessing as mp
@@ -152,6 +153,10 @@ class RunConfig:
         }
         if "model" in options:
             data["model_sha256"] = _sha256(Path(options["model"]))
+        data["code"] = {
+            "env": _source_digest(self.env.partition(":")[0], ENV_SOURCES),
+            "agent": _source_digest(resolve_agent(self.agent).partition(":")[0]),
+        }
         return data
 
 
@@ -164,6 +169,37 @@ class RunResult:
     summary: dict[str, Any]
     wall_time: float
     new_trials: int
+
+
+ENV_SOURCES = ("env.py", "physics.py", "wrappers.py", "protocol.py")
+"""Files of the env's package whose code determines results (hashed into the config)."""
+
+
+def _source_digest(module_name: str, names: Sequence[str] | None = None) -> str | None:
+    """sha256 of the Python sources of ``module_name``'s top-level package (or module).
+
+    ``names`` limits a package to those files. None when the sources cannot be found. Part
+    of a run's configuration, so that results of changed code are not mixed with old ones.
+    """
+    top = module_name.split(".")[0]
+    try:
+        spec = importlib.util.find_spec(top)
+    except (ImportError, ValueError):
+        return None
+    if spec is None:
+        return None
+    if spec.submodule_search_locations:
+        root = Path(next(iter(spec.submodule_search_locations)))
+        files = sorted(root.rglob("*.py")) if names is None else [root / n for n in names]
+    elif spec.origin and spec.origin.endswith(".py"):
+        root, files = Path(spec.origin).parent, [Path(spec.origin)]
+    else:
+        return None
+    digest = hashlib.sha256()
+    for path in files:
+        if path.is_file():
+            digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()
 
 
 def _sha256(path: Path) -> str:
@@ -469,7 +505,8 @@ def _check_run_dir(out: Path, config: RunConfig, resume: bool) -> list[dict[str,
         except json.JSONDecodeError as exc:
             raise RunError(f"{config_path} is not valid JSON: {exc}") from exc
         if stored != fingerprint:
-            differing = sorted(_differences(stored, fingerprint))
+            names = {"code.agent": "the agent's code", "code.env": "the env's code"}
+            differing = sorted(names.get(d, d) for d in _differences(stored, fingerprint))
             raise RunError(
                 f"{out} holds results of a different configuration (differs in: "
                 f"{', '.join(differing) or 'format'}); choose another --out"
