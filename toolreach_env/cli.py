@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from toolreach_env.policy import AGENTS, agent_available
+from toolreach_env.policy import AGENTS, agent_available, load_factory
 from toolreach_env.protocol import CONDITIONS, DEFAULT_CONDITIONS, ProtocolConfig, summary_markdown
 from toolreach_env.runner import (
     PLOT_FILE,
@@ -163,6 +163,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=Path, help="run directory (default: results/demo-AGENT-<hash of the configuration and code>)"
     )
 
+    commands.add_parser(
+        "train-ppo",
+        add_help=False,
+        help="train the PPO baseline (needs the rl extra)",
+    )
     commands.add_parser(
         "agents",
         help="list the registered agents and whether they can be loaded",
@@ -324,6 +329,9 @@ def _agents(_: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``toolreach`` console script; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["train-ppo"]:  # its own parser lives with the baseline, imported lazily
+        return int(load_factory("baselines.ppo:cli_main")(argv[1:]))
     args = build_parser().parse_args(argv)
     if os.getcwd() not in sys.path:  # so that --agent mymodule:make_policy finds ./mymodule.py
         sys.path.insert(0, os.getcwd())
