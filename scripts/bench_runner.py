@@ -3,13 +3,14 @@
 Measures, on the same trials (default: 3 conditions x 150 trials x 3000 steps):
 
 * ``bare``: one process, ``ToolReachEnv.step`` with zero actions, nothing else;
-* ``runner-null``: the runner with a policy that returns zeros (the runner's own cost:
-  batching observations, info bookkeeping, metrics, files, worker processes);
-* ``runner-oracle``: the runner with the ``oracle`` agent (what a user runs).
+* ``runner-null (1 process)``: the runner with a policy that returns zeros (the runner's own
+  cost: batching observations, info bookkeeping, metrics, files);
+* ``runner-oracle (1 process)``: the same with the ``oracle`` agent;
+* ``runner-oracle (N workers)``: what a user runs (``toolreach evaluate --agent oracle``).
 
-Wall time and CPU time (this process plus its workers) are reported. The runner's
-overhead is its CPU time over the bare CPU time, minus one: it does not depend on how busy
-the machine's other cores are. Usage::
+Wall time and CPU time (this process plus its workers) are reported. The overhead is the
+CPU time over the bare CPU time, minus one (CPU time depends less than wall time on how
+busy the machine's cores are with other work). Usage::
 
     .venv/bin/python scripts/bench_runner.py                  # full protocol (a few minutes)
     .venv/bin/python scripts/bench_runner.py --trials 18 --steps 1000   # quick look
@@ -102,7 +103,8 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = {
         "bare (1 process)": bare_stepping(protocol),
-        f"runner-null ({args.workers} workers)": runner_time(protocol, null_agent, args.workers),
+        "runner-null (1 process)": runner_time(protocol, null_agent, 1),
+        "runner-oracle (1 process)": runner_time(protocol, "oracle", 1),
         f"runner-oracle ({args.workers} workers)": runner_time(protocol, "oracle", args.workers),
     }
     bare = rows["bare (1 process)"]

@@ -276,8 +276,8 @@ class _BatchRunner:
         if callable(seed):
             seed([spec.seed for spec in specs])
         policy.reset(obs)
-        tip_to_ball = np.empty((size, n_steps), dtype=np.float64)
-        grasped = np.empty((size, n_steps), dtype=bool)
+        tip_to_ball = np.empty((n_steps, size), dtype=np.float64)
+        grasped = np.empty((n_steps, size), dtype=bool)
         keys = list(obs) if isinstance(obs, dict) else None
         for t in range(n_steps):
             actions = np.asarray(policy.act(obs))
@@ -286,12 +286,14 @@ class _BatchRunner:
                     f"policy {self.config.agent!r} returned actions of shape {actions.shape},"
                     f" expected {(size, 4)}"
                 )
-            step_obs = []
-            for i, env in enumerate(envs):
-                o, _, _, _, info = env.step(actions[i])
+            step_obs, distances, held = [], [], []
+            for env, action in zip(envs, actions, strict=True):
+                o, _, _, _, info = env.step(action)
                 step_obs.append(o)
-                tip_to_ball[i, t] = info["tip_to_ball"]
-                grasped[i, t] = info["grasped"]
+                distances.append(info["tip_to_ball"])
+                held.append(info["grasped"])
+            tip_to_ball[t] = distances
+            grasped[t] = held
             if keys is not None:
                 obs = {key: np.array([o[key] for o in step_obs]) for key in keys}
             else:
@@ -301,8 +303,8 @@ class _BatchRunner:
         records = []
         for i, spec in enumerate(specs):
             metrics = trial_metrics(
-                tip_to_ball[i],
-                grasped[i],
+                tip_to_ball[:, i],
+                grasped[:, i],
                 success_distance=protocol.success_distance,
                 final_window=protocol.final_window,
                 curve_bins=protocol.curve_bins,
