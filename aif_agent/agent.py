@@ -52,6 +52,7 @@ class Params:
     pi_ext: np.ndarray  # (L, E, 3)
     pi_x_int: np.ndarray  # (E,) intrinsic dynamics precision per entity
     pi_x_ext: np.ndarray  # (L,) extrinsic dynamics precision per level
+    pi_x_ext_le: np.ndarray  # (L, E) extrinsic dynamics precision per level and entity
     curv_int: np.ndarray  # (L, E, 2) curvature of proprioceptive and static priors
     curv_ext: np.ndarray  # (L, E, 3) curvature of visual likelihoods
     eta_len: np.ndarray  # (L, E)
@@ -103,6 +104,10 @@ def make_params(cfg: AgentConfig) -> Params:
     pi_x_int = np.array([cfg.pi_x_int, cfg.pi_x_pot, cfg.pi_x_pot])
     pi_x_ext = np.full(N_LEVEL, cfg.pi_x_free)
     pi_x_ext[3:] = cfg.pi_x_ext
+    # extrinsic dynamics act on the pursuing entities (arm at level 4, tool at 4 and 5)
+    pi_x_ext_le = np.zeros((N_LEVEL, N_ENTITY))
+    pi_x_ext_le[3, ARM] = cfg.pi_x_ext
+    pi_x_ext_le[3:, TOOL] = cfg.pi_x_ext
     curv_int = np.zeros((N_LEVEL, N_ENTITY, 2))
     curv_int[:N_JOINT, ARM, 0] += cfg.pi_prop
     curv_int[:N_JOINT, 1:, 0] += cfg.pi_body
@@ -111,7 +116,8 @@ def make_params(cfg: AgentConfig) -> Params:
     curv_ext[..., :2] += pi_vis[..., None]
     curv_int += 1e-6
     curv_ext += 1e-6
-    return Params(cfg, ent_mask, vis_mask, pi_vis, pi_ext, pi_x_int, pi_x_ext, curv_int, curv_ext,
+    return Params(cfg, ent_mask, vis_mask, pi_vis, pi_ext, pi_x_int, pi_x_ext, pi_x_ext_le,
+                  curv_int, curv_ext,
                   eta_len, base, model)
 
 
@@ -146,8 +152,9 @@ def init_state(params: Params, inp: Inputs) -> AgentState:
     stay4[:, 0] = 1.0
     stay5 = np.zeros((b, 2))
     stay5[:, 0] = 1.0
+    sweep = chain_iteration if cfg.ext_solver == "sweep" else inference_sweep
     for _ in range(cfg.n_settle):
-        inference_sweep(state, inp, params, stay4, stay5)
+        sweep(state, inp, params, stay4, stay5)
     state.mu_int1[:] = 0.0
     state.mu_ext1[:] = 0.0
     return state
@@ -257,6 +264,83 @@ def inference_sweep(
     return {"err": err, "dyn": dyn, "eps_x_ext": eps_x_ext, "eps_x_int": eps_x_int}
 
 
+def chain_iteration(
+    state: AgentState, inp: Inputs, params: Params, v4: np.ndarray, v5: np.ndarray
+) -> dict:
+    """One iteration in the fast-extrinsic limit (``ext_solver="sweep"``), in place.
+
+    The extrinsic units of Algorithm 6 are relaxed to their fixed point given the
+    intrinsic beliefs: a base-to-tip sweep of predictions (``units.chain_predictions``), a
+    tip-to-base sweep of the precision-weighted errors (``units.backward_messages``, the
+    stationarity condition of Algorithm 6), then ``mu_ext = prediction + deviations``.
+    The intrinsic units (Algorithm 5) receive these messages through ``dT/dx_i^T``; the
+    same two sweeps on the first temporal order (generalised likelihood ``x' = J x_i'``)
+    infer the intrinsic velocities from observed object velocities and from the
+    extrinsic potential dynamics. Steps are preconditioned by the chains' Gershgorin
+    curvature bounds. Returns the errors and dynamics for evidence and trace.
+    """
+    cfg = params.cfg
+    mu_int, mu1 = state.mu_int, state.mu_int1
+    m = params.ent_mask[None, :, :, None]
+    chain = units.chain_predictions(mu_int)
+
+    # ---- 0th order: visual forces -> messages; extrinsic beliefs at their fixed point
+    eps_vis = (inp.y_vis - chain.pred[..., :2]) * params.vis_mask[..., None]
+    force = np.zeros_like(chain.pred)
+    force[..., :2] = params.pi_vis[..., None] * eps_vis
+    w = units.backward_messages(chain, force)
+    eps_ext = w / np.maximum(params.pi_ext, 1e-12)
+    state.mu_ext = (chain.pred + units.forward_deviations(chain, eps_ext)) * m
+    state.mu_ext[..., 2] = wrap_angle(state.mu_ext[..., 2])
+    dyn = _dynamics(state, params, v4, v5)
+    grad = units.intrinsic_messages(chain, w)
+    eps_prop = wrap_angle(inp.y_prop - mu_int[:, :N_JOINT, ARM, 0])
+    grad[:, :N_JOINT, ARM, 0] += cfg.pi_prop * eps_prop
+    grad[..., 1] += cfg.pi_len * (params.eta_len - mu_int[..., 1])
+    if cfg.pi_body > 0:
+        theta = mu_int[:, :N_JOINT, :, 0]
+        grad[:, :N_JOINT, 1:, 0] += cfg.pi_body * wrap_angle(theta[..., :1] - theta[..., 1:])
+    eps_x_int = mu1 - dyn["eta_int1"]
+    w_x_int = params.pi_x_int[:, None] * eps_x_int
+    if cfg.intrinsic_intentions:
+        grad[:, :N_JOINT, :, :1] += intentions.mixture_gradient(
+            w_x_int[:, :N_JOINT, :, :1], intentions.K_LEVEL4, v4, cfg.lambda_int,
+            cfg.pull_target)
+        grad[:, 4:5] += intentions.mixture_gradient(
+            w_x_int[:, 4:5], intentions.K_LEVEL5_INT, v5, cfg.lambda_int, cfg.pull_target)
+    J = units.chain_jacobian(chain)
+    pi_data = np.zeros((1, N_LEVEL, N_ENTITY, 3))
+    pi_data[..., :2] = params.pi_vis[None, ..., None]
+    prior = params.curv_int + 2.0 * cfg.lambda_int ** 2 * params.pi_x_int[:, None]
+    step0 = units.gauss_newton_step(J, pi_data, grad * m, prior, cfg.gn_damping)
+
+    # ---- 1st order: velocity observations and extrinsic dynamics -> intrinsic velocity
+    vel = units.chain_velocity(chain, mu1)
+    eta_ext1 = dyn["eta_ext1"]
+    pi_xe = params.pi_x_ext_le  # (L, E)
+    force1 = pi_xe[..., None] * (eta_ext1 - vel)
+    vis1 = cfg.pi_vel_obs * inp.vis1_mask
+    force1[..., :2] += vis1[..., None] * (inp.y_vis1 / cfg.step_time - vel[..., :2])
+    w1 = units.backward_messages(chain, force1)
+    grad1 = cfg.pi_ext1 * units.intrinsic_messages(chain, w1) - w_x_int
+    pi_data1 = np.empty((inp.vis1_mask.shape[0], N_LEVEL, N_ENTITY, 3))
+    pi_data1[...] = pi_xe[None, ..., None]
+    pi_data1[..., :2] += vis1[..., None]
+    step1 = units.gauss_newton_step(J, cfg.pi_ext1 * pi_data1, grad1 * m,
+                                    params.pi_x_int[None, None, :, None], cfg.gn_damping)
+
+    lr = cfg.lr
+    mu_int += (cfg.dt * mu1 + lr * step0) * m
+    mu1 += lr * step1 * m
+    mu_int[..., 0] = wrap_angle(mu_int[..., 0])
+    np.clip(mu_int[..., 1], 0.02, 2.0, out=mu_int[..., 1])
+
+    state.mu_ext1 = (vel + units.forward_deviations(chain, w1 / max(cfg.pi_ext1, 1e-12))) * m
+    err = units.Errors(eps_ext, eps_prop, eps_vis, chain.c, chain.s)
+    return {"err": err, "dyn": dyn, "eps_x_ext": state.mu_ext1 - eta_ext1,
+            "eps_x_int": eps_x_int}
+
+
 def accumulate_evidence(state: AgentState, params: Params, dyn: dict) -> None:
     """Algorithm 2 on the first temporal order of the extrinsic units of levels 4 and 5."""
     cfg = params.cfg
@@ -289,8 +373,9 @@ def step(state: AgentState, inp: Inputs, params: Params) -> np.ndarray:
     if state.t % cfg.n_tau == 0:
         discrete_step(state, inp, params)
     out = None
+    sweep = chain_iteration if cfg.ext_solver == "sweep" else inference_sweep
     for _ in range(cfg.n_iter):
-        out = inference_sweep(state, inp, params, state.v4, state.v5)
+        out = sweep(state, inp, params, state.v4, state.v5)
     accumulate_evidence(state, params, out["dyn"])
     state.t += 1
     # action: a_dot = -dy_p/da^T Pi_p eps_p with eps_p = y_p - theta_0 (dy_p/da = 1), plus

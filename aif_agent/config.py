@@ -23,17 +23,28 @@ class AgentConfig:
     """Env's joint speed at action 1, rad/step (SPEC 1.3); used to scale actions."""
 
     # --- integration ---------------------------------------------------------------------
-    dt: float = 0.1
-    """Euler learning rate per inference iteration. ref 0.3 -> 0.1: with 0.3 any kinematic
-    precision above ~1 diverges (SPEC 2.4); 0.1 is stable with the precisions below."""
+    dt: float = 1.0 / 3.0
+    """Time step of the first temporal order per iteration (``mu += dt mu'``). With the
+    preconditioned solver gradient steps have their own scale (``lr``), so ``dt`` only sets
+    time: ``n_iter * dt = 1`` makes velocities per env step. ref 0.3 (also the learning
+    rate, which with precisions above ~1 diverges, SPEC 2.4)."""
     n_iter: int = 3
     """Inference iterations per env step. ref 1 -> 3 (so n_iter * dt = 0.3 time units per
     env step, the reference's step)."""
+    ext_solver: str = "sweep"
+    """How extrinsic units are updated: ``"jacobi"`` = one Euler step of Algorithm 6 per
+    iteration for all levels at once (the paper; information crosses one level per
+    iteration, the lag of SPEC 2.4); ``"sweep"`` = relaxed to their fixed point by a
+    tip-to-base sweep of messages and a base-to-tip sweep of predictions (vectorised
+    cumulative sums), so an observation at the tip reaches every joint in one iteration."""
     precondition: bool = True
     """Scale each belief's gradient step by the inverse Gershgorin bound of its local
     curvature (a diagonal preconditioner that dominates the Gauss-Newton curvature, so it
     cannot diverge), instead of one learning rate for all. The first temporal order still
     moves the 0th by ``dt * mu'``. Paper/ref: plain Euler (False)."""
+    gn_damping: float = 0.01
+    """Damping added to the Gauss-Newton curvature of each pathway in the sweep solver
+    (normalised units): bounds the step near singular postures (as damped least squares)."""
     lr: float = 1.0
     """Fraction of the preconditioned step taken per iteration (1 = the Gershgorin-safe
     step)."""
@@ -49,11 +60,12 @@ class AgentConfig:
     drifts 40-80 px from the real hand (SPEC 2.4)."""
     pi_vis_obj: float = 1.0
     """Visual precision of tool origin, tool tip and ball. ref 1.0."""
-    pi_ext_pos: float = 2.0
-    """Extrinsic likelihood precision, positions. ref 0.5 -> 2.0 (tighter kinematic
-    coupling between levels, stable with dt 0.1)."""
-    pi_ext_phi: float = 2.0
-    """Extrinsic likelihood precision, orientation. ref 1.0 -> 2.0."""
+    pi_ext_pos: float = 20.0
+    """Extrinsic likelihood precision, positions. ref 0.5 -> 20: a stiff kinematic chain
+    (the extrinsic beliefs stay within a few px of the forward kinematics of their
+    intrinsic beliefs; the sweep solver has no stability limit on it)."""
+    pi_ext_phi: float = 20.0
+    """Extrinsic likelihood precision, orientation. ref 1.0 -> 20 (as positions)."""
     pi_len: float = 4.0
     """Prior precision of link lengths towards the known body (levels 1-4) and tool length
     (level 5). ref: not given (lengths are beliefs); keeps potential bodies rigid."""
@@ -62,7 +74,9 @@ class AgentConfig:
     pi_x_free: float = 0.01
     """Extrinsic dynamics precision at levels 1-3, which have no intentions (their 'stay'
     prior of zero velocity would brake every velocity of the chain). ref 1.0."""
-    pi_x_int: float = 1.0
+    pi_x_int: float = 4.0
+    """Intrinsic dynamics precision of the arm (how tightly its joint velocity belief
+    follows the intention). ref 1.0 -> 4."""
     """Intrinsic dynamics precision. ref 1.0."""
     pi_vel_obs: float = 4.0
     """Precision of observed object velocities on the first temporal order of the observed
@@ -90,16 +104,20 @@ class AgentConfig:
     from their observations (the reference's 45-110 px hand-belief drift, and the tool
     pathway losing the tool after the grasp); the arm is moved by the intrinsic
     intentions instead, the extrinsic ones mainly feed model comparison."""
-    lambda_int: float = 0.5
-    """Gain of intrinsic potential dynamics (joint space, levels 1-5). ref 0.5."""
+    lambda_int: float = 0.3
+    """Gain of intrinsic potential dynamics (joint space, levels 1-5), per env step.
+    ref 0.5 per 0.3 time units (0.15 per step) -> 0.3 per step: the arm closes 30 % of
+    its joint-space gap to the potential configuration per step (saturating the motors
+    when far)."""
     intrinsic_intentions: bool = True
     """Intentions also at the intrinsic level: the arm's joint beliefs pursue the potential
     configuration's (paper: 'similar functions can be defined at every level')."""
-    pi_body: float = 0.2
+    pi_body: float = 0.0
     """Precision of a static prior pulling the potential configurations' joint angles
     (levels 1-4, tool and ball pathways) towards the arm's joint beliefs: a potential
     configuration is a posture of this body, so the inverse kinematics is the nearest one
-    (no drift in the redundant null space). Not in the paper (0); tuned 0.2."""
+    (no drift in the redundant null space). Not in the paper (0); measured: 0.2 biases the
+    potential configurations off their targets (tens of px) and 0 works, so 0."""
     pull_target: bool = False
     """Whether an intention's dynamics error also pulls the target entity's belief.
     Paper's gradient: yes; tuned: no (the target belief stays on its observations)."""
@@ -128,10 +146,10 @@ class AgentConfig:
     action_gain: float = 1.0
     """Step of the action update a_dot = -dg_p/da^T Pi_p eps_p per env step (joint angle
     command, units 180 deg). ref dt 0.3 (applied in deg as rad, a bug)."""
-    action_ff: float = 0.0
+    action_ff: float = 1.0
     """Feed-forward of the arm belief's first-order (velocity) prediction to the motor
-    command (generalised proprioceptive prediction). ref 0; 1 fights the P term when the
-    belief lags the arm (measured worse), so 0."""
+    command (generalised proprioceptive prediction): the motor reflex fulfils the
+    predicted joint velocity, the P term removes the remaining position error. ref 0."""
 
     @property
     def arm_length(self) -> float:

@@ -196,3 +196,157 @@ def curvature_bounds(
                      axis=-1)
     d_ext[:, :-1] += child
     return d_int, d_ext
+
+
+# --------------------------------------------------------------------------------------
+# Fast-extrinsic limit: the extrinsic units relaxed to their fixed point within one
+# iteration by a tip-to-base sweep of messages and a base-to-tip sweep of predictions.
+# --------------------------------------------------------------------------------------
+
+
+@dataclass
+class Chain:
+    """Forward kinematics of every pathway and the trigonometry of every level.
+
+    pred: ``(B, L, E, 3)`` extrinsic states predicted by the intrinsic beliefs alone;
+    c, s: ``(B, L, E)`` cos/sin of each level's absolute angle; length ``(B, L, E)``.
+    """
+
+    pred: np.ndarray
+    c: np.ndarray
+    s: np.ndarray
+    length: np.ndarray
+
+
+def chain_predictions(mu_int: np.ndarray) -> Chain:
+    """Base-to-tip sweep of the extrinsic predictions ``T`` (cumulative sums over levels).
+
+    mu_int ``(B, L, E, 2)``; the base is at the origin with orientation 0.
+    """
+    phi = np.cumsum(mu_int[..., 0], axis=1)
+    a = ANGLE_SCALE * phi
+    c, s = np.cos(a), np.sin(a)
+    length = mu_int[..., 1]
+    pred = np.stack((np.cumsum(length * c, axis=1), np.cumsum(length * s, axis=1), phi),
+                    axis=-1)
+    return Chain(pred, c, s, length)
+
+
+def _reverse_cumsum(a: np.ndarray, axis: int = 1) -> np.ndarray:
+    return np.flip(np.cumsum(np.flip(a, axis=axis), axis=axis), axis=axis)
+
+
+def backward_messages(chain: Chain, force: np.ndarray) -> np.ndarray:
+    """Tip-to-base sweep: the precision-weighted extrinsic errors at the fixed point.
+
+    With ``force`` ``(B, L, E, 3)`` the data term acting on each extrinsic unit (visual
+    errors ``Pi_v eps_v``, dynamics), the extrinsic units' stationarity condition of
+    Algorithm 6 (``Pi_e eps_e,i = force_i + dT/dx_e^T Pi_e eps_e,i+1``) is solved by the
+    reverse recursion ``w_i = force_i + (dT_{i+1}/dx_e)^T w_{i+1}``:
+    positions accumulate the forces of all descendants, orientations also their torques.
+    Returns ``w = Pi_e eps_e`` ``(B, L, E, 3)``.
+    """
+    W = _reverse_cumsum(force[..., :2])  # (B, L, E, 2)
+    torque = ANGLE_SCALE * chain.length * (chain.c * W[..., 1] - chain.s * W[..., 0])
+    # torque of level j acts on the orientation of every level below it (j > i)
+    t_below = _reverse_cumsum(torque) - torque
+    w_phi = _reverse_cumsum(force[..., 2]) + t_below
+    return np.concatenate((W, w_phi[..., None]), axis=-1)
+
+
+def forward_deviations(chain: Chain, eps: np.ndarray) -> np.ndarray:
+    """Base-to-tip sweep of the extrinsic beliefs' deviations from ``chain.pred``.
+
+    ``delta_i = eps_i + dT_i/dx_e delta_{i-1}`` (linearised), so that
+    ``mu_ext = pred + delta`` has extrinsic prediction errors ``eps``.
+    """
+    d_phi = np.cumsum(eps[..., 2], axis=1)
+    d_phi_par = d_phi - eps[..., 2]
+    rot = ANGLE_SCALE * chain.length * d_phi_par
+    dx = np.cumsum(eps[..., 0] - rot * chain.s, axis=1)
+    dy = np.cumsum(eps[..., 1] + rot * chain.c, axis=1)
+    return np.stack((dx, dy, d_phi), axis=-1)
+
+
+def chain_velocity(chain: Chain, mu_int1: np.ndarray) -> np.ndarray:
+    """First-order prediction of every extrinsic unit, ``g_e' = J mu_int'`` for the whole
+    chain (base-to-tip): ``(B, L, E, 3)``."""
+    phi1 = np.cumsum(mu_int1[..., 0], axis=1)
+    rate = ANGLE_SCALE * chain.length * phi1
+    vx = np.cumsum(mu_int1[..., 1] * chain.c - rate * chain.s, axis=1)
+    vy = np.cumsum(mu_int1[..., 1] * chain.s + rate * chain.c, axis=1)
+    return np.stack((vx, vy, phi1), axis=-1)
+
+
+def intrinsic_messages(chain: Chain, w: np.ndarray) -> np.ndarray:
+    """``(dT_i/dx_i)^T w_i`` for every level: ``(B, L, E, 2)`` gradients on [theta, l]."""
+    return vjp_int(w, chain.length, chain.c, chain.s)
+
+
+def chain_curvature(chain: Chain, pi_pos: np.ndarray, pi_phi: np.ndarray) -> np.ndarray:
+    """Gershgorin bound of the curvature of the chain's data terms wrt [theta, l].
+
+    ``pi_pos, pi_phi`` ``(B or 1, L, E)``: precision of the position / orientation data
+    at each level. For level-``i`` data the Jacobian wrt joint ``k <= i`` has norm
+    ``pi * |p_i - p_{k-1}|`` (theta) and 1 (l); the bound sums, over the data levels,
+    ``|J_ik| * sum_j |J_ij|``. Returns ``(B, L, E, 2)``.
+    """
+    p = chain.pred[..., :2]
+    base = np.zeros_like(p[:, :1])
+    joints = np.concatenate((base, p[:, :-1]), axis=1)  # (B, L, E, 2) joint k position
+    # r[b, i, k, e] = |p_i - joint_k| for k <= i
+    r = np.linalg.norm(p[:, :, None] - joints[:, None], axis=-1)
+    n = p.shape[1]
+    tri = np.tril(np.ones((n, n)))[None, :, :, None]
+    jt = ANGLE_SCALE * r * tri  # |d p_i / d theta_k|
+    row_i = (jt + tri).sum(axis=2, keepdims=True)  # sum over all joints' theta and l
+    d_theta = (pi_pos[:, :, None] * jt * row_i).sum(axis=1)
+    d_len = (pi_pos[:, :, None] * tri * row_i).sum(axis=1)
+    # orientation data: d phi_i / d theta_k = 1 for k <= i
+    d_theta = d_theta + (pi_phi[:, :, None] * tri * tri.sum(axis=2, keepdims=True)).sum(axis=1)
+    return np.stack((d_theta, d_len), axis=-1)
+
+
+def chain_jacobian(chain: Chain) -> np.ndarray:
+    """Jacobian of every level's extrinsic prediction wrt every intrinsic belief.
+
+    ``J[b, i, e, c, k, v] = d pred[b, i, e, c] / d mu_int[b, k, e, v]`` with ``c`` in
+    (p_x, p_y, phi) and ``v`` in (theta, l); zero for ``k > i``. Shape
+    ``(B, L, E, 3, L, 2)``.
+    """
+    p = chain.pred[..., :2]  # (B, L, E, 2)
+    joints = np.concatenate((np.zeros_like(p[:, :1]), p[:, :-1]), axis=1)
+    d = p[:, :, None] - joints[:, None]  # (B, i, k, E, 2)
+    n = p.shape[1]
+    tri = np.tril(np.ones((n, n)))[None, :, :, None]  # (1, i, k, 1)
+    J = np.zeros(p.shape[:2] + (p.shape[2], 3, n, 2))
+    # theta_k turns everything beyond joint k: d p_i = pi * perp(p_i - joint_k)
+    J[:, :, :, 0, :, 0] = np.moveaxis(-ANGLE_SCALE * d[..., 1] * tri, 2, 3)
+    J[:, :, :, 1, :, 0] = np.moveaxis(ANGLE_SCALE * d[..., 0] * tri, 2, 3)
+    J[:, :, :, 2, :, 0] = np.moveaxis(np.broadcast_to(tri, d.shape[:-1]), 2, 3)
+    # l_k stretches link k along its direction
+    J[:, :, :, 0, :, 1] = np.moveaxis(tri * chain.c[:, None], 2, 3)
+    J[:, :, :, 1, :, 1] = np.moveaxis(tri * chain.s[:, None], 2, 3)
+    return J
+
+
+def gauss_newton_step(
+    J: np.ndarray, pi_data: np.ndarray, grad: np.ndarray, prior_diag: np.ndarray,
+    damping: float,
+) -> np.ndarray:
+    """Damped Gauss-Newton preconditioning of an intrinsic gradient (per pathway).
+
+    Solves ``(J^T Pi J + diag(prior) + damping I) step = grad`` for every batch element and
+    entity, with ``J`` from :func:`chain_jacobian`, ``pi_data`` ``(B or 1, L, E, 3)`` the
+    data precisions, ``grad`` and ``prior_diag`` ``(B or 1, L, E, 2)``. Returns the step
+    ``(B, L, E, 2)``: the local Newton step of the free energy (the properly damped
+    preconditioner of SPEC 2.4; damping keeps it bounded near singular postures).
+    """
+    b, n_lvl, n_ent = grad.shape[:3]
+    Jf = J.reshape(J.shape[:4] + (-1,))  # (B, i, E, c, n)
+    H = np.einsum("biec,biecm,biecn->bemn", np.broadcast_to(pi_data, J.shape[:4]), Jf, Jf)
+    diag = np.broadcast_to(prior_diag, grad.shape).transpose(0, 2, 1, 3).reshape(b, n_ent, -1)
+    H = H + (diag + damping)[..., None] * np.eye(H.shape[-1])
+    g = grad.transpose(0, 2, 1, 3).reshape(b, n_ent, -1, 1)
+    step = np.linalg.solve(H, g)[..., 0]
+    return step.reshape(b, n_ent, n_lvl, 2).transpose(0, 2, 1, 3)
