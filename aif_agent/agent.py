@@ -361,8 +361,8 @@ def discrete_step(state: AgentState, inp: Inputs, params: Params) -> None:
     s, G, q_pi, D = discrete.update(state.D, v4, v5, inp.touch, model, cfg.w_bmc,
                                     cfg.gamma_policy)
     state.s, state.G, state.q_pi, state.D = s, G, q_pi, D
-    state.v4 = D @ model.A4.T
-    state.v5 = D @ model.A5.T
+    state.v4 = discrete.batched_matvec(model.A4, D)
+    state.v5 = discrete.batched_matvec(model.A5, D)
     state.log_ev4[:] = 0.0
     state.log_ev5[:] = 0.0
 
@@ -386,6 +386,22 @@ def step(state: AgentState, inp: Inputs, params: Params) -> np.ndarray:
     action = np.clip(cmd * ANGLE_SCALE / cfg.max_joint_speed, -1.0, 1.0)
     state.last = {**out, "eps_prop": eps_p, "action": action}
     return action
+
+
+def perceive(state: AgentState, inp: Inputs, params: Params) -> dict:
+    """Perception only: ``n_iter`` inference iterations with every hidden cause at
+    'stay' (no intention), no discrete update and no action. Returns the last errors."""
+    b = inp.y_prop.shape[0]
+    stay4 = np.zeros((b, 3))
+    stay4[:, 0] = 1.0
+    stay5 = np.zeros((b, 2))
+    stay5[:, 0] = 1.0
+    sweep = chain_iteration if params.cfg.ext_solver == "sweep" else inference_sweep
+    out = {}
+    for _ in range(params.cfg.n_iter):
+        out = sweep(state, inp, params, stay4, stay5)
+    state.last = {**out, "eps_prop": out["err"].eps_prop}
+    return out
 
 
 class AIFAgent:
@@ -418,6 +434,12 @@ class AIFAgent:
             self.reset(obs)
         return step(self.state, self._inputs(obs), self.params)
 
+    def perceive(self, obs: dict) -> None:
+        """Update the beliefs from ``obs`` without intentions or action (perception only)."""
+        if self.state is None:
+            self.reset(obs)
+        perceive(self.state, self._inputs(obs), self.params)
+
     def trace(self) -> dict[str, np.ndarray]:
         """Copies of the current beliefs and discrete variables (for plots).
 
@@ -435,5 +457,6 @@ class AIFAgent:
             out["eps_ext"] = st.last["err"].eps_ext.copy()
             out["eps_vis"] = st.last["err"].eps_vis.copy()
             out["eps_prop"] = st.last["eps_prop"].copy()
-            out["action"] = st.last["action"].copy()
+            if "action" in st.last:
+                out["action"] = st.last["action"].copy()
         return out

@@ -21,6 +21,20 @@ from __future__ import annotations
 import numpy as np
 
 
+def reduced_posterior(
+    mu: np.ndarray,
+    eta: np.ndarray,
+    eta_m: np.ndarray,
+    P: float | np.ndarray,
+    Pi: float | np.ndarray,
+    Pi_m: float | np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Reduced posterior (paper eq. ``mu_m``): ``P_m = P - Pi + Pi_m``,
+    ``mu_m = P_m^-1 (P mu - Pi eta + Pi_m eta_m)``. Elementwise (diagonal precisions)."""
+    P_m = P - Pi + Pi_m
+    return (P * mu - Pi * eta + Pi_m * eta_m) / P_m, P_m
+
+
 def log_evidence(
     mu: np.ndarray,
     eta: np.ndarray,
@@ -59,5 +73,5 @@ def hidden_causes(
 
     A: ``(cause, state)``; s: ``(batch, state)``; log_ev: ``(batch, cause)``.
     """
-    prior = np.log(np.maximum(s @ A.T, 1e-16))
+    prior = np.log(np.maximum((A[None] * s[:, None, :]).sum(axis=-1), 1e-16))
     return softmax(gain_prior * prior + gain_evidence * log_ev)

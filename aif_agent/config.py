@@ -77,7 +77,6 @@ class AgentConfig:
     pi_x_int: float = 4.0
     """Intrinsic dynamics precision of the arm (how tightly its joint velocity belief
     follows the intention). ref 1.0 -> 4."""
-    """Intrinsic dynamics precision. ref 1.0."""
     pi_vel_obs: float = 4.0
     """Precision of observed object velocities on the first temporal order of the observed
     extrinsic units (ball, free tool). ref 0 (not used)."""

@@ -109,7 +109,13 @@ def expected_free_energy(s: np.ndarray, model: DiscreteModel) -> np.ndarray:
 def first_action_probabilities(q_pi: np.ndarray, model: DiscreteModel) -> np.ndarray:
     """Marginal probability of each first action under the policy posterior ``(batch, 3)``."""
     onehot = np.eye(3)[model.policies[:, 0]]  # (n_pi, 3)
-    return q_pi @ onehot
+    return (q_pi[:, :, None] * onehot[None]).sum(axis=1)
+
+
+def batched_matvec(M: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``M x`` for every batch row of ``x`` ``(batch, n)``; ``M`` ``(m, n)``. Written as a
+    broadcast sum so that a trial's result does not depend on the batch it is in."""
+    return (M[None] * x[:, None, :]).sum(axis=-1)
 
 
 def update(
@@ -131,13 +137,14 @@ def update(
     o_t = np.stack((1.0 - touch, touch), axis=-1)
     log_post = (
         np.log(np.maximum(D, 1e-16))
-        + w_bmc * np.log(np.maximum(v4 @ model.A4, 1e-16))
-        + w_bmc * np.log(np.maximum(v5 @ model.A5, 1e-16))
-        + np.log(np.maximum(o_t @ model.A_touch, 1e-16))
+        + w_bmc * np.log(np.maximum(batched_matvec(model.A4.T, v4), 1e-16))
+        + w_bmc * np.log(np.maximum(batched_matvec(model.A5.T, v5), 1e-16))
+        + np.log(np.maximum(batched_matvec(model.A_touch.T, o_t), 1e-16))
     )
     s = softmax(log_post)
     G = expected_free_energy(s, model)
     q_pi = softmax(-gamma * G)
     p_u = first_action_probabilities(q_pi, model)  # (B, 3)
-    D_next = np.einsum("bu,uij,bj->bi", p_u, model.B, s)
+    next_u = (model.B[None] * s[:, None, None, :]).sum(axis=-1)  # (B, 3, 6)
+    D_next = (p_u[..., None] * next_u).sum(axis=1)
     return s, G, q_pi, D_next

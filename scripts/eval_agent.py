@@ -44,7 +44,7 @@ def run_group(policy_factory, specs, condition, n_steps, window, env_kwargs, tra
     """Run ``specs`` as one batch; returns per-trial dicts."""
     b = len(specs)
     envs = [ToolReachEnv(condition=condition, **env_kwargs) for _ in specs]
-    obs_list = [env.reset(seed=s.seed, options=s.reset_options())[0] for env, s in zip(envs, specs)]
+    obs_list = [env.reset(seed=s.seed, options=s.reset_options())[0] for env, s in zip(envs, specs, strict=True)]
     keys = list(obs_list[0])
     obs = {k: np.stack([o[k] for o in obs_list]) for k in keys}
     policy = policy_factory(b)
