@@ -12,28 +12,29 @@ train:
   clip_obs: 10.0
   checkpoint_freq: 100000   # env steps between checkpoints (rounded up to whole rollouts)
   keep_checkpoints: 2
-  eval_freq: 250000         # env steps between protocol evaluations (0 = off)
+  eval_freq: 200000         # env steps between protocol evaluations (0 = off)
   eval_trials: 9            # trials per condition of the fixed evaluation set (one per speed 0..8)
   eval_steps: 3000          # env steps per evaluation trial
   eval_seed: 1000           # base seed of the evaluation set (the benchmark uses seed 0)
 
 ppo:
-  # Starting point: the rl-zoo style settings for MuJoCo reaching tasks (normalised
-  # observations, small tanh MLP, lambda 0.95, 10 epochs), with a longer horizon because
-  # our episodes last 3000 steps, not 50.
-  learning_rate: 0.0003
-  lr_schedule: linear       # constant or linear (decays to 0 over the run)
-  n_steps: 1024             # per env; rollout = n_steps x n_envs = 4096 env steps
-  batch_size: 256
-  n_epochs: 10
-  gamma: 0.99
-  gae_lambda: 0.95
-  clip_range: 0.2
+  # Tuned briefly (docs/ppo.md): the rl-zoo PPO settings for Reacher (short horizon
+  # gamma 0.9, lambda 1.0, lr 1.04e-4, clip 0.3, 5 epochs, vf_coef 0.95, max_grad_norm 0.9)
+  # beat the MuJoCo-style defaults (gamma 0.99 / 0.995) on 200k-step runs; relu MLP with
+  # 128 units (the 256-unit version tried does not fit 3 models in the 5 MB budget).
+  learning_rate: 0.000104
+  lr_schedule: constant     # constant or linear (decays to 0 over the run)
+  n_steps: 512              # per env; rollout = n_steps x n_envs = 2048 env steps
+  batch_size: 128
+  n_epochs: 5
+  gamma: 0.9
+  gae_lambda: 1.0
+  clip_range: 0.3
   ent_coef: 0.0
-  vf_coef: 0.5
-  max_grad_norm: 0.5
+  vf_coef: 0.95
+  max_grad_norm: 0.9
   target_kl: null
   net_arch: [128, 128]
-  activation: tanh          # tanh or relu
-  log_std_init: -0.5
+  activation: relu          # tanh or relu
+  log_std_init: 0.0
   ortho_init: true

@@ -1,0 +1,344 @@
+"""The AIF-versus-RL comparison: run every agent through one protocol, then table and figures.
+
+    python scripts/compare_agents.py                       # full protocol: 3 x 150 x 3000
+    python scripts/compare_agents.py --trials 45           # a reduced protocol (stated in the table)
+    python scripts/compare_agents.py --no-run              # only rebuild table/figures from run dirs
+
+For each agent (``aif``, ``ppo`` once per model in ``--ppo-models``, ``oracle``, ``random``)
+it runs :func:`toolreach_env.runner.run` into ``OUT/runs/<name>/`` with ``resume=True``, so
+a finished run directory is reused as it is and an interrupted one continues (the runner
+refuses a directory of another configuration or changed agent code: delete it, or pass
+``--fresh``). An agent that cannot be loaded (e.g. ``aif`` while it is being written) is
+skipped with a note. Then it writes into ``OUT``:
+
+* ``table.md``: accuracy, time and error per condition and per speed band (0-2, 3-5, 6-8
+  px/step) for every agent; PPO as mean +- standard deviation over its seeds, and each
+  seed on its own;
+* ``comparison.json``: the same numbers;
+* ``scores.png``: accuracy, time and error against speed per condition (PPO: the mean over
+  seeds, shaded from the worst to the best seed);
+* ``learning_curves.png``: PPO's protocol success (fixed evaluation trials) and mean
+  episode return against env steps, one line per seed (from ``models/ppo/seed*/``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import sys
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from toolreach_env.policy import agent_available  # noqa: E402
+from toolreach_env.protocol import DEFAULT_CONDITIONS, ProtocolConfig, mean_interval  # noqa: E402
+from toolreach_env.runner import RunConfig, RunError, load_records, run  # noqa: E402
+
+BANDS: tuple[tuple[str, float, float], ...] = (("0-2", 0, 2), ("3-5", 3, 5), ("6-8", 6, 8))
+"""Speed bands (px/step, inclusive) of the table."""
+METRICS = ("accuracy", "time", "error")
+
+
+def _stats(records: Sequence[Mapping[str, Any]]) -> dict[str, float | None]:
+    """Accuracy (%), mean time over successes (steps), mean error (px), pick rate (%)."""
+    if not records:
+        return {"n": 0, "accuracy": None, "time": None, "error": None, "picked": None}
+    times = [r["time"] for r in records if r["success"] and r["time"] is not None]
+    return {
+        "n": len(records),
+        "accuracy": 100.0 * float(np.mean([bool(r["success"]) for r in records])),
+        "time": mean_interval(times)[0],
+        "error": float(np.mean([r["error"] for r in records])),
+        "picked": 100.0 * float(np.mean([bool(r["picked"]) for r in records])),
+    }
+
+
+def run_stats(records: Sequence[Mapping[str, Any]], conditions: Sequence[str]) -> dict[str, Any]:
+    """``{condition: {"all" | band: stats}}`` of one run's records."""
+    out: dict[str, Any] = {}
+    for condition in conditions:
+        group = [r for r in records if r["condition"] == condition]
+        out[condition] = {"all": _stats(group)}
+        for band, low, high in BANDS:
+            out[condition][band] = _stats([r for r in group if low <= float(r["speed"]) <= high])
+        out[condition]["by_speed"] = {
+            f"{s:g}": _stats([r for r in group if float(r["speed"]) == s])
+            for s in sorted({float(r["speed"]) for r in group})
+        }
+    return out
+
+
+def seed_spread(per_seed: Sequence[Mapping[str, Any]], conditions: Sequence[str]) -> dict[str, Any]:
+    """Mean, standard deviation (ddof 1), min and max over seeds of every statistic."""
+    out: dict[str, Any] = {}
+    for condition in conditions:
+        out[condition] = {}
+        groups = ["all", *(b for b, _, _ in BANDS)]
+        speeds = list(per_seed[0][condition]["by_speed"])
+        for group in groups + [f"speed {s}" for s in speeds]:
+            cells = [
+                s[condition]["by_speed"][group.removeprefix("speed ")] if group.startswith("speed ") else s[condition][group]
+                for s in per_seed
+            ]
+            entry: dict[str, Any] = {"n_seeds": len(cells)}
+            for metric in (*METRICS, "picked"):
+                values = [c[metric] for c in cells if c[metric] is not None]
+                entry[metric] = {
+                    "mean": float(np.mean(values)) if values else None,
+                    "std": float(np.std(values, ddof=1)) if len(values) > 1 else None,
+                    "min": float(np.min(values)) if values else None,
+                    "max": float(np.max(values)) if values else None,
+                    "n": len(values),
+                }
+            out[condition][group] = entry
+    return out
+
+
+def _cell(stats: Mapping[str, Any], metric: str) -> str:
+    value = stats[metric]
+    if isinstance(value, Mapping):  # PPO over seeds
+        if value["mean"] is None:
+            return "-"
+        digits = 1 if metric != "time" else 0
+        spread = "" if value["std"] is None else f" ± {value['std']:.{digits}f}"
+        missing = "" if value["n"] == stats["n_seeds"] else f" ({value['n']}/{stats['n_seeds']} seeds)"
+        return f"{value['mean']:.{digits}f}{spread}{missing}"
+    if value is None:
+        return "-"
+    return f"{value:.0f}" if metric == "time" else f"{value:.1f}"
+
+
+def markdown_table(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], protocol: ProtocolConfig) -> str:
+    """One table per metric: agents as rows, condition x speed band as columns."""
+    groups = ["all", *(b for b, _, _ in BANDS)]
+    titles = {
+        "accuracy": "Accuracy (% of trials successful)",
+        "time": "Time (env steps to first reach the ball, successful trials only)",
+        "error": "Error (mean tip-ball distance over the last 300 steps, px)",
+    }
+    lines = [
+        "# AIF versus RL on the ToolReach benchmark",
+        "",
+        f"Protocol: {len(conditions)} conditions x {protocol.n_trials} trials x {protocol.n_steps} steps,"
+        f" base seed {protocol.seed}; speed of trial k = k mod 9 px/step. PPO: mean ± standard"
+        " deviation over seeds (each seed also on its own row). Columns: all speeds, then speed"
+        " bands in px/step. Regenerate with `python scripts/compare_agents.py` (see docs/ppo.md).",
+        "",
+    ]
+    for metric in METRICS:
+        lines += [f"## {titles[metric]}", ""]
+        head = ["agent"] + [f"{c} {g}" for c in conditions for g in groups]
+        lines.append("| " + " | ".join(head) + " |")
+        lines.append("|---|" + "---:|" * (len(head) - 1))
+        for name, stats in rows.items():
+            cells = [_cell(stats[c][g], metric) for c in conditions for g in groups]
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append("")
+    lines += ["## Pick rate (% of trials with the tool grasped, all speeds)", ""]
+    lines.append("| agent | " + " | ".join(conditions) + " |")
+    lines.append("|---|" + "---:|" * len(conditions))
+    for name, stats in rows.items():
+        lines.append(f"| {name} | " + " | ".join(_cell(stats[c]["all"], "picked") for c in conditions) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_scores(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], path: Path) -> None:
+    """Accuracy, time and error against speed, one column per condition, one line per agent."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, len(conditions), figsize=(4.3 * len(conditions), 9), squeeze=False, sharex=True)
+    labels = {"accuracy": "accuracy (%)", "time": "time (steps)", "error": "error (px)"}
+    for column, condition in enumerate(conditions):
+        for row, metric in enumerate(METRICS):
+            ax = axes[row, column]
+            for index, (name, stats) in enumerate(rows.items()):
+                block = stats[condition]
+                keys = sorted(
+                    (k.removeprefix("speed ") for k in block if k.startswith("speed ")), key=float
+                ) or sorted(block.get("by_speed", {}), key=float)
+                if not keys:
+                    continue
+                speeds = [float(k) for k in keys]
+                color = f"C{index}"
+                if any(k.startswith("speed ") for k in block):
+                    cells = [block[f"speed {k}"][metric] for k in keys]
+                    mean = [np.nan if c["mean"] is None else c["mean"] for c in cells]
+                    low = [np.nan if c["min"] is None else c["min"] for c in cells]
+                    high = [np.nan if c["max"] is None else c["max"] for c in cells]
+                    ax.plot(speeds, mean, marker="o", color=color, label=name)
+                    ax.fill_between(speeds, low, high, color=color, alpha=0.2)
+                else:
+                    values = [block["by_speed"][k][metric] for k in keys]
+                    ax.plot(speeds, [np.nan if v is None else v for v in values], marker="o", color=color, label=name)
+            if metric == "accuracy":
+                ax.set_ylim(-3, 103)
+            ax.grid(alpha=0.3)
+            if column == 0:
+                ax.set_ylabel(labels[metric])
+            if row == 0:
+                ax.set_title(condition)
+            if row == 2:
+                ax.set_xlabel("speed (px/step)")
+    handles, names = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="upper center", ncol=max(1, len(names)))
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _read_jsonl(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def plot_learning_curves(model_dirs: Sequence[Path], path: Path) -> bool:
+    """Evaluation success and mean episode return against env steps, one line per seed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    runs = [(d, _read_jsonl(d / "eval.jsonl"), _read_jsonl(d / "curve.jsonl")) for d in model_dirs]
+    runs = [r for r in runs if r[1] or r[2]]
+    if not runs:
+        return False
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    for index, (directory, evals, curve) in enumerate(runs):
+        color = f"C{index}"
+        if evals:
+            steps = [e["steps"] for e in evals]
+            axes[0].plot(steps, [100 * e["success"] for e in evals], color=color, marker="o", label=f"{directory.name} (all)")
+            for style, condition in zip(("--", ":", "-."), DEFAULT_CONDITIONS, strict=True):
+                key = f"success_{condition}"
+                if key in evals[0]:
+                    axes[0].plot(steps, [100 * e[key] for e in evals], color=color, ls=style, alpha=0.6, label=f"{directory.name} {condition}")
+        points = [(c["steps"], c["ep_return_mean"]) for c in curve if c.get("ep_return_mean") is not None]
+        if points:
+            axes[1].plot(*zip(*points, strict=True), color=color, label=directory.name)
+    axes[0].set_title("protocol success on the fixed evaluation trials")
+    axes[0].set_ylabel("success (%)")
+    axes[0].set_ylim(-3, 103)
+    axes[1].set_title("mean episode return (dense reward, 3000-step episodes)")
+    axes[1].set_ylabel("return")
+    for ax in axes:
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize="x-small", ncol=2)
+    axes[1].legend(fontsize="small")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+def _run_agent(
+    name: str, agent: str, options: Mapping[str, Any], protocol: ProtocolConfig, out: Path, args: argparse.Namespace
+) -> list[dict[str, Any]] | None:
+    run_dir = out / "runs" / name
+    if args.no_run:
+        records = load_records(run_dir / "trials.jsonl")
+        return records or None
+    if args.fresh and run_dir.exists():
+        shutil.rmtree(run_dir)
+    config = RunConfig(
+        protocol=protocol,
+        agent=agent,
+        agent_options=tuple(options.items()),
+        workers=args.workers,
+        batch_size=args.batch_size,
+        progress=not args.no_progress,
+    )
+    print(f"compare_agents: {name} -> {run_dir}", file=sys.stderr)
+    result = run(config, run_dir, resume=True)
+    print(f"compare_agents: {name}: {result.new_trials} new trials, {result.wall_time:.0f} s", file=sys.stderr)
+    return list(result.records)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--agents", nargs="+", default=["aif", "ppo", "oracle", "random"])
+    parser.add_argument("--ppo-models", nargs="*", type=Path, default=None,
+                        help="PPO model files (default: models/ppo/seed*/model.zip)")
+    parser.add_argument("--trials", type=int, default=150, help="trials per condition (default 150)")
+    parser.add_argument("--steps", type=int, default=3000, help="env steps per trial (default 3000)")
+    parser.add_argument("--seed", type=int, default=0, help="base seed of the trials (default 0)")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
+    parser.add_argument("--batch-size", type=int, default=None)
+    parser.add_argument("--out", type=Path, default=ROOT / "results" / "comparison")
+    parser.add_argument("--no-run", action="store_true", help="only rebuild outputs from existing run dirs")
+    parser.add_argument("--fresh", action="store_true", help="delete and redo the agents' run dirs")
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+
+    conditions = DEFAULT_CONDITIONS
+    protocol = ProtocolConfig(conditions=conditions, n_trials=args.trials, n_steps=args.steps, seed=args.seed)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    models = args.ppo_models if args.ppo_models is not None else sorted((ROOT / "models" / "ppo").glob("seed*/model.zip"))
+    rows: dict[str, Any] = {}
+    notes: list[str] = []
+    per_seed: dict[str, Any] = {}
+    for agent in args.agents:
+        if agent == "ppo":
+            seeds = []
+            for model in models:
+                name = f"ppo-{model.parent.name}"
+                records = _run_agent(name, "ppo", {"model": str(model)}, protocol, out, args)
+                if records:
+                    per_seed[name] = run_stats(records, conditions)
+                    seeds.append(per_seed[name])
+            if not seeds:
+                notes.append("ppo: no trained model found under models/ppo/seed*/ (train one: docs/ppo.md)")
+                continue
+            rows[f"ppo ({len(seeds)} seeds)"] = seed_spread(seeds, conditions)
+            continue
+        if not args.no_run and not agent_available(agent):
+            notes.append(f"{agent}: not available here (cannot be imported), skipped")
+            continue
+        try:
+            records = _run_agent(agent, agent, {}, protocol, out, args)
+        except RunError as exc:
+            notes.append(f"{agent}: {exc}")
+            continue
+        if records:
+            rows[agent] = run_stats(records, conditions)
+    for name, stats in per_seed.items():
+        rows[f"  {name}"] = stats
+    if not rows:
+        print("compare_agents: nothing to compare", file=sys.stderr)
+        return 1
+    table = markdown_table(rows, conditions, protocol)
+    if notes:
+        table += "\nNotes:\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
+    (out / "table.md").write_text(table)
+    (out / "comparison.json").write_text(
+        json.dumps({"protocol": protocol.to_dict(), "rows": rows, "notes": notes}, indent=1, default=_json_default) + "\n"
+    )
+    plot_scores({k: v for k, v in rows.items() if not k.startswith("  ")}, conditions, out / "scores.png")
+    dirs = sorted({m.parent for m in models})
+    curves = plot_learning_curves(dirs, out / "learning_curves.png")
+    print(table)
+    print(f"written: {out}/table.md, comparison.json, scores.png" + (", learning_curves.png" if curves else ""))
+    return 0
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    raise TypeError(type(value))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
