@@ -971,6 +971,15 @@ def cli_main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``toolreach train-ppo``; returns the exit code (2 on bad input)."""
     args = build_parser().parse_args(argv)
     try:
+        import stable_baselines3  # noqa: F401
+    except ModuleNotFoundError:
+        print(
+            "toolreach train-ppo: error: stable-baselines3 is not installed; install the rl extra:"
+            ' pip install -e ".[rl]"',
+            file=sys.stderr,
+        )
+        return 2
+    try:
         overrides = {}
         for item in args.set:
             key, sep, raw = item.partition("=")
