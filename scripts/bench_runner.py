@@ -3,14 +3,15 @@
 Measures, on the same trials (default: 3 conditions x 150 trials x 3000 steps):
 
 * ``bare``: one process, ``ToolReachEnv.step`` with zero actions, nothing else;
-* ``runner-null (1 process)``: the runner with a policy that returns zeros (the runner's own
-  cost: batching observations, info bookkeeping, metrics, files);
-* ``runner-oracle (1 process)``: the same with the ``oracle`` agent;
-* ``runner-oracle (N workers)``: what a user runs (``toolreach evaluate --agent oracle``).
+* ``runner-null``: the runner in the same process with a policy that returns zeros (the
+  runner's own cost: batching observations, info bookkeeping, metrics);
+* ``runner-oracle``: the same with the ``oracle`` agent (runner plus the agent's cost);
+* the full protocol through ``run`` with ``oracle`` on ``--workers`` processes (what
+  ``toolreach evaluate --agent oracle`` does), wall and CPU time.
 
-Wall time and CPU time (this process plus its workers) are reported. The overhead is the
-CPU time over the bare CPU time, minus one (CPU time depends less than wall time on how
-busy the machine's cores are with other work). Usage::
+The three in-process measurements alternate batch by batch and count CPU time, so that
+other work on the machine affects them alike; the overhead is CPU time over bare CPU time,
+minus one. Usage::
 
     .venv/bin/python scripts/bench_runner.py                  # full protocol (a few minutes)
     .venv/bin/python scripts/bench_runner.py --trials 18 --steps 1000   # quick look
@@ -34,7 +35,7 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
 from toolreach_env.env import ToolReachEnv  # noqa: E402
 from toolreach_env.protocol import DEFAULT_CONDITIONS, ProtocolConfig, make_trials  # noqa: E402
-from toolreach_env.runner import RunConfig, run  # noqa: E402
+from toolreach_env.runner import RunConfig, run, run_trials  # noqa: E402
 
 
 class NullPolicy:
@@ -64,21 +65,42 @@ def _cpu_seconds() -> float:
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
-def bare_stepping(protocol: ProtocolConfig) -> dict[str, float]:
-    """Step one env per trial with zero actions in this process."""
+def bare_stepping(specs: list, protocol: ProtocolConfig, envs: dict) -> float:
+    """CPU seconds of stepping one env per trial with zero actions in this process."""
     zero = np.zeros(4, dtype=np.float32)
-    envs = {c: ToolReachEnv(condition=c, **protocol.env_kwargs_dict) for c in protocol.conditions}
-    wall, cpu = time.perf_counter(), _cpu_seconds()
-    for spec in make_trials(protocol):
+    cpu = time.process_time()
+    for spec in specs:
         env = envs[spec.condition]
         env.reset(seed=spec.seed, options=spec.reset_options())
         for _ in range(protocol.n_steps):
             env.step(zero)
-    return {"wall_s": time.perf_counter() - wall, "cpu_s": _cpu_seconds() - cpu}
+    return time.process_time() - cpu
+
+
+def interleaved_overhead(protocol: ProtocolConfig, agents: dict[str, str], batch: int) -> dict[str, float]:
+    """CPU seconds of bare stepping and of the in-process runner, batch by batch, alternating.
+
+    Alternating batches expose both to the same load from other work on the machine, which
+    makes their ratio far steadier than two long runs one after the other.
+    """
+    envs = {c: ToolReachEnv(condition=c, **protocol.env_kwargs_dict) for c in protocol.conditions}
+    totals = {"bare": 0.0, **{name: 0.0 for name in agents}}
+    specs = make_trials(protocol)
+    for start in range(0, len(specs), batch):
+        chunk = specs[start : start + batch]
+        for condition in dict.fromkeys(s.condition for s in chunk):
+            group = [s for s in chunk if s.condition == condition]
+            totals["bare"] += bare_stepping(group, protocol, envs)
+            for name, agent in agents.items():
+                config = RunConfig(protocol=protocol, agent=agent, batch_size=len(group), progress=False)
+                cpu = time.process_time()
+                run_trials(config, group)
+                totals[name] += time.process_time() - cpu
+    return totals
 
 
 def runner_time(protocol: ProtocolConfig, agent: str, workers: int) -> dict[str, Any]:
-    """Run ``agent`` through the runner (a fresh temporary run directory)."""
+    """Run ``agent`` through :func:`run` (a fresh temporary run directory), wall and CPU."""
     config = RunConfig(protocol=protocol, agent=agent, workers=workers, progress=False)
     with tempfile.TemporaryDirectory() as out:
         wall, cpu = time.perf_counter(), _cpu_seconds()
@@ -94,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--trials", type=int, default=150)
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--batch", type=int, default=75, help="trials per alternating batch")
     parser.add_argument("--out", type=Path, default=Path("results/bench_runner.json"))
     args = parser.parse_args(argv)
     protocol = ProtocolConfig(conditions=DEFAULT_CONDITIONS, n_trials=args.trials, n_steps=args.steps)
@@ -101,30 +124,37 @@ def main(argv: list[str] | None = None) -> int:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     null_agent = "bench_runner:make_null_policy"
 
-    rows = {
-        "bare (1 process)": bare_stepping(protocol),
-        "runner-null (1 process)": runner_time(protocol, null_agent, 1),
-        "runner-oracle (1 process)": runner_time(protocol, "oracle", 1),
-        f"runner-oracle ({args.workers} workers)": runner_time(protocol, "oracle", args.workers),
-    }
-    bare = rows["bare (1 process)"]
-    print(f"{len(protocol.conditions)} conditions x {protocol.n_trials} trials x {protocol.n_steps} steps"
-          f" = {trial_steps:,} trial-steps, {os.cpu_count()} cores")
-    print("| run | wall (s) | CPU (s) | trial-steps/s (wall) | CPU overhead vs bare |")
-    print("|---|---:|---:|---:|---:|")
-    for name, row in rows.items():
-        row["steps_per_s"] = trial_steps / row["wall_s"]
-        row["cpu_overhead"] = row["cpu_s"] / bare["cpu_s"] - 1.0
-        print(f"| {name} | {row['wall_s']:.1f} | {row['cpu_s']:.1f} | {row['steps_per_s']:,.0f} |"
-              f" {100 * row['cpu_overhead']:+.1f} % |")
-    oracle = rows[f"runner-oracle ({args.workers} workers)"]
-    print(f"oracle accuracy: {json.dumps(oracle['accuracy'])}")
+    load_before = os.getloadavg()
+    cpu = interleaved_overhead(protocol, {"runner-null": null_agent, "runner-oracle": "oracle"}, args.batch)
+    full = runner_time(protocol, "oracle", args.workers)
+    load_after = os.getloadavg()
+    bare_rate = trial_steps / cpu["bare"]
+    print(
+        f"{len(protocol.conditions)} conditions x {protocol.n_trials} trials x {protocol.n_steps} steps"
+        f" = {trial_steps:,} trial-steps; {os.cpu_count()} cores; load average"
+        f" {load_before[0]:.1f} -> {load_after[0]:.1f}"
+    )
+    print(f"| in one process, batches of {args.batch}, alternating | CPU (s) | trial-steps per CPU-s | overhead vs bare |")
+    print("|---|---:|---:|---:|")
+    for name, seconds in cpu.items():
+        print(f"| {name} | {seconds:.1f} | {trial_steps / seconds:,.0f} | {100 * (seconds / cpu['bare'] - 1):+.1f} % |")
+    print(
+        f"full protocol, `toolreach evaluate --agent oracle --workers {args.workers}`:"
+        f" {full['wall_s']:.1f} s wall, {full['cpu_s']:.1f} s CPU"
+        f" ({100 * (full['cpu_s'] / cpu['bare'] - 1):+.1f} % CPU vs bare, incl. worker start-up and plots);"
+        f" bare single-process env: {bare_rate:,.0f} steps per CPU-s"
+    )
+    print(f"oracle accuracy: {json.dumps(full['accuracy'])}")
     report = {
         "protocol": protocol.to_dict(),
         "workers": args.workers,
         "cpu_count": os.cpu_count(),
+        "load_average": [load_before[0], load_after[0]],
         "trial_steps": trial_steps,
-        "rows": rows,
+        "interleaved_cpu_s": cpu,
+        "overhead": {name: cpu[name] / cpu["bare"] - 1 for name in cpu if name != "bare"},
+        "bare_steps_per_cpu_s": bare_rate,
+        "full_run_oracle": full,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2) + "\n")

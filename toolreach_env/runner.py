@@ -157,7 +157,7 @@ class RunConfig:
             "env": _source_digest(self.env.partition(":")[0], ENV_SOURCES),
             "agent": _source_digest(resolve_agent(self.agent).partition(":")[0]),
         }
-        return data
+        return json.loads(json.dumps(data))  # tuples -> lists: compares equal to the stored JSON
 
 
 @dataclass(frozen=True)
