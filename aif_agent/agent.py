@@ -51,9 +51,14 @@ class Params:
     pi_vis: np.ndarray  # (L, E)
     pi_ext: np.ndarray  # (L, E, 3)
     pi_x_int: np.ndarray  # (E,) intrinsic dynamics precision per entity
+    pi_x_int_le: np.ndarray  # (L, E, 1) intrinsic dynamics precision per level and entity
     pi_x_ext: np.ndarray  # (L,) extrinsic dynamics precision per level
     pi_x_ext_le: np.ndarray  # (L, E) extrinsic dynamics precision per level and entity
     curv_int: np.ndarray  # (L, E, 2) curvature of proprioceptive and static priors
+    pi_data0: np.ndarray  # (1, L, E, 3) data precisions of the 0th-order chain
+    prior0: np.ndarray  # (L, E, 2) prior curvature of the 0th order (sweep solver)
+    pi_ext_safe: np.ndarray  # (L, E, 3) extrinsic precisions, no zeros
+    gn_vars: np.ndarray  # (L, 2) variables solved jointly by Gauss-Newton
     curv_ext: np.ndarray  # (L, E, 3) curvature of visual likelihoods
     eta_len: np.ndarray  # (L, E)
     base: np.ndarray  # (1, 1, E, 3)
@@ -102,22 +107,34 @@ def make_params(cfg: AgentConfig) -> Params:
     base = np.zeros((1, 1, N_ENTITY, 3))
     model = discrete.build_model(a_precision=cfg.a_precision, horizon=cfg.horizon)
     pi_x_int = np.array([cfg.pi_x_int, cfg.pi_x_pot, cfg.pi_x_pot])
+    pi_x_int_le = np.broadcast_to(pi_x_int[None, :, None], (N_LEVEL, N_ENTITY, 1)).copy()
+    pi_x_int_le[4, BALL] = cfg.pi_x_grip
     pi_x_ext = np.full(N_LEVEL, cfg.pi_x_free)
     pi_x_ext[3:] = cfg.pi_x_ext
     # extrinsic dynamics act on the pursuing entities (arm at level 4, tool at 4 and 5)
     pi_x_ext_le = np.zeros((N_LEVEL, N_ENTITY))
     pi_x_ext_le[3, ARM] = cfg.pi_x_ext
-    pi_x_ext_le[3:, TOOL] = cfg.pi_x_ext
+    pi_x_ext_le[3:, TOOL] = cfg.pi_x_ext_tool
     curv_int = np.zeros((N_LEVEL, N_ENTITY, 2))
     curv_int[:N_JOINT, ARM, 0] += cfg.pi_prop
     curv_int[:N_JOINT, 1:, 0] += cfg.pi_body
     curv_int[..., 1] += cfg.pi_len
+    curv_int[4, TOOL, 0] += cfg.pi_grasp_axis
     curv_ext = np.zeros((N_LEVEL, N_ENTITY, 3))
     curv_ext[..., :2] += pi_vis[..., None]
     curv_int += 1e-6
     curv_ext += 1e-6
-    return Params(cfg, ent_mask, vis_mask, pi_vis, pi_ext, pi_x_int, pi_x_ext, pi_x_ext_le,
-                  curv_int, curv_ext,
+    pi_data0 = np.zeros((1, N_LEVEL, N_ENTITY, 3))
+    pi_data0[..., :2] = pi_vis[None, ..., None]
+    prior0 = curv_int + 2.0 * cfg.lambda_int ** 2 * pi_x_int_le
+    pi_ext_safe = np.maximum(pi_ext, 1e-12)
+    # joint angles and the virtual link's length jointly; body link lengths (held by their
+    # prior) diagonally
+    gn_vars = np.zeros((N_LEVEL, 2), bool)
+    gn_vars[:, 0] = True
+    gn_vars[4, 1] = True
+    return Params(cfg, ent_mask, vis_mask, pi_vis, pi_ext, pi_x_int, pi_x_int_le, pi_x_ext, pi_x_ext_le,
+                  curv_int, pi_data0, prior0, pi_ext_safe, gn_vars, curv_ext,
                   eta_len, base, model)
 
 
@@ -152,9 +169,11 @@ def init_state(params: Params, inp: Inputs) -> AgentState:
     stay4[:, 0] = 1.0
     stay5 = np.zeros((b, 2))
     stay5[:, 0] = 1.0
-    sweep = chain_iteration if cfg.ext_solver == "sweep" else inference_sweep
     for _ in range(cfg.n_settle):
-        sweep(state, inp, params, stay4, stay5)
+        if cfg.ext_solver == "sweep":
+            chain_step(state, inp, params, stay4, stay5, 1)
+        else:
+            inference_sweep(state, inp, params, stay4, stay5)
     state.mu_int1[:] = 0.0
     state.mu_ext1[:] = 0.0
     return state
@@ -176,7 +195,7 @@ def _dynamics(state: AgentState, params: Params, v4: np.ndarray, v5: np.ndarray)
     eta_int1 = np.zeros_like(state.mu_int)
     if cfg.intrinsic_intentions:
         f4_int = intentions.potential_dynamics(
-            state.mu_int[:, :4, :, :1], intentions.K_LEVEL4, cfg.lambda_int, (0,),
+            state.mu_int[:, :4, :, :1], intentions.K_LEVEL4_INT, cfg.lambda_int, (0,),
             state.mu_int1[:, :4, :, :1] if ff else None,
         )  # (B, 3, 4, E, 1)
         f5_int = intentions.potential_dynamics(
@@ -201,7 +220,7 @@ def inference_sweep(
     eps_x_ext = state.mu_ext1 - dyn["eta_ext1"]
     eps_x_int = state.mu_int1 - dyn["eta_int1"]
     w_x_ext = params.pi_x_ext[:, None, None] * eps_x_ext
-    w_x_int = params.pi_x_int[:, None] * eps_x_int
+    w_x_int = params.pi_x_int_le * eps_x_int
 
     # d eta'/d mu^T Pi_x eps_x (backward dynamics errors)
     g_ext = np.zeros_like(mu_ext)
@@ -212,7 +231,7 @@ def inference_sweep(
     g_int = np.zeros_like(mu_int)
     if cfg.intrinsic_intentions:
         g_int[:, :4, :, :1] = intentions.mixture_gradient(
-            w_x_int[:, :4, :, :1], intentions.K_LEVEL4, v4, cfg.lambda_int, cfg.pull_target)
+            w_x_int[:, :4, :, :1], intentions.K_LEVEL4_INT, v4, cfg.lambda_int, cfg.pull_target)
         g_int[:, 4:5] = intentions.mixture_gradient(
             w_x_int[:, 4:5], intentions.K_LEVEL5_INT, v5, cfg.lambda_int, cfg.pull_target)
     prior_int = np.zeros_like(mu_int)
@@ -242,9 +261,9 @@ def inference_sweep(
         # first temporal order mu' still advances mu by dt (the D operator, not a gradient)
         c_int, c_ext = units.curvature_bounds(mu_int, err, params.pi_ext)
         lam2 = 2.0 * max(cfg.lambda_int, cfg.lambda_ext) ** 2
-        D_int = c_int + params.curv_int + lam2 * params.pi_x_int[:, None]
+        D_int = c_int + params.curv_int + lam2 * params.pi_x_int_le
         D_ext = c_ext + params.curv_ext + lam2 * params.pi_x_ext[:, None, None]
-        D_int1 = params.pi_x_int[:, None] + cfg.pi_ext1 * c_int / np.maximum(
+        D_int1 = params.pi_x_int_le + cfg.pi_ext1 * c_int / np.maximum(
             params.pi_ext[..., :2], 1e-12)
         D_ext1 = params.pi_x_ext[:, None, None] + cfg.pi_ext1 * c_ext / np.maximum(params.pi_ext, 1e-12)
         D_ext1[..., :2] += cfg.pi_vel_obs * inp.vis1_mask[..., None]
@@ -264,57 +283,69 @@ def inference_sweep(
     return {"err": err, "dyn": dyn, "eps_x_ext": eps_x_ext, "eps_x_int": eps_x_int}
 
 
-def chain_iteration(
-    state: AgentState, inp: Inputs, params: Params, v4: np.ndarray, v5: np.ndarray
+def _visual_messages(state: AgentState, inp: Inputs, params: Params):
+    """Forward predictions of every pathway, visual errors and their tip-to-base messages;
+    sets the extrinsic beliefs to their fixed point (prediction + deviations)."""
+    chain = units.chain_predictions(state.mu_int)
+    eps_vis = (inp.y_vis - chain.pred[..., :2]) * params.vis_mask[..., None]
+    force = np.zeros_like(chain.pred)
+    force[..., :2] = params.pi_vis[..., None] * eps_vis
+    w = units.backward_messages(chain, force)
+    eps_ext = w / params.pi_ext_safe
+    mu_ext = chain.pred + units.forward_deviations(chain, eps_ext)
+    mu_ext[..., 2] = wrap_angle(mu_ext[..., 2])
+    state.mu_ext = mu_ext * params.ent_mask[None, :, :, None]
+    return chain, w, eps_vis, eps_ext
+
+
+def _intrinsic_priors(state: AgentState, inp: Inputs, params: Params) -> tuple:
+    """Gradients of the static priors and of proprioception on the intrinsic 0th order."""
+    cfg = params.cfg
+    mu_int = state.mu_int
+    grad = np.zeros_like(mu_int)
+    eps_prop = wrap_angle(inp.y_prop - mu_int[:, :N_JOINT, ARM, 0])
+    grad[:, :N_JOINT, ARM, 0] = cfg.pi_prop * eps_prop
+    grad[..., 1] = cfg.pi_len * (params.eta_len - mu_int[..., 1])
+    if cfg.pi_body > 0:
+        theta = mu_int[:, :N_JOINT, :, 0]
+        grad[:, :N_JOINT, 1:, 0] += cfg.pi_body * wrap_angle(theta[..., :1] - theta[..., 1:])
+    if cfg.pi_grasp_axis > 0:
+        # affordance of the free tool: grasped by its origin, in line with the hand
+        grad[:, 4, TOOL, 0] -= cfg.pi_grasp_axis * (1.0 - inp.touch) * wrap_angle(
+            mu_int[:, 4, TOOL, 0])
+    return grad, eps_prop
+
+
+def chain_step(
+    state: AgentState, inp: Inputs, params: Params, v4: np.ndarray, v5: np.ndarray,
+    n_iter: int,
 ) -> dict:
-    """One iteration in the fast-extrinsic limit (``ext_solver="sweep"``), in place.
+    """One env step of inference in the fast-extrinsic limit (``ext_solver="sweep"``).
 
     The extrinsic units of Algorithm 6 are relaxed to their fixed point given the
     intrinsic beliefs: a base-to-tip sweep of predictions (``units.chain_predictions``), a
     tip-to-base sweep of the precision-weighted errors (``units.backward_messages``, the
     stationarity condition of Algorithm 6), then ``mu_ext = prediction + deviations``.
-    The intrinsic units (Algorithm 5) receive these messages through ``dT/dx_i^T``; the
-    same two sweeps on the first temporal order (generalised likelihood ``x' = J x_i'``)
-    infer the intrinsic velocities from observed object velocities and from the
-    extrinsic potential dynamics. Steps are preconditioned by the chains' Gershgorin
-    curvature bounds. Returns the errors and dynamics for evidence and trace.
+    The intrinsic units (Algorithm 5) receive these messages through ``dT/dx_i^T``.
+
+    Order: (1) extrinsic fixed point and potential dynamics ``eta'`` of every unit;
+    (2) first temporal order: the same sweeps on the generalised likelihood
+    ``x' = J x_i'`` infer the intrinsic velocities from observed object velocities and the
+    extrinsic potential dynamics, with the intrinsic potential dynamics as prior
+    (Algorithm 5, ``dmu' = -Pi_x eps_x``); (3) ``n_iter`` iterations of the 0th order,
+    ``mu += dt mu' + step``, each step the gradient of Algorithm 5 preconditioned by the
+    damped Gauss-Newton curvature of its pathway. Returns errors/dynamics for the trace.
     """
     cfg = params.cfg
-    mu_int, mu1 = state.mu_int, state.mu_int1
     m = params.ent_mask[None, :, :, None]
-    chain = units.chain_predictions(mu_int)
-
-    # ---- 0th order: visual forces -> messages; extrinsic beliefs at their fixed point
-    eps_vis = (inp.y_vis - chain.pred[..., :2]) * params.vis_mask[..., None]
-    force = np.zeros_like(chain.pred)
-    force[..., :2] = params.pi_vis[..., None] * eps_vis
-    w = units.backward_messages(chain, force)
-    eps_ext = w / np.maximum(params.pi_ext, 1e-12)
-    state.mu_ext = (chain.pred + units.forward_deviations(chain, eps_ext)) * m
-    state.mu_ext[..., 2] = wrap_angle(state.mu_ext[..., 2])
+    chain, w, eps_vis, eps_ext = _visual_messages(state, inp, params)
     dyn = _dynamics(state, params, v4, v5)
-    grad = units.intrinsic_messages(chain, w)
-    eps_prop = wrap_angle(inp.y_prop - mu_int[:, :N_JOINT, ARM, 0])
-    grad[:, :N_JOINT, ARM, 0] += cfg.pi_prop * eps_prop
-    grad[..., 1] += cfg.pi_len * (params.eta_len - mu_int[..., 1])
-    if cfg.pi_body > 0:
-        theta = mu_int[:, :N_JOINT, :, 0]
-        grad[:, :N_JOINT, 1:, 0] += cfg.pi_body * wrap_angle(theta[..., :1] - theta[..., 1:])
-    eps_x_int = mu1 - dyn["eta_int1"]
-    w_x_int = params.pi_x_int[:, None] * eps_x_int
-    if cfg.intrinsic_intentions:
-        grad[:, :N_JOINT, :, :1] += intentions.mixture_gradient(
-            w_x_int[:, :N_JOINT, :, :1], intentions.K_LEVEL4, v4, cfg.lambda_int,
-            cfg.pull_target)
-        grad[:, 4:5] += intentions.mixture_gradient(
-            w_x_int[:, 4:5], intentions.K_LEVEL5_INT, v5, cfg.lambda_int, cfg.pull_target)
     J = units.chain_jacobian(chain)
-    pi_data = np.zeros((1, N_LEVEL, N_ENTITY, 3))
-    pi_data[..., :2] = params.pi_vis[None, ..., None]
-    prior = params.curv_int + 2.0 * cfg.lambda_int ** 2 * params.pi_x_int[:, None]
-    step0 = units.gauss_newton_step(J, pi_data, grad * m, prior, cfg.gn_damping)
 
-    # ---- 1st order: velocity observations and extrinsic dynamics -> intrinsic velocity
+    # ---- first temporal order -------------------------------------------------------
+    mu1 = state.mu_int1
+    eps_x_int = mu1 - dyn["eta_int1"]
+    w_x_int = params.pi_x_int_le * eps_x_int
     vel = units.chain_velocity(chain, mu1)
     eta_ext1 = dyn["eta_ext1"]
     pi_xe = params.pi_x_ext_le  # (L, E)
@@ -323,19 +354,38 @@ def chain_iteration(
     force1[..., :2] += vis1[..., None] * (inp.y_vis1 / cfg.step_time - vel[..., :2])
     w1 = units.backward_messages(chain, force1)
     grad1 = cfg.pi_ext1 * units.intrinsic_messages(chain, w1) - w_x_int
-    pi_data1 = np.empty((inp.vis1_mask.shape[0], N_LEVEL, N_ENTITY, 3))
+    pi_data1 = np.empty(vis1.shape + (3,))
     pi_data1[...] = pi_xe[None, ..., None]
     pi_data1[..., :2] += vis1[..., None]
     step1 = units.gauss_newton_step(J, cfg.pi_ext1 * pi_data1, grad1 * m,
-                                    params.pi_x_int[None, None, :, None], cfg.gn_damping)
-
-    lr = cfg.lr
-    mu_int += (cfg.dt * mu1 + lr * step0) * m
-    mu1 += lr * step1 * m
-    mu_int[..., 0] = wrap_angle(mu_int[..., 0])
-    np.clip(mu_int[..., 1], 0.02, 2.0, out=mu_int[..., 1])
-
+                                    params.pi_x_int_le[None], cfg.gn_damping,
+                                    params.gn_vars)
+    mu1 += cfg.lr * step1 * m
     state.mu_ext1 = (vel + units.forward_deviations(chain, w1 / max(cfg.pi_ext1, 1e-12))) * m
+
+    # backward dynamics errors d eta'/d mu^T Pi_x eps_x on the 0th order (fixed this step)
+    g_dyn = np.zeros_like(state.mu_int)
+    if cfg.intrinsic_intentions:
+        w_x_int = params.pi_x_int_le * (mu1 - dyn["eta_int1"])
+        g_dyn[:, :N_JOINT, :, :1] = intentions.mixture_gradient(
+            w_x_int[:, :N_JOINT, :, :1], intentions.K_LEVEL4_INT, v4, cfg.lambda_int,
+            cfg.pull_target)
+        g_dyn[:, 4:5] = intentions.mixture_gradient(
+            w_x_int[:, 4:5], intentions.K_LEVEL5_INT, v5, cfg.lambda_int, cfg.pull_target)
+
+    # ---- 0th order iterations ---------------------------------------------------------
+    eps_prop = None
+    for k in range(n_iter):
+        if k > 0:
+            chain, w, eps_vis, eps_ext = _visual_messages(state, inp, params)
+            J = units.chain_jacobian(chain)
+        grad, eps_prop = _intrinsic_priors(state, inp, params)
+        grad += units.intrinsic_messages(chain, w) + g_dyn
+        step0 = units.gauss_newton_step(J, params.pi_data0, grad * m, params.prior0,
+                                        cfg.gn_damping, params.gn_vars)
+        state.mu_int += (cfg.dt * mu1 + cfg.lr * step0) * m
+        state.mu_int[..., 0] = wrap_angle(state.mu_int[..., 0])
+        np.clip(state.mu_int[..., 1], 0.02, 2.0, out=state.mu_int[..., 1])
     err = units.Errors(eps_ext, eps_prop, eps_vis, chain.c, chain.s)
     return {"err": err, "dyn": dyn, "eps_x_ext": state.mu_ext1 - eta_ext1,
             "eps_x_int": eps_x_int}
@@ -373,9 +423,11 @@ def step(state: AgentState, inp: Inputs, params: Params) -> np.ndarray:
     if state.t % cfg.n_tau == 0:
         discrete_step(state, inp, params)
     out = None
-    sweep = chain_iteration if cfg.ext_solver == "sweep" else inference_sweep
-    for _ in range(cfg.n_iter):
-        out = sweep(state, inp, params, state.v4, state.v5)
+    if cfg.ext_solver == "sweep":
+        out = chain_step(state, inp, params, state.v4, state.v5, cfg.n_iter)
+    else:
+        for _ in range(cfg.n_iter):
+            out = inference_sweep(state, inp, params, state.v4, state.v5)
     accumulate_evidence(state, params, out["dyn"])
     state.t += 1
     # action: a_dot = -dy_p/da^T Pi_p eps_p with eps_p = y_p - theta_0 (dy_p/da = 1), plus
@@ -396,10 +448,11 @@ def perceive(state: AgentState, inp: Inputs, params: Params) -> dict:
     stay4[:, 0] = 1.0
     stay5 = np.zeros((b, 2))
     stay5[:, 0] = 1.0
-    sweep = chain_iteration if params.cfg.ext_solver == "sweep" else inference_sweep
-    out = {}
-    for _ in range(params.cfg.n_iter):
-        out = sweep(state, inp, params, stay4, stay5)
+    if params.cfg.ext_solver == "sweep":
+        out = chain_step(state, inp, params, stay4, stay5, params.cfg.n_iter)
+    else:
+        for _ in range(params.cfg.n_iter):
+            out = inference_sweep(state, inp, params, stay4, stay5)
     state.last = {**out, "eps_prop": out["err"].eps_prop}
     return out
 

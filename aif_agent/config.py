@@ -23,14 +23,15 @@ class AgentConfig:
     """Env's joint speed at action 1, rad/step (SPEC 1.3); used to scale actions."""
 
     # --- integration ---------------------------------------------------------------------
-    dt: float = 1.0 / 3.0
+    dt: float = 1.0
     """Time step of the first temporal order per iteration (``mu += dt mu'``). With the
     preconditioned solver gradient steps have their own scale (``lr``), so ``dt`` only sets
     time: ``n_iter * dt = 1`` makes velocities per env step. ref 0.3 (also the learning
     rate, which with precisions above ~1 diverges, SPEC 2.4)."""
-    n_iter: int = 3
-    """Inference iterations per env step. ref 1 -> 3 (so n_iter * dt = 0.3 time units per
-    env step, the reference's step)."""
+    n_iter: int = 1
+    """Inference iterations per env step (0th order; the first order is updated once per
+    step). ref 1. With the Gauss-Newton sweep one iteration converges: 1, 2 and 3 gave the
+    same success on moving balls (8 trials at 4 and 8 px/step), so 1 (the cheapest)."""
     ext_solver: str = "sweep"
     """How extrinsic units are updated: ``"jacobi"`` = one Euler step of Algorithm 6 per
     iteration for all levels at once (the paper; information crosses one level per
@@ -71,6 +72,11 @@ class AgentConfig:
     (level 5). ref: not given (lengths are beliefs); keeps potential bodies rigid."""
     pi_x_ext: float = 1.0
     """Extrinsic dynamics precision. ref 1.0."""
+    pi_x_ext_tool: float = 0.1
+    """Extrinsic dynamics precision of the tool pathway (levels 4, 5), whose extrinsic
+    intentions pull it towards the ball configuration (paper). Low: after the grasp the
+    tool pathway must stay on the observed tool (it carries the real grip), the arm and
+    the ball configuration do the reaching. ref 1.0."""
     pi_x_free: float = 0.01
     """Extrinsic dynamics precision at levels 1-3, which have no intentions (their 'stay'
     prior of zero velocity would brake every velocity of the chain). ref 1.0."""
@@ -117,6 +123,16 @@ class AgentConfig:
     configuration is a posture of this body, so the inverse kinematics is the nearest one
     (no drift in the redundant null space). Not in the paper (0); measured: 0.2 biases the
     potential configurations off their targets (tens of px) and 0 works, so 0."""
+    pi_grasp_axis: float = 0.0
+    """Prior precision of the tool pathway's virtual joint angle towards 0 while the tool
+    is free: the tool's affordance, to be held at its origin in line with the hand, so the
+    arm approaches along the tool's axis and the grasped tool extends the arm (a reversed
+    grip leaves the tip behind the hand). Not in the paper (0). Tried 0.5: no gain on
+    moving balls (8 trials) and it biases the tool pathway off the origin in perception,
+    so off (0)."""
+    pi_x_grip: float = 4.0
+    """Intrinsic dynamics precision of the ball configuration's virtual link, which copies
+    the tool pathway's (the real grip) under the reach-ball intention. Not in the paper."""
     pull_target: bool = False
     """Whether an intention's dynamics error also pulls the target entity's belief.
     Paper's gradient: yes; tuned: no (the target belief stays on its observations)."""

@@ -38,6 +38,10 @@ def intention_matrices(targets: list[dict[int, int]], n_entity: int = 3) -> np.n
 
 # Level 4 (end effector) causes: stay, reach tool, reach ball (paper eqs. i_e,s / i_e,t / i_e,b).
 K_LEVEL4 = intention_matrices([{}, {ARM: TOOL_E}, {ARM: BALL_E, TOOL_E: BALL_E}])
+# Levels 1-4 intrinsic (joint space), same causes: the arm's joints pursue the potential
+# configuration's; once the tool is held (reach ball) the tool pathway's joints follow the
+# arm's, since the tool is then part of the arm (its virtual link gives the real grip).
+K_LEVEL4_INT = intention_matrices([{}, {ARM: TOOL_E}, {ARM: BALL_E, TOOL_E: ARM}])
 # Level 5 (virtual) causes: stay, reach ball (tool tip pulled to the ball configuration).
 K_LEVEL5_EXT = intention_matrices([{}, {TOOL_E: BALL_E}])
 # Level 5 intrinsic, reach ball: the ball configuration adopts the tool's grip (its virtual

@@ -232,8 +232,9 @@ def chain_predictions(mu_int: np.ndarray) -> Chain:
     return Chain(pred, c, s, length)
 
 
-def _reverse_cumsum(a: np.ndarray, axis: int = 1) -> np.ndarray:
-    return np.flip(np.cumsum(np.flip(a, axis=axis), axis=axis), axis=axis)
+def _reverse_cumsum(a: np.ndarray) -> np.ndarray:
+    """Cumulative sum from the tip (last level) to the base along axis 1."""
+    return np.cumsum(a[:, ::-1], axis=1)[:, ::-1]
 
 
 def backward_messages(chain: Chain, force: np.ndarray) -> np.ndarray:
@@ -332,7 +333,7 @@ def chain_jacobian(chain: Chain) -> np.ndarray:
 
 def gauss_newton_step(
     J: np.ndarray, pi_data: np.ndarray, grad: np.ndarray, prior_diag: np.ndarray,
-    damping: float,
+    damping: float, gn_vars: np.ndarray | None = None,
 ) -> np.ndarray:
     """Damped Gauss-Newton preconditioning of an intrinsic gradient (per pathway).
 
@@ -341,12 +342,28 @@ def gauss_newton_step(
     data precisions, ``grad`` and ``prior_diag`` ``(B or 1, L, E, 2)``. Returns the step
     ``(B, L, E, 2)``: the local Newton step of the free energy (the properly damped
     preconditioner of SPEC 2.4; damping keeps it bounded near singular postures).
+
+    ``gn_vars`` ``(L, 2)`` bool selects the variables solved jointly (default all); the
+    others (e.g. link lengths held by a strong prior) get a diagonal step scaled by the
+    Gershgorin bound of their rows of ``J^T Pi J`` (which cannot overshoot).
     """
     b, n_lvl, n_ent = grad.shape[:3]
-    Jf = J.reshape(J.shape[:4] + (-1,))  # (B, i, E, c, n)
-    H = np.einsum("biec,biecm,biecn->bemn", np.broadcast_to(pi_data, J.shape[:4]), Jf, Jf)
-    diag = np.broadcast_to(prior_diag, grad.shape).transpose(0, 2, 1, 3).reshape(b, n_ent, -1)
-    H = H + (diag + damping)[..., None] * np.eye(H.shape[-1])
-    g = grad.transpose(0, 2, 1, 3).reshape(b, n_ent, -1, 1)
-    step = np.linalg.solve(H, g)[..., 0]
+    n = n_lvl * 2
+    sel = np.ones(n, bool) if gn_vars is None else np.asarray(gn_vars, bool).reshape(-1)
+    # (B, E, i*c, n): rows are data components, columns intrinsic variables
+    Jf = J.reshape(b, n_lvl, n_ent, 3, n).transpose(0, 2, 1, 3, 4).reshape(b, n_ent, -1, n)
+    pw = np.broadcast_to(pi_data, (b, n_lvl, n_ent, 3)).transpose(0, 2, 1, 3).reshape(
+        b, n_ent, -1, 1)
+    JW = Jf * pw
+    diag = np.broadcast_to(prior_diag, grad.shape).transpose(0, 2, 1, 3).reshape(b, n_ent, n)
+    g = grad.transpose(0, 2, 1, 3).reshape(b, n_ent, n)
+    step = np.empty_like(g)
+    if (~sel).any():
+        curv = (np.abs(JW[..., ~sel]) * np.abs(Jf).sum(axis=-1, keepdims=True)).sum(axis=2)
+        step[..., ~sel] = g[..., ~sel] / (curv + diag[..., ~sel] + damping)
+    Js, JWs = Jf[..., sel], JW[..., sel]
+    H = np.matmul(JWs.swapaxes(-1, -2), Js)
+    k = int(sel.sum())
+    H[..., np.arange(k), np.arange(k)] += diag[..., sel] + damping
+    step[..., sel] = np.linalg.solve(H, g[..., sel, None])[..., 0]
     return step.reshape(b, n_ent, n_lvl, 2).transpose(0, 2, 1, 3)
