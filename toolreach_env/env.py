@@ -73,8 +73,9 @@ def sample_start(
     """Draw a start state as SPEC 1.1 prescribes.
 
     A moving object starts uniformly in the arena (its whole extent inside, a margin of its
-    radius from the walls); a static one where the task is possible: the tool origin within
-    0.9 x arm length of the base and over 100 px from it, the ball within 0.9 x (arm + tool).
+    radius from the walls); a static one (speed 0, whatever the condition) where the task is
+    possible: the tool origin within 0.9 x arm length of the base and over 100 px from it, the
+    ball within 0.9 x (arm + tool).
     Neither starts within 60 px of the hand. Tool angle and directions are uniform; a speed of
     None is drawn uniformly in [0, 8] px/step for a moving object (0 for a static one).
     """
@@ -92,7 +93,7 @@ def sample_start(
     margin = 4.0  # px: the tool's collision radius plus a little
     while True:
         angle = float(rng.uniform(-math.pi, math.pi))
-        if tool_moving:
+        if t_speed > 0.0:
             origin = rng.uniform(-half + margin, half - margin, size=2)
         else:
             r = math.sqrt(rng.uniform(100.0**2, (0.9 * arm) ** 2))
@@ -103,7 +104,7 @@ def sample_start(
         if inside and np.hypot(*(origin - hand)) > 60.0:
             break
     while True:
-        if ball_moving:
+        if b_speed > 0.0:
             ball = rng.uniform(-half + ball_radius, half - ball_radius, size=2)
         else:
             r = math.sqrt(rng.uniform(0.0, (0.9 * (arm + tool_length)) ** 2))
@@ -211,7 +212,7 @@ class ToolReachEnv(gym.Env):
     ## Starting State
     Joint angles `start_angles` (default -40, 0, 0, 0 degrees; `"random"`: uniform in
     [-180, 180) degrees each). A moving object starts uniformly in the arena (its whole extent
-    inside); a static tool's origin uniformly in the annulus 100 px to 0.9 x arm length around
+    inside); a static one (speed 0) where the task is possible: a tool's origin uniformly in the annulus 100 px to 0.9 x arm length around
     the base, a static ball uniformly in the disc of radius 0.9 x (arm + tool). Neither starts
     within 60 px of the hand. Tool angle and directions of motion are uniform. A moving
     object's speed is `tool_speed` / `ball_speed`, or uniform in [0, 8] px/step at each reset
