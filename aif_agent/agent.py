@@ -59,6 +59,8 @@ class Params:
     prior0: np.ndarray  # (L, E, 2) prior curvature of the 0th order (sweep solver)
     pi_ext_safe: np.ndarray  # (L, E, 3) extrinsic precisions, no zeros
     gn_vars: np.ndarray  # (L, 2) variables solved jointly by Gauss-Newton
+    rows0: np.ndarray  # (1, E, L * 3) data precision per Jacobian row, 0th order
+    prior1: np.ndarray  # (L, E, 2) prior curvature of the first order
     curv_ext: np.ndarray  # (L, E, 3) curvature of visual likelihoods
     eta_len: np.ndarray  # (L, E)
     base: np.ndarray  # (1, 1, E, 3)
@@ -134,7 +136,9 @@ def make_params(cfg: AgentConfig) -> Params:
     gn_vars[:, 0] = True
     gn_vars[4, 1] = True
     return Params(cfg, ent_mask, vis_mask, pi_vis, pi_ext, pi_x_int, pi_x_int_le, pi_x_ext, pi_x_ext_le,
-                  curv_int, pi_data0, prior0, pi_ext_safe, gn_vars, curv_ext,
+                  curv_int, pi_data0, prior0, pi_ext_safe, gn_vars,
+                  pi_data0.transpose(0, 2, 1, 3).reshape(1, N_ENTITY, -1),
+                  np.broadcast_to(pi_x_int_le, (N_LEVEL, N_ENTITY, 2)).copy(), curv_ext,
                   eta_len, base, model)
 
 
@@ -340,7 +344,7 @@ def chain_step(
     m = params.ent_mask[None, :, :, None]
     chain, w, eps_vis, eps_ext = _visual_messages(state, inp, params)
     dyn = _dynamics(state, params, v4, v5)
-    J = units.chain_jacobian(chain)
+    Jp = units.pathway_jacobian(chain)
 
     # ---- first temporal order -------------------------------------------------------
     mu1 = state.mu_int1
@@ -357,9 +361,8 @@ def chain_step(
     pi_data1 = np.empty(vis1.shape + (3,))
     pi_data1[...] = pi_xe[None, ..., None]
     pi_data1[..., :2] += vis1[..., None]
-    step1 = units.gauss_newton_step(J, cfg.pi_ext1 * pi_data1, grad1 * m,
-                                    params.pi_x_int_le[None], cfg.gn_damping,
-                                    params.gn_vars)
+    rows1 = cfg.pi_ext1 * pi_data1.transpose(0, 2, 1, 3).reshape(pi_data1.shape[0], N_ENTITY, -1)
+    step1 = units.joint_gauss_newton_step(Jp, rows1, grad1 * m, params.prior1, cfg.gn_damping)
     mu1 += cfg.lr * step1 * m
     state.mu_ext1 = (vel + units.forward_deviations(chain, w1 / max(cfg.pi_ext1, 1e-12))) * m
 
@@ -378,11 +381,11 @@ def chain_step(
     for k in range(n_iter):
         if k > 0:
             chain, w, eps_vis, eps_ext = _visual_messages(state, inp, params)
-            J = units.chain_jacobian(chain)
+            Jp = units.pathway_jacobian(chain)
         grad, eps_prop = _intrinsic_priors(state, inp, params)
         grad += units.intrinsic_messages(chain, w) + g_dyn
-        step0 = units.gauss_newton_step(J, params.pi_data0, grad * m, params.prior0,
-                                        cfg.gn_damping, params.gn_vars)
+        step0 = units.joint_gauss_newton_step(Jp, params.rows0, grad * m, params.prior0,
+                                              cfg.gn_damping)
         state.mu_int += (cfg.dt * mu1 + cfg.lr * step0) * m
         state.mu_int[..., 0] = wrap_angle(state.mu_int[..., 0])
         np.clip(state.mu_int[..., 1], 0.02, 2.0, out=state.mu_int[..., 1])

@@ -367,3 +367,51 @@ def gauss_newton_step(
     H[..., np.arange(k), np.arange(k)] += diag[..., sel] + damping
     step[..., sel] = np.linalg.solve(H, g[..., sel, None])[..., 0]
     return step.reshape(b, n_ent, n_lvl, 2).transpose(0, 2, 1, 3)
+
+
+def pathway_jacobian(chain: Chain) -> np.ndarray:
+    """Jacobian of each pathway's predictions wrt its joint angles and virtual length.
+
+    Columns: ``theta`` of levels 1-5 and ``l`` of level 5 (the body's link lengths are
+    known); rows: (level, [p_x, p_y, phi]). Shape ``(B, E, L * 3, L + 1)``, laid out for
+    batched matrix products (the same entries as :func:`chain_jacobian`).
+    """
+    p = chain.pred[..., :2].transpose(0, 2, 1, 3)  # (B, E, L, 2)
+    b, n_ent, n_lvl, _ = p.shape
+    joints = np.concatenate((np.zeros_like(p[:, :, :1]), p[:, :, :-1]), axis=2)
+    d = p[:, :, :, None, :] - joints[:, :, None, :, :]  # (B, E, i, k, 2)
+    tri = np.tril(np.ones((n_lvl, n_lvl)))
+    J = np.zeros((b, n_ent, n_lvl, 3, n_lvl + 1))
+    J[:, :, :, 0, :n_lvl] = -ANGLE_SCALE * d[..., 1] * tri
+    J[:, :, :, 1, :n_lvl] = ANGLE_SCALE * d[..., 0] * tri
+    J[:, :, :, 2, :n_lvl] = tri
+    J[:, :, -1, 0, n_lvl] = chain.c[:, -1]
+    J[:, :, -1, 1, n_lvl] = chain.s[:, -1]
+    return J.reshape(b, n_ent, n_lvl * 3, n_lvl + 1)
+
+
+def joint_gauss_newton_step(
+    Jp: np.ndarray, pi_rows: np.ndarray, grad: np.ndarray, prior_diag: np.ndarray,
+    damping: float,
+) -> np.ndarray:
+    """Damped Gauss-Newton step on the joint angles and the virtual length.
+
+    Solves ``(Jp^T Pi Jp + diag(prior) + damping I) step = grad`` per batch element and
+    entity: Jp from :func:`pathway_jacobian`, ``pi_rows`` ``(B or 1, E, L * 3)`` the data
+    precision of each row, ``grad`` ``(B, L, E, 2)`` and ``prior_diag`` ``(L, E, 2)`` or
+    broadcastable. Returns ``(B, L, E, 2)`` with zero for the body's link lengths.
+    """
+    b, n_lvl, n_ent = grad.shape[:3]
+    g = np.concatenate((grad[..., 0].transpose(0, 2, 1), grad[:, -1:, :, 1].transpose(0, 2, 1)),
+                       axis=-1)  # (B, E, L + 1)
+    prior = np.broadcast_to(prior_diag, (1, n_lvl, n_ent, 2))
+    diag = np.concatenate((prior[..., 0].transpose(0, 2, 1),
+                           prior[:, -1:, :, 1].transpose(0, 2, 1)), axis=-1) + damping
+    H = np.matmul((Jp * pi_rows[..., None]).swapaxes(-1, -2), Jp)
+    k = n_lvl + 1
+    H[..., np.arange(k), np.arange(k)] += diag
+    step = np.linalg.solve(H, g[..., None])[..., 0]
+    out = np.zeros_like(grad)
+    out[..., 0] = step[..., :n_lvl].transpose(0, 2, 1)
+    out[:, -1, :, 1] = step[..., n_lvl]
+    return out
