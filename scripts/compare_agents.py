@@ -7,8 +7,11 @@
 For each agent (``aif``, ``ppo`` once per model in ``--ppo-models``, ``oracle``, ``random``)
 it runs :func:`toolreach_env.runner.run` into ``OUT/runs/<name>/`` with ``resume=True``, so
 a finished run directory is reused as it is and an interrupted one continues (the runner
-refuses a directory of another configuration or changed agent code: delete it, or pass
-``--fresh``). An agent that cannot be loaded (e.g. ``aif`` while it is being written) is
+fingerprints each directory with the protocol, model file and agent and env code; a
+directory made by other code is deleted and redone unless ``--keep-stale``). Run
+directories of a protocol other than the default go to ``OUT/runs-<trials>x<steps>-seed<S>/``.
+``--trials-for AGENT=N`` runs one agent on the first ``N`` trials per condition only (the
+same trials as the others' first ``N``; its rows say so). An agent that cannot be loaded is
 skipped with a note. Then it writes into ``OUT``:
 
 * ``table.md``: accuracy, time and error per condition and per speed band (0-2, 3-5, 6-8
@@ -24,6 +27,7 @@ skipped with a note. Then it writes into ``OUT``:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import shutil
@@ -243,10 +247,17 @@ def plot_learning_curves(model_dirs: Sequence[Path], path: Path) -> bool:
     return True
 
 
+def _runs_dir(out: Path, protocol: ProtocolConfig) -> Path:
+    default = ProtocolConfig(conditions=protocol.conditions)
+    if protocol == default:
+        return out / "runs"
+    return out / f"runs-{protocol.n_trials}x{protocol.n_steps}-seed{protocol.seed}"
+
+
 def _run_agent(
     name: str, agent: str, options: Mapping[str, Any], protocol: ProtocolConfig, out: Path, args: argparse.Namespace
 ) -> list[dict[str, Any]] | None:
-    run_dir = out / "runs" / name
+    run_dir = _runs_dir(out, protocol) / name
     if args.no_run:
         records = load_records(run_dir / "trials.jsonl")
         return records or None
@@ -261,7 +272,15 @@ def _run_agent(
         progress=not args.no_progress,
     )
     print(f"compare_agents: {name} -> {run_dir}", file=sys.stderr)
-    result = run(config, run_dir, resume=True)
+    try:
+        result = run(config, run_dir, resume=True)
+    except RunError as exc:
+        if "different configuration" not in str(exc) or args.keep_stale:
+            raise
+        # results of older code or another protocol: derived data, so redo them
+        print(f"compare_agents: {name}: stale run ({exc}); rerunning", file=sys.stderr)
+        shutil.rmtree(run_dir)
+        result = run(config, run_dir, resume=True)
     print(f"compare_agents: {name}: {result.new_trials} new trials, {result.wall_time:.0f} s", file=sys.stderr)
     return list(result.records)
 
@@ -279,8 +298,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "comparison")
     parser.add_argument("--no-run", action="store_true", help="only rebuild outputs from existing run dirs")
     parser.add_argument("--fresh", action="store_true", help="delete and redo the agents' run dirs")
+    parser.add_argument(
+        "--keep-stale",
+        action="store_true",
+        help="skip (do not redo) a run dir made by other code or another protocol",
+    )
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument(
+        "--trials-for",
+        action="append",
+        default=[],
+        metavar="AGENT=N",
+        help="run AGENT on the first N trials per condition only (e.g. aif=45), repeatable",
+    )
     args = parser.parse_args(argv)
+    reduced = {}
+    for item in args.trials_for:
+        agent, _, count = item.partition("=")
+        reduced[agent] = int(count)
 
     conditions = DEFAULT_CONDITIONS
     protocol = ProtocolConfig(conditions=conditions, n_trials=args.trials, n_steps=args.steps, seed=args.seed)
@@ -295,7 +330,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             seeds = []
             for model in models:
                 name = f"ppo-{model.parent.name}"
-                records = _run_agent(name, "ppo", {"model": str(model)}, protocol, out, args)
+                try:
+                    records = _run_agent(name, "ppo", {"model": str(model)}, protocol, out, args)
+                except RunError as exc:
+                    notes.append(f"{name}: {exc}")
+                    continue
                 if records:
                     per_seed[name] = run_stats(records, conditions)
                     seeds.append(per_seed[name])
@@ -307,13 +346,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not args.no_run and not agent_available(agent):
             notes.append(f"{agent}: not available here (cannot be imported), skipped")
             continue
+        own = protocol
+        label = agent
+        if agent in reduced and reduced[agent] != protocol.n_trials:
+            own = dataclasses.replace(protocol, n_trials=reduced[agent])
+            label = f"{agent} (first {own.n_trials} trials)"
+            notes.append(
+                f"{agent}: reduced protocol, the first {own.n_trials} of the {protocol.n_trials} trials per"
+                " condition (the same trials the other agents ran first)"
+            )
         try:
-            records = _run_agent(agent, agent, {}, protocol, out, args)
+            records = _run_agent(agent, agent, {}, own, out, args)
         except RunError as exc:
             notes.append(f"{agent}: {exc}")
             continue
         if records:
-            rows[agent] = run_stats(records, conditions)
+            rows[label] = run_stats(records, conditions)
     for name, stats in per_seed.items():
         rows[f"  {name}"] = stats
     if not rows:
