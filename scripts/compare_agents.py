@@ -223,11 +223,12 @@ def plot_learning_curves(model_dirs: Sequence[Path], path: Path) -> bool:
         color = f"C{index}"
         if evals:
             steps = [e["steps"] for e in evals]
-            axes[0].plot(steps, [100 * e["success"] for e in evals], color=color, marker="o", label=f"{directory.name} (all)")
+            axes[0].plot(steps, [100 * e["success"] for e in evals], color=color, marker="o", label=f"{directory.name} (all conditions)")
             for style, condition in zip(("--", ":", "-."), DEFAULT_CONDITIONS, strict=True):
                 key = f"success_{condition}"
                 if key in evals[0]:
-                    axes[0].plot(steps, [100 * e[key] for e in evals], color=color, ls=style, alpha=0.6, label=f"{directory.name} {condition}")
+                    label = condition if index == 0 else None
+                    axes[0].plot(steps, [100 * e[key] for e in evals], color=color, ls=style, alpha=0.6, label=label)
         points = [(c["steps"], c["ep_return_mean"]) for c in curve if c.get("ep_return_mean") is not None]
         if points:
             axes[1].plot(*zip(*points, strict=True), color=color, label=directory.name)
@@ -239,7 +240,7 @@ def plot_learning_curves(model_dirs: Sequence[Path], path: Path) -> bool:
     for ax in axes:
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize="x-small", ncol=2)
+    axes[0].legend(fontsize="x-small")
     axes[1].legend(fontsize="small")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -364,6 +365,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             rows[label] = run_stats(records, conditions)
     for name, stats in per_seed.items():
         rows[f"  {name}"] = stats
+    if args.ppo_models is None:
+        dirs = sorted(d for d in (ROOT / "models" / "ppo").glob("seed*") if (d / "curve.jsonl").is_file())
+    else:
+        dirs = sorted({m.parent for m in models})
+    curves = plot_learning_curves(dirs, out / "learning_curves.png")
     if not rows:
         print("compare_agents: nothing to compare", file=sys.stderr)
         return 1
@@ -375,8 +381,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         json.dumps({"protocol": protocol.to_dict(), "rows": rows, "notes": notes}, indent=1, default=_json_default) + "\n"
     )
     plot_scores({k: v for k, v in rows.items() if not k.startswith("  ")}, conditions, out / "scores.png")
-    dirs = sorted({m.parent for m in models})
-    curves = plot_learning_curves(dirs, out / "learning_curves.png")
     print(table)
     print(f"written: {out}/table.md, comparison.json, scores.png" + (", learning_curves.png" if curves else ""))
     return 0
