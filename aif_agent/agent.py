@@ -98,6 +98,7 @@ def make_params(cfg: AgentConfig) -> Params:
     vis_mask[4, BALL] = 1.0  # ball at the virtual level
     pi_vis = vis_mask * cfg.pi_vis_obj
     pi_vis[:4, ARM] = cfg.pi_vis_arm
+    pi_vis[3, TOOL] = cfg.pi_vis_origin
     pi_ext = np.empty((N_LEVEL, N_ENTITY, 3))
     pi_ext[..., :2] = cfg.pi_ext_pos
     pi_ext[..., 2] = cfg.pi_ext_phi
@@ -314,9 +315,15 @@ def _intrinsic_priors(state: AgentState, inp: Inputs, params: Params) -> tuple:
         theta = mu_int[:, :N_JOINT, :, 0]
         grad[:, :N_JOINT, 1:, 0] += cfg.pi_body * wrap_angle(theta[..., :1] - theta[..., 1:])
     if cfg.pi_grasp_axis > 0:
-        # affordance of the free tool: grasped by its origin, in line with the hand
-        grad[:, 4, TOOL, 0] -= cfg.pi_grasp_axis * (1.0 - inp.touch) * wrap_angle(
-            mu_int[:, 4, TOOL, 0])
+        # affordance of the free tool: grasped by its origin, in line with the hand, where
+        # that posture is reachable (the wrist point behind the origin within reach)
+        origin, tip = inp.y_vis[:, 3, TOOL], inp.y_vis[:, 4, TOOL]
+        axis = tip - origin
+        axis = axis / np.maximum(np.linalg.norm(axis, axis=-1, keepdims=True), 1e-9)
+        wrist = origin - params.eta_len[3, ARM] * axis
+        reach = 0.95 * params.eta_len[:3, ARM].sum()
+        gate = (1.0 - inp.touch) * (np.linalg.norm(wrist, axis=-1) < reach)
+        grad[:, 4, TOOL, 0] -= cfg.pi_grasp_axis * gate * wrap_angle(mu_int[:, 4, TOOL, 0])
     return grad, eps_prop
 
 

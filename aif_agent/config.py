@@ -61,6 +61,9 @@ class AgentConfig:
     drifts 40-80 px from the real hand (SPEC 2.4)."""
     pi_vis_obj: float = 1.0
     """Visual precision of tool origin, tool tip and ball. ref 1.0."""
+    pi_vis_origin: float = 1.0
+    """Visual precision of the tool origin (the grasp point) for the tool pathway's hand.
+    ref 1.0. (10 made the tool pathway stick in a conflict with the grasp-axis prior.)"""
     pi_ext_pos: float = 20.0
     """Extrinsic likelihood precision, positions. ref 0.5 -> 20: a stiff kinematic chain
     (the extrinsic beliefs stay within a few px of the forward kinematics of their
@@ -123,13 +126,15 @@ class AgentConfig:
     configuration is a posture of this body, so the inverse kinematics is the nearest one
     (no drift in the redundant null space). Not in the paper (0); measured: 0.2 biases the
     potential configurations off their targets (tens of px) and 0 works, so 0."""
-    pi_grasp_axis: float = 0.0
+    pi_grasp_axis: float = 0.1
     """Prior precision of the tool pathway's virtual joint angle towards 0 while the tool
     is free: the tool's affordance, to be held at its origin in line with the hand, so the
     arm approaches along the tool's axis and the grasped tool extends the arm (a reversed
-    grip leaves the tip behind the hand). Not in the paper (0). Tried 0.5: no gain on
-    moving balls (8 trials) and it biases the tool pathway off the origin in perception,
-    so off (0)."""
+    grip leaves the tip behind the hand). Not in the paper (0). Measured on moving balls
+    at 5-8 px/step (10 trials each): 0 -> 0.9/0.9/0.8/0.6, 0.1 -> 0.9/1.0/0.9/0.8; 0.5
+    loses grasps. The prior acts only while the in-line posture is reachable (wrist point
+    ``origin - l_4 * tool direction`` within 0.95 of the first three links' reach),
+    otherwise it would hold the hand off the origin."""
     pi_x_grip: float = 4.0
     """Intrinsic dynamics precision of the ball configuration's virtual link, which copies
     the tool pathway's (the real grip) under the reach-ball intention. Not in the paper."""
