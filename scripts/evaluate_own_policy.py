@@ -60,7 +60,7 @@ def make_policy(batch_size: int, env_kwargs: Mapping[str, Any], **options: Any) 
 
 
 def main() -> None:
-    """Evaluate in-process, then through the runner into results/own-policy."""
+    """Evaluate in-process, then through the runner into runs/own-policy."""
     protocol = ProtocolConfig(conditions=("static", "moving_ball"), n_trials=9, n_steps=1000)
     config = RunConfig(protocol=protocol, agent="evaluate_own_policy:make_policy", workers=1)
 
@@ -69,7 +69,7 @@ def main() -> None:
     print(summary_markdown(summarize(records), by_speed=False))
 
     # 2. The full runner: resumable run directory with summary.json, summary.md, scores.png.
-    result = run(config, "results/own-policy", resume=True)
+    result = run(config, "runs/own-policy", resume=True)
     print(f"{len(result.records)} trials in {result.out}/ ({result.new_trials} new)")
 
 

@@ -117,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument(
         "--out",
         type=Path,
-        help="run directory (default: results/AGENT-<hash of the configuration and code>)",
+        help="run directory (default: runs/AGENT-<hash of the configuration and code>)",
     )
     evaluate.add_argument(
         "--resume", action="store_true", help="continue the run in --out, rerunning nothing"
@@ -144,8 +144,8 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument(
         "--out",
         type=Path,
-        default=Path("results/compare"),
-        help="prefix of the written files PREFIX.md and PREFIX.png (default: results/compare)",
+        default=Path("runs/compare"),
+        help="prefix of the written files PREFIX.md and PREFIX.png (default: runs/compare)",
     )
     compare.add_argument("--by-speed", action="store_true", help="include the per-speed rows")
 
@@ -160,7 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--agent", help="agent to run instead of the best available")
     _add_protocol_arguments(demo, trials=DEMO_TRIALS, steps=DEMO_STEPS)
     demo.add_argument(
-        "--out", type=Path, help="run directory (default: results/demo-AGENT-<hash of the configuration and code>)"
+        "--out", type=Path, help="run directory (default: runs/demo-AGENT-<hash of the configuration and code>)"
     )
 
     commands.add_parser(
@@ -238,7 +238,7 @@ def _run_config(args: argparse.Namespace, agent: str) -> RunConfig:
 
 def _default_out(config: RunConfig, prefix: str) -> Path:
     digest = hashlib.sha256(json.dumps(config.fingerprint(), sort_keys=True).encode()).hexdigest()
-    return Path("results") / f"{prefix}-{digest[:8]}"
+    return Path("runs") / f"{prefix}-{digest[:8]}"
 
 
 def _report(result_out: Path, summary: dict[str, Any], by_speed: bool) -> None:

@@ -14,6 +14,7 @@ starts where the task is possible: tool origin within ``0.9 x`` arm length of th
 over 100 px from it; ball within ``0.9 x (arm + tool)`` of the base. A moving object starts
 uniformly in the arena, at least its size from the walls. Every object starts over 60 px
 from the hand at the start angles, the tool fully inside the arena, the tool angle uniform.
+The env's :func:`~toolreach_env.env.sample_start` draws the layout, so both agree.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+
+from toolreach_env.env import sample_start
 
 __all__ = [
     "BALL_RADIUS",
@@ -50,14 +53,6 @@ DEFAULT_CONDITIONS: tuple[str, ...] = ("moving_tool", "moving_ball", "moving_bot
 
 BALL_RADIUS = 24.0
 """Ball radius in px (SPEC 1.1; not an env argument)."""
-TOOL_WALL_MARGIN = 10.0
-"""Both tool ends start at least this far (px) from the walls."""
-HAND_CLEARANCE = 60.0
-"""No object starts within this distance (px) of the hand at the start angles."""
-STATIC_TOOL_MIN_RADIUS = 100.0
-"""A static tool origin starts over this distance (px) from the base."""
-REACH_FRACTION = 0.9
-"""Static objects start within this fraction of the relevant reach."""
 
 _ENV_DEFAULTS: Mapping[str, Any] = {
     "link_lengths": (100.0, 140.0, 180.0, 80.0),
@@ -185,6 +180,7 @@ class TrialSpec:
     tool_speed: float | None = None
     ball_direction: float | None = None
     ball_speed: float | None = None
+    start_angles: tuple[float, ...] | None = None  # degrees; only when the env's are "random"
 
     @property
     def key(self) -> tuple[str, int]:
@@ -204,6 +200,8 @@ class TrialSpec:
         if self.ball_speed is not None:
             options["ball_speed"] = self.ball_speed
             options["ball_direction"] = self.ball_direction
+        if self.start_angles is not None:
+            options["start_angles"] = np.array(self.start_angles, dtype=np.float64)
         return options
 
     def to_dict(self) -> dict[str, Any]:
@@ -211,99 +209,55 @@ class TrialSpec:
         data = asdict(self)
         data["tool_pos"] = list(self.tool_pos)
         data["ball_pos"] = list(self.ball_pos)
+        if self.start_angles is not None:
+            data["start_angles"] = list(self.start_angles)
         return data
 
 
-def _hand_position(geometry: Mapping[str, Any]) -> np.ndarray | None:
-    """Hand position at the start angles (None if they are random)."""
-    start = geometry["start_angles"]
-    if isinstance(start, str):
-        return None
-    absolute = np.cumsum(np.deg2rad(np.asarray(start, dtype=np.float64)))
-    lengths = np.asarray(geometry["link_lengths"], dtype=np.float64)
-    return np.array([np.sum(lengths * np.cos(absolute)), np.sum(lengths * np.sin(absolute))])
-
-
-def _far_from_hand(point: np.ndarray, hand: np.ndarray | None) -> bool:
-    return hand is None or float(np.linalg.norm(point - hand)) > HAND_CLEARANCE
-
-
-def _in_disc(rng: np.random.Generator, r_min: float, r_max: float) -> np.ndarray:
-    """A point uniform by area in the annulus ``r_min <= r <= r_max`` around the base."""
-    radius = math.sqrt(rng.uniform(r_min**2, r_max**2))
-    angle = rng.uniform(0.0, 2.0 * math.pi)
-    return np.array([radius * math.cos(angle), radius * math.sin(angle)])
-
-
-def _inside(point: np.ndarray, half: float, margin: float) -> bool:
-    return bool(np.all(np.abs(point) <= half - margin))
-
-
-def _place_tool(
-    rng: np.random.Generator, geometry: Mapping[str, Any], static: bool, hand: np.ndarray | None
-) -> tuple[np.ndarray, float]:
-    half = float(geometry["arena_size"]) / 2.0
-    length = float(geometry["tool_length"])
-    arm = float(np.sum(geometry["link_lengths"]))
-    for _ in range(10_000):
-        angle = float(rng.uniform(-math.pi, math.pi))
-        if static:
-            origin = _in_disc(rng, STATIC_TOOL_MIN_RADIUS, REACH_FRACTION * arm)
-        else:
-            origin = rng.uniform(-half + TOOL_WALL_MARGIN, half - TOOL_WALL_MARGIN, size=2)
-        tip = origin + length * np.array([math.cos(angle), math.sin(angle)])
-        if (
-            _inside(origin, half, TOOL_WALL_MARGIN)
-            and _inside(tip, half, TOOL_WALL_MARGIN)
-            and _far_from_hand(origin, hand)
-            and _far_from_hand(tip, hand)
-        ):
-            return origin, angle
-    raise RuntimeError("could not place the tool: check the arena and arm geometry")
-
-
-def _place_ball(
-    rng: np.random.Generator, geometry: Mapping[str, Any], static: bool, hand: np.ndarray | None
-) -> np.ndarray:
-    half = float(geometry["arena_size"]) / 2.0
-    reach = float(np.sum(geometry["link_lengths"])) + float(geometry["tool_length"])
-    for _ in range(10_000):
-        if static:
-            ball = _in_disc(rng, 0.0, REACH_FRACTION * reach)
-        else:
-            ball = rng.uniform(-half + BALL_RADIUS, half - BALL_RADIUS, size=2)
-        if _inside(ball, half, BALL_RADIUS) and _far_from_hand(ball, hand):
-            return ball
-    raise RuntimeError("could not place the ball: check the arena and arm geometry")
-
-
 def make_trial(config: ProtocolConfig, condition: str, index: int) -> TrialSpec:
-    """The trial ``index`` of ``condition`` (independent of every other trial)."""
+    """The trial ``index`` of ``condition`` (independent of every other trial).
+
+    The layout is drawn by the env's own :func:`toolreach_env.env.sample_start` from a
+    generator seeded by ``(base seed, condition, index)``, so the protocol and the env agree
+    on where objects may start.
+    """
     if condition not in CONDITIONS:
         raise ValueError(f"unknown condition {condition!r}: use one of {', '.join(CONDITIONS)}")
     sequence = np.random.SeedSequence(config.seed, spawn_key=(CONDITIONS.index(condition), index))
     env_seed = int(sequence.generate_state(1)[0])
     rng = np.random.default_rng(sequence)
     geometry = config.geometry()
-    hand = _hand_position(geometry)
     tool_moves, ball_moves = _moving(condition)
     speed = float(index % config.speed_levels) if (tool_moves or ball_moves) else 0.0
-    tool_direction = float(rng.uniform(-math.pi, math.pi))
-    ball_direction = float(rng.uniform(-math.pi, math.pi))
-    origin, tool_angle = _place_tool(rng, geometry, not (tool_moves and speed > 0), hand)
-    ball = _place_ball(rng, geometry, not (ball_moves and speed > 0), hand)
+    random_start = isinstance(geometry["start_angles"], str)
+    if random_start:
+        start_deg = rng.uniform(-180.0, 180.0, size=4)
+    else:
+        start_deg = np.asarray(geometry["start_angles"], dtype=np.float64)
+    start = sample_start(
+        rng,
+        condition=condition,
+        start_angles=np.deg2rad(start_deg),
+        link_lengths=np.asarray(geometry["link_lengths"], dtype=np.float64),
+        tool_length=float(geometry["tool_length"]),
+        ball_radius=BALL_RADIUS,
+        arena_size=float(geometry["arena_size"]),
+        tool_speed=speed if tool_moves else None,
+        ball_speed=speed if ball_moves else None,
+    )
     return TrialSpec(
         condition=condition,
         index=index,
         speed=speed,
         seed=env_seed,
-        tool_pos=(float(origin[0]), float(origin[1])),
-        tool_angle=tool_angle,
-        ball_pos=(float(ball[0]), float(ball[1])),
-        tool_direction=tool_direction if tool_moves else None,
+        tool_pos=(float(start.tool_pos[0]), float(start.tool_pos[1])),
+        tool_angle=start.tool_angle,
+        ball_pos=(float(start.ball_pos[0]), float(start.ball_pos[1])),
+        tool_direction=start.tool_direction if tool_moves else None,
         tool_speed=speed if tool_moves else None,
-        ball_direction=ball_direction if ball_moves else None,
+        ball_direction=start.ball_direction if ball_moves else None,
         ball_speed=speed if ball_moves else None,
+        start_angles=tuple(float(a) for a in start_deg) if random_start else None,
     )
 
 
