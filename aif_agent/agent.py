@@ -58,7 +58,6 @@ class Params:
     pi_data0: np.ndarray  # (1, L, E, 3) data precisions of the 0th-order chain
     prior0: np.ndarray  # (L, E, 2) prior curvature of the 0th order (sweep solver)
     pi_ext_safe: np.ndarray  # (L, E, 3) extrinsic precisions, no zeros
-    gn_vars: np.ndarray  # (L, 2) variables solved jointly by Gauss-Newton
     rows0: np.ndarray  # (1, E, L * 3) data precision per Jacobian row, 0th order
     prior1: np.ndarray  # (L, E, 2) prior curvature of the first order
     curv_ext: np.ndarray  # (L, E, 3) curvature of visual likelihoods
@@ -131,13 +130,8 @@ def make_params(cfg: AgentConfig) -> Params:
     pi_data0[..., :2] = pi_vis[None, ..., None]
     prior0 = curv_int + 2.0 * cfg.lambda_int ** 2 * pi_x_int_le
     pi_ext_safe = np.maximum(pi_ext, 1e-12)
-    # joint angles and the virtual link's length jointly; body link lengths (held by their
-    # prior) diagonally
-    gn_vars = np.zeros((N_LEVEL, 2), bool)
-    gn_vars[:, 0] = True
-    gn_vars[4, 1] = True
     return Params(cfg, ent_mask, vis_mask, pi_vis, pi_ext, pi_x_int, pi_x_int_le, pi_x_ext, pi_x_ext_le,
-                  curv_int, pi_data0, prior0, pi_ext_safe, gn_vars,
+                  curv_int, pi_data0, prior0, pi_ext_safe,
                   pi_data0.transpose(0, 2, 1, 3).reshape(1, N_ENTITY, -1),
                   np.broadcast_to(pi_x_int_le, (N_LEVEL, N_ENTITY, 2)).copy(), curv_ext,
                   eta_len, base, model)

@@ -284,30 +284,6 @@ def intrinsic_messages(chain: Chain, w: np.ndarray) -> np.ndarray:
     return vjp_int(w, chain.length, chain.c, chain.s)
 
 
-def chain_curvature(chain: Chain, pi_pos: np.ndarray, pi_phi: np.ndarray) -> np.ndarray:
-    """Gershgorin bound of the curvature of the chain's data terms wrt [theta, l].
-
-    ``pi_pos, pi_phi`` ``(B or 1, L, E)``: precision of the position / orientation data
-    at each level. For level-``i`` data the Jacobian wrt joint ``k <= i`` has norm
-    ``pi * |p_i - p_{k-1}|`` (theta) and 1 (l); the bound sums, over the data levels,
-    ``|J_ik| * sum_j |J_ij|``. Returns ``(B, L, E, 2)``.
-    """
-    p = chain.pred[..., :2]
-    base = np.zeros_like(p[:, :1])
-    joints = np.concatenate((base, p[:, :-1]), axis=1)  # (B, L, E, 2) joint k position
-    # r[b, i, k, e] = |p_i - joint_k| for k <= i
-    r = np.linalg.norm(p[:, :, None] - joints[:, None], axis=-1)
-    n = p.shape[1]
-    tri = np.tril(np.ones((n, n)))[None, :, :, None]
-    jt = ANGLE_SCALE * r * tri  # |d p_i / d theta_k|
-    row_i = (jt + tri).sum(axis=2, keepdims=True)  # sum over all joints' theta and l
-    d_theta = (pi_pos[:, :, None] * jt * row_i).sum(axis=1)
-    d_len = (pi_pos[:, :, None] * tri * row_i).sum(axis=1)
-    # orientation data: d phi_i / d theta_k = 1 for k <= i
-    d_theta = d_theta + (pi_phi[:, :, None] * tri * tri.sum(axis=2, keepdims=True)).sum(axis=1)
-    return np.stack((d_theta, d_len), axis=-1)
-
-
 def chain_jacobian(chain: Chain) -> np.ndarray:
     """Jacobian of every level's extrinsic prediction wrt every intrinsic belief.
 

@@ -147,3 +147,28 @@ def test_wrap_angle_maps_to_half_open_interval(a):
     w = K.wrap_angle(np.array(a))
     assert -1.0 <= w < 1.0
     assert np.isclose(np.cos(np.pi * w), np.cos(np.pi * a))
+
+
+def test_pathway_gauss_newton_equals_general_solver_on_joint_angles():
+    """The fast solver (joint angles + virtual length, batched matmul) against the general
+    one on the full Jacobian with the same variable selection."""
+    rng = np.random.default_rng(9)
+    mu_int, _ = _random_beliefs(rng, (3, 5, 3))
+    chain = units.chain_predictions(mu_int)
+    J = units.chain_jacobian(chain)
+    Jp = units.pathway_jacobian(chain)
+    ref = np.concatenate((J[..., 0], J[:, :, :, :, 4:5, 1]), axis=-1)
+    np.testing.assert_array_equal(Jp, ref.transpose(0, 2, 1, 3, 4).reshape(3, 3, 15, 6))
+    grad = rng.normal(size=mu_int.shape)
+    grad[:, :4, :, 1] = 0.0
+    pi = rng.uniform(size=(1, 5, 3, 3))
+    prior = rng.uniform(0.1, 1.0, (5, 3, 2))
+    sel = np.zeros((5, 2), bool)
+    sel[:, 0] = True
+    sel[4, 1] = True
+    a = units.gauss_newton_step(J, pi, grad, prior, 0.01, sel)
+    b = units.joint_gauss_newton_step(Jp, pi.transpose(0, 2, 1, 3).reshape(1, 3, 15), grad,
+                                      prior, 0.01)
+    np.testing.assert_allclose(b[..., 0], a[..., 0], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(b[:, 4, :, 1], a[:, 4, :, 1], rtol=1e-10, atol=1e-12)
+    assert np.all(b[:, :4, :, 1] == 0.0)
