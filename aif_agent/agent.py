@@ -1,15 +1,31 @@
 """The deep hybrid active-inference agent: state, one step (Algorithm 3), thin shell.
 
 Algorithm 3 of Appendix A, per env step: every ``n_tau`` steps the discrete model is
-updated (Algorithm 4, with the hidden causes from Bayesian model comparison); then
-``n_iter`` inference sweeps update every intrinsic and extrinsic unit (Algorithms 5, 6) of
-the 5 levels x 3 entities at once; log evidence is accumulated (Algorithm 2); finally the
-action follows the proprioceptive prediction errors, ``a_dot = -dg_p/da^T Pi_p eps_p``.
+updated (Algorithm 4, with the hidden causes from Bayesian model comparison); then the
+intrinsic and extrinsic units (Algorithms 5, 6) of the 5 levels x 3 entities are updated
+at once; log evidence is accumulated (Algorithm 2); finally the action follows the
+proprioceptive prediction errors, ``a_dot = -dg_p/da^T Pi_p eps_p``.
 
 Entities: 0 arm, 1 tool pathway, 2 ball pathway. Levels 0-3 are the joints, level 4 the
 virtual (tool) level, which has no arm entity (masked out).
-"""
 
+Two solvers for the units (``AgentConfig.ext_solver``):
+
+* ``"jacobi"`` (:func:`inference_sweep`): Algorithms 5 and 6 as written, one Euler step
+  of every unit per iteration (optionally with a Gershgorin-damped diagonal
+  preconditioner). Information crosses one level per iteration: the lag of SPEC 2.4.
+* ``"sweep"`` (:func:`chain_step`, default): the extrinsic units are relaxed to their
+  fixed point within the iteration (base-to-tip sweep of predictions, tip-to-base sweep of
+  the precision-weighted errors, both as cumulative sums over levels), and each pathway's
+  intrinsic update is preconditioned by its damped Gauss-Newton curvature. The first
+  temporal order gets the same treatment through the generalised likelihood
+  ``x' = J x_i'``, so observed object velocities carry the potential configurations along.
+
+Where intentions act (tuned, SPEC 2.1 allows it): joint space at levels 1-4 (the arm's
+joints pursue the potential configuration's, with the target's velocity fed forward),
+weak extrinsic intentions at levels 4-5 (paper; they also feed model comparison), and the
+ball configuration's virtual link copying the tool pathway's (the real grip).
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
