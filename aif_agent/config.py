@@ -43,9 +43,12 @@ class AgentConfig:
     curvature (a diagonal preconditioner that dominates the Gauss-Newton curvature, so it
     cannot diverge), instead of one learning rate for all. The first temporal order still
     moves the 0th by ``dt * mu'``. Paper/ref: plain Euler (False)."""
-    gn_damping: float = 0.01
+    gn_damping: float = 0.2
     """Damping added to the Gauss-Newton curvature of each pathway in the sweep solver
-    (normalised units): bounds the step near singular postures (as damped least squares)."""
+    (normalised units): bounds the step near singular postures (as damped least squares).
+    0.01 -> 0.2: with 0.01 a pathway whose target is out of reach flips between two
+    postures every step (the arm chatters at full speed); measured 10 trials each, moving
+    tool 1 px/step 0.8 -> 1.0, moving ball 7 px/step 0.8 -> 1.0."""
     lr: float = 1.0
     """Fraction of the preconditioned step taken per iteration (1 = the Gershgorin-safe
     step)."""
