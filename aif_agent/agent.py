@@ -138,6 +138,8 @@ def make_params(cfg: AgentConfig) -> Params:
     curv_int[:N_JOINT, 1:, 0] += cfg.pi_body
     curv_int[..., 1] += cfg.pi_len
     curv_int[4, TOOL, 0] += cfg.pi_grasp_axis
+    curv_int[4, BALL] += cfg.pi_grip
+    curv_int[:N_JOINT, TOOL, 0] += cfg.pi_in_hand
     curv_ext = np.zeros((N_LEVEL, N_ENTITY, 3))
     curv_ext[..., :2] += pi_vis[..., None]
     curv_int += 1e-6
@@ -313,7 +315,9 @@ def _visual_messages(state: AgentState, inp: Inputs, params: Params):
     return chain, w, eps_vis, eps_ext
 
 
-def _intrinsic_priors(state: AgentState, inp: Inputs, params: Params) -> tuple:
+def _intrinsic_priors(
+    state: AgentState, inp: Inputs, params: Params, v5: np.ndarray | None = None
+) -> tuple:
     """Gradients of the static priors and of proprioception on the intrinsic 0th order."""
     cfg = params.cfg
     mu_int = state.mu_int
@@ -334,6 +338,16 @@ def _intrinsic_priors(state: AgentState, inp: Inputs, params: Params) -> tuple:
         reach = 0.95 * params.eta_len[:3, ARM].sum()
         gate = (1.0 - inp.touch) * (np.linalg.norm(wrist, axis=-1) < reach)
         grad[:, 4, TOOL, 0] -= cfg.pi_grasp_axis * gate * wrap_angle(mu_int[:, 4, TOOL, 0])
+    if cfg.pi_in_hand > 0:
+        # once touch reports the grasp, the tool pathway's body is the arm itself
+        theta = mu_int[:, :N_JOINT, :, 0]
+        grad[:, :N_JOINT, TOOL, 0] += cfg.pi_in_hand * inp.touch[:, None] * wrap_angle(
+            theta[..., ARM] - theta[..., TOOL])
+    if cfg.pi_grip > 0 and v5 is not None:
+        # reaching the ball, the ball configuration holds the tool as the tool pathway does
+        diff = mu_int[:, 4, TOOL] - mu_int[:, 4, BALL]
+        diff[:, 0] = wrap_angle(diff[:, 0])
+        grad[:, 4, BALL] += cfg.pi_grip * v5[:, 1:2] * diff
     return grad, eps_prop
 
 
@@ -399,7 +413,7 @@ def chain_step(
         if k > 0:
             chain, w, eps_vis, eps_ext = _visual_messages(state, inp, params)
             Jp = units.pathway_jacobian(chain)
-        grad, eps_prop = _intrinsic_priors(state, inp, params)
+        grad, eps_prop = _intrinsic_priors(state, inp, params, v5)
         grad += units.intrinsic_messages(chain, w) + g_dyn
         step0 = units.joint_gauss_newton_step(Jp, params.rows0, grad * m, params.prior0,
                                               cfg.gn_damping)

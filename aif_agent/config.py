@@ -64,18 +64,22 @@ class AgentConfig:
     drifts 40-80 px from the real hand (SPEC 2.4)."""
     pi_vis_obj: float = 1.0
     """Visual precision of tool origin, tool tip and ball. ref 1.0."""
-    pi_vis_origin: float = 1.0
+    pi_vis_origin: float = 5.0
     """Visual precision of the tool origin (the grasp point) for the tool pathway's hand.
-    ref 1.0. (10 made the tool pathway stick in a conflict with the grasp-axis prior.)"""
+    ref 1.0 -> 5: the hand must end within the 15 px grasp radius, so the origin wins a
+    conflict with the grasp-axis preference (at 1 that prior held the tool pathway's hand
+    13-18 px off the origin in perception tests; at 5, within 4 px)."""
     pi_ext_pos: float = 20.0
     """Extrinsic likelihood precision, positions. ref 0.5 -> 20: a stiff kinematic chain
     (the extrinsic beliefs stay within a few px of the forward kinematics of their
     intrinsic beliefs; the sweep solver has no stability limit on it)."""
     pi_ext_phi: float = 20.0
     """Extrinsic likelihood precision, orientation. ref 1.0 -> 20 (as positions)."""
-    pi_len: float = 4.0
-    """Prior precision of link lengths towards the known body (levels 1-4) and tool length
-    (level 5). ref: not given (lengths are beliefs); keeps potential bodies rigid."""
+    pi_len: float = 0.1
+    """Prior precision of the virtual link's length towards the nominal tool length (the
+    body's link lengths are known and not updated by the sweep solver). ref: not given.
+    4 -> 0.1: the grip point lies up to 15 px along the tool, so the tool pathway must
+    read the length off the tip observation, not the prior."""
     pi_x_ext: float = 1.0
     """Extrinsic dynamics precision. ref 1.0."""
     pi_x_ext_tool: float = 0.1
@@ -141,6 +145,17 @@ class AgentConfig:
     pi_x_grip: float = 4.0
     """Intrinsic dynamics precision of the ball configuration's virtual link, which copies
     the tool pathway's (the real grip) under the reach-ball intention. Not in the paper."""
+    pi_grip: float = 20.0
+    """Precision of the ball configuration's virtual link (angle and length) towards the
+    tool pathway's, weighted by the level-5 reach-ball cause: once the tool is held the
+    ball configuration must use the real grip; with only the dynamics copy (pi_x_grip) a
+    ball out of reach bends the virtual link and the arm follows a posture for a bent
+    tool. Not in the paper (0)."""
+    pi_in_hand: float = 20.0
+    """Precision of the tool pathway's joint angles (levels 1-4) towards the arm's once
+    touch reports the grasp: the tool is then held by this arm, so the tool pathway's
+    virtual joint is the real grip angle (otherwise it is relative to a different hand
+    orientation, and the ball configuration copies a wrong grip). Not in the paper (0)."""
     pull_target: bool = False
     """Whether an intention's dynamics error also pulls the target entity's belief.
     Paper's gradient: yes; tuned: no (the target belief stays on its observations)."""

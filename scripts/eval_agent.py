@@ -83,11 +83,33 @@ def run_group(policy_factory, specs, condition, n_steps, window, env_kwargs, tra
     return res
 
 
+def summarize(paths: list[str]) -> str:
+    """Markdown table (condition, speed, n, agent, oracle, ratio, hand error) from JSONs."""
+    rows = []
+    for p in paths:
+        rows += json.loads(Path(p).read_text())["results"]
+    lines = ["| condition | speed | n | agent success | oracle success | ratio | target |"
+             " agent picked | median hand-belief error (px) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: (r["condition"], r["speed"])):
+        a, o = r.get("agent_success"), r.get("oracle_success")
+        ratio = (a / o) if (a is not None and o) else float("nan")
+        target = "" if r["condition"] == "static" else ("0.9" if r["speed"] <= 4 else "0.7")
+        lines.append(f"| {r['condition']} | {r['speed']} | {r['n']} | {a:.2f} | "
+                     f"{'' if o is None else f'{o:.2f}'} | {ratio:.2f} | {target} | "
+                     f"{r.get('agent_picked', float('nan')):.2f} | "
+                     f"{r.get('hand_err_median', float('nan')):.1f} |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--summarize", nargs="+", default=None,
+                    help="print a markdown table of earlier --json outputs and exit")
     ap.add_argument("--conditions", nargs="+", default=["static"])
     ap.add_argument("--speeds", nargs="+", type=int, default=[0])
     ap.add_argument("--n", type=int, default=10, help="trials per condition and speed")
+    ap.add_argument("--n-static", type=int, default=None, help="trials for static")
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--window", type=int, default=300)
     ap.add_argument("--seed", type=int, default=0)
@@ -97,6 +119,9 @@ def main(argv=None):
     ap.add_argument("--env-opt", nargs="*", default=[], help="env kwargs key=value")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
+    if args.summarize:
+        print(summarize(args.summarize))
+        return
     options = {k: parse_value(v) for k, v in (o.split("=", 1) for o in args.opt)}
     env_kwargs = {k: parse_value(v) for k, v in (o.split("=", 1) for o in args.env_opt)}
     proto = ProtocolConfig.create(env_kwargs=env_kwargs, n_steps=args.steps, seed=args.seed)
@@ -106,7 +131,7 @@ def main(argv=None):
         speeds = [0] if cond == "static" else args.speeds
         for speed in speeds:
             if cond == "static":
-                idx = list(range(args.n))
+                idx = list(range(args.n_static or args.n))
             else:
                 idx = [speed + 9 * k for k in range(args.n)]
             specs = [make_trial(proto, cond, i) for i in idx]
