@@ -417,6 +417,10 @@ def chain_step(
         grad += units.intrinsic_messages(chain, w) + g_dyn
         step0 = units.joint_gauss_newton_step(Jp, params.rows0, grad * m, params.prior0,
                                               cfg.gn_damping)
+        if cfg.gn_max_step > 0:
+            # trust region: bound each pathway's joint-space step (per iteration)
+            norm = np.sqrt((step0[..., 0] ** 2).sum(axis=1, keepdims=True))  # (B, 1, E)
+            step0 = step0 * np.minimum(1.0, cfg.gn_max_step / np.maximum(norm, 1e-12))[..., None]
         state.mu_int += (cfg.dt * mu1 + cfg.lr * step0) * m
         state.mu_int[..., 0] = wrap_angle(state.mu_int[..., 0])
         np.clip(state.mu_int[..., 1], 0.02, 2.0, out=state.mu_int[..., 1])

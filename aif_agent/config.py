@@ -49,6 +49,9 @@ class AgentConfig:
     0.01 -> 0.2: with 0.01 a pathway whose target is out of reach flips between two
     postures every step (the arm chatters at full speed); measured 10 trials each, moving
     tool 1 px/step 0.8 -> 1.0, moving ball 7 px/step 0.8 -> 1.0."""
+    gn_max_step: float = 0.0
+    """Trust region: largest joint-space step (norm over levels, units of 180 deg) of a
+    pathway per iteration; 0 = none."""
     lr: float = 1.0
     """Fraction of the preconditioned step taken per iteration (1 = the Gershgorin-safe
     step)."""
