@@ -39,10 +39,10 @@ class AgentConfig:
     tip-to-base sweep of messages and a base-to-tip sweep of predictions (vectorised
     cumulative sums), so an observation at the tip reaches every joint in one iteration."""
     precondition: bool = True
-    """Scale each belief's gradient step by the inverse Gershgorin bound of its local
-    curvature (a diagonal preconditioner that dominates the Gauss-Newton curvature, so it
-    cannot diverge), instead of one learning rate for all. The first temporal order still
-    moves the 0th by ``dt * mu'``. Paper/ref: plain Euler (False)."""
+    """Jacobi solver only: scale each belief's gradient step by the inverse Gershgorin
+    bound of its local curvature (a diagonal preconditioner that dominates the
+    Gauss-Newton curvature, so it cannot diverge) instead of one learning rate for all.
+    Paper/ref: plain Euler (False). The sweep solver always uses Gauss-Newton steps."""
     gn_damping: float = 0.2
     """Damping added to the Gauss-Newton curvature of each pathway in the sweep solver
     (normalised units): bounds the step near singular postures (as damped least squares).
@@ -51,10 +51,11 @@ class AgentConfig:
     tool 1 px/step 0.8 -> 1.0, moving ball 7 px/step 0.8 -> 1.0."""
     gn_max_step: float = 0.0
     """Trust region: largest joint-space step (norm over levels, units of 180 deg) of a
-    pathway per iteration; 0 = none."""
+    pathway per iteration; 0 = none. Tried 0.03 with damping 0.02-0.05 instead of damping
+    0.2: the tool pathway lost the tool after the grasp, so off."""
     lr: float = 1.0
-    """Fraction of the preconditioned step taken per iteration (1 = the Gershgorin-safe
-    step)."""
+    """Fraction of the (Gauss-Newton or Gershgorin-preconditioned) step taken per
+    iteration; 1 = the full step."""
     n_settle: int = 60
     """Perception-only iterations at reset (no intention, no action), so that the potential
     configurations start already inferred. ref 0."""
@@ -141,8 +142,8 @@ class AgentConfig:
     is free: the tool's affordance, to be held at its origin in line with the hand, so the
     arm approaches along the tool's axis and the grasped tool extends the arm (a reversed
     grip leaves the tip behind the hand). Not in the paper (0). Measured on moving balls
-    at 5-8 px/step (10 trials each): 0 -> 0.9/0.9/0.8/0.6, 0.1 -> 0.9/1.0/0.9/0.8; 0.5
-    loses grasps. The prior acts only while the in-line posture is reachable (wrist point
+    at 5/6/7/8 px/step (10 trials each, origin precision 1): 0 -> 0.8/0.9/1.0/0.7,
+    0.1 -> 1.0/1.0/1.0/1.0; 0.5 loses grasps. The prior acts only while the in-line posture is reachable (wrist point
     ``origin - l_4 * tool direction`` within 0.95 of the first three links' reach),
     otherwise it would hold the hand off the origin."""
     pi_x_grip: float = 4.0
@@ -186,11 +187,19 @@ class AgentConfig:
     # --- action --------------------------------------------------------------------------
     action_gain: float = 1.0
     """Step of the action update a_dot = -dg_p/da^T Pi_p eps_p per env step (joint angle
-    command, units 180 deg). ref dt 0.3 (applied in deg as rad, a bug)."""
+    command, units 180 deg, then converted to rad/step / max_joint_speed). ref: dt 0.3."""
     action_ff: float = 1.0
     """Feed-forward of the arm belief's first-order (velocity) prediction to the motor
     command (generalised proprioceptive prediction): the motor reflex fulfils the
     predicted joint velocity, the P term removes the remaining position error. ref 0."""
+
+    def __post_init__(self) -> None:
+        if self.ext_solver not in ("sweep", "jacobi"):
+            raise ValueError(f"ext_solver={self.ext_solver!r}: expected 'sweep' or 'jacobi'")
+        if int(self.n_iter) < 1 or int(self.n_tau) < 1 or int(self.horizon) < 1:
+            raise ValueError("n_iter, n_tau and horizon must be >= 1")
+        if len(self.link_lengths) != 4 or min(self.link_lengths) <= 0:
+            raise ValueError(f"link_lengths={self.link_lengths!r}: expected 4 positive values")
 
     @property
     def arm_length(self) -> float:

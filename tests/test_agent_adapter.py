@@ -87,3 +87,10 @@ def test_action_is_desired_joint_speed_over_max_speed():
     eps = A.wrap_angle(inp.y_prop - st.mu_int[:, :4, 0, 0])
     cmd = -cfg.action_gain * cfg.pi_prop * eps * np.pi / cfg.max_joint_speed
     np.testing.assert_allclose(cmd, 0.2, rtol=1e-9)
+
+
+def test_config_rejects_unknown_solver_and_bad_geometry():
+    with pytest.raises(ValueError, match="ext_solver"):
+        AgentConfig(ext_solver="euler")
+    with pytest.raises(ValueError, match="link_lengths"):
+        AgentConfig(link_lengths=(100.0, 140.0, 180.0))
