@@ -163,6 +163,30 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", type=Path, help="run directory (default: runs/demo-AGENT-<hash of the configuration and code>)"
     )
 
+    video = commands.add_parser(
+        "video",
+        help="film one benchmark trial (mp4 or gif), with the agent's beliefs drawn on top",
+        description=(
+            "Run trial --trial of --condition (the benchmark layout for --seed) with an agent and"
+            " write its frames to OUT (.mp4 or .gif). Agents that expose beliefs (aif) get them"
+            " drawn translucently; others (oracle, ppo, random) show the plain scene."
+        ),
+    )
+    video.add_argument("--agent", required=True, help=f"agent name ({', '.join(AGENTS)}) or 'module:factory'")
+    video.add_argument("--condition", required=True, help=f"one of {', '.join(CONDITIONS)}")
+    video.add_argument("--trial", type=_non_negative_int, default=0, help="trial index (default 0)")
+    video.add_argument("--trials", type=_positive_int, default=150, help="trials per condition (default 150)")
+    video.add_argument("--steps", type=_positive_int, default=3000, help="env steps (default 3000)")
+    video.add_argument("--seed", type=_non_negative_int, default=0, help="base seed of the trials (default 0)")
+    video.add_argument("--every", type=_positive_int, default=3, help="keep one frame every N steps (default 3)")
+    video.add_argument("--fps", type=_positive_int, default=30, help="frames per second (default 30)")
+    video.add_argument("--model", type=Path, help="model file, for agents that need one (ppo)")
+    video.add_argument(
+        "--env", type=_key_value, action="append", default=[], metavar="KEY=VALUE", help="env keyword argument"
+    )
+    video.add_argument("--out", type=Path, required=True, help="output file, .mp4 or .gif")
+    video.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     commands.add_parser(
         "train-ppo",
         add_help=False,
@@ -320,6 +344,42 @@ def _comparison_table(summaries: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _video(args: argparse.Namespace) -> int:
+    from toolreach_env.policy import AgentNotFoundError
+    from toolreach_env.video import record_trial_video
+
+    options: dict[str, Any] = {}
+    if args.model is not None:
+        if not args.model.exists():
+            raise RunError(f"--model {str(args.model)!r} does not exist")
+        options["model"] = str(args.model)
+    if args.out.exists():
+        raise RunError(f"--out {str(args.out)!r} already exists: remove it or choose another file")
+    try:
+        result = record_trial_video(
+            args.agent,
+            args.condition,
+            args.trial,
+            args.out,
+            n_trials=args.trials,
+            steps=args.steps,
+            seed=args.seed,
+            every=args.every,
+            fps=args.fps,
+            env_kwargs=dict(args.env),
+            agent_options=options,
+            progress=not args.no_progress,
+        )
+    except (AgentNotFoundError, ValueError) as exc:
+        raise RunError(str(exc)) from None
+    grasp = "not grasped" if result.grasp_step < 0 else f"grasped at step {result.grasp_step}"
+    print(
+        f"wrote {result.path} ({result.frames} frames of {result.steps} steps; {grasp};"
+        f" final tip-ball {result.final_tip_to_ball:.0f} px)"
+    )
+    return 0
+
+
 def _agents(_: argparse.Namespace) -> int:
     for name, spec in AGENTS.items():
         status = "available" if agent_available(name) else "not available"
@@ -335,7 +395,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if os.getcwd() not in sys.path:  # so that --agent mymodule:make_policy finds ./mymodule.py
         sys.path.insert(0, os.getcwd())
-    handlers = {"evaluate": _evaluate, "compare": _compare, "demo": _demo, "agents": _agents}
+    handlers = {"evaluate": _evaluate, "compare": _compare, "demo": _demo, "video": _video, "agents": _agents}
     try:
         return handlers[args.command](args)
     except RunError as exc:
