@@ -864,6 +864,16 @@ def train(
                 f"resume: out_dir={str(out)!r} was trained with another config or seed; resume with"
                 " the same ones or choose another out_dir"
             )
+    if resume and checkpoint is not None and checkpoint[0] >= timesteps:
+        # already trained that far: report it and touch nothing
+        return TrainResult(
+            out_dir=out,
+            model_path=out / MODEL_FILE,
+            num_timesteps=checkpoint[0],
+            session_steps=0,
+            wall_time=0.0,
+            steps_per_second=float("nan"),
+        )
     torch.set_num_threads(1)
     out.mkdir(parents=True, exist_ok=True)
     meta = {**record, "versions": _versions(), "command": " ".join(sys.argv)}

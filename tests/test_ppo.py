@@ -255,3 +255,24 @@ def test_bad_config_values_name_the_setting() -> None:
         ppo.load_config(conditions=["flying"])
     with pytest.raises(ppo.PPOConfigError, match="dense"):
         ppo.load_config(env_kwargs={"reward_mode": "sparse"})
+
+
+def test_resuming_a_finished_run_touches_nothing(tmp_path: Path) -> None:
+    config = _tiny_config()
+    run = tmp_path / "run"
+    ppo.train(config, run, 128, seed=0)
+    before = _snapshot(run)
+    result = ppo.train(config, run, 128, seed=0, resume=True)
+    assert result.num_timesteps == 128 and result.session_steps == 0
+    assert _snapshot(run) == before
+
+
+def test_resume_continues_a_run_that_holds_only_its_final_model(tmp_path: Path) -> None:
+    import shutil
+
+    config = _tiny_config()
+    run = tmp_path / "run"
+    ppo.train(config, run, 128, seed=0)
+    shutil.rmtree(run / "checkpoints")  # what a committed model directory holds
+    result = ppo.train(config, run, 256, seed=0, resume=True)
+    assert result.num_timesteps == 256 and result.session_steps == 128
