@@ -140,12 +140,15 @@ class AgentConfig:
     pi_grasp_axis: float = 0.1
     """Prior precision of the tool pathway's virtual joint angle towards 0 while the tool
     is free: the tool's affordance, to be held at its origin in line with the hand, so the
-    arm approaches along the tool's axis and the grasped tool extends the arm (a reversed
-    grip leaves the tip behind the hand). Not in the paper (0). Measured on moving balls
-    at 5/6/7/8 px/step (10 trials each, origin precision 1): 0 -> 0.8/0.9/1.0/0.7,
-    0.1 -> 1.0/1.0/1.0/1.0; 0.5 loses grasps. The prior acts only while the in-line posture is reachable (wrist point
+    grasped tool extends the arm (a reversed grip leaves the tip behind the hand). Not in
+    the paper (0). Acts only while the in-line posture is reachable (wrist point
     ``origin - l_4 * tool direction`` within 0.95 of the first three links' reach),
-    otherwise it would hold the hand off the origin."""
+    otherwise it would hold the hand off the origin. Measured on moving balls at 5/6/7/8
+    px/step (10 trials each): 0 -> 0.8/0.9/1.0/0.7, 0.1 -> 1.0/1.0/1.0/1.0 (origin
+    precision 1), and at 5/8 px/step with origin precision 5: 0 -> 0.8/0.6, 0.1 -> 0.8/0.8;
+    0.5 loses grasps. Limitation: it shapes the tool pathway, not the approach; the hand
+    usually meets the origin on its way (median grasp at step ~36), so 40-50 % of grips
+    stay reversed (|angle| > 90 deg) for any precision 0.1-1.0, which costs reach."""
     pi_x_grip: float = 4.0
     """Intrinsic dynamics precision of the ball configuration's virtual link, which copies
     the tool pathway's (the real grip) under the reach-ball intention. Not in the paper."""
