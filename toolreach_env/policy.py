@@ -24,7 +24,9 @@ __all__ = [
     "Policy",
     "PolicyFactory",
     "SeedablePolicy",
+    "AGENT_SOURCES",
     "agent_available",
+    "agent_source",
     "load_factory",
     "resolve_agent",
     "scale_to_action",
@@ -40,6 +42,10 @@ AGENTS: Mapping[str, str] = MappingProxyType(
     }
 )
 """Registered agents: name -> ``"module:factory"`` (read-only)."""
+
+AGENT_SOURCES: Mapping[str, str] = MappingProxyType({"aif": "aif_agent"})
+"""Code whose change changes an agent's results, where it is more than the factory's own
+module (a package name means all of its files). Hashed into a run's configuration."""
 
 
 class AgentNotFoundError(ValueError):
@@ -83,6 +89,11 @@ class SeedablePolicy(Policy, Protocol):
 
 PolicyFactory = Callable[..., Policy]
 """``make_policy(batch_size: int, env_kwargs: dict, **options) -> Policy``."""
+
+
+def agent_source(agent: str) -> str:
+    """The module or package whose sources determine ``agent``'s behaviour."""
+    return AGENT_SOURCES.get(agent, resolve_agent(agent).partition(":")[0])
 
 
 def resolve_agent(agent: str) -> str:

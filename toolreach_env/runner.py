@@ -44,6 +44,7 @@ from toolreach_env.policy import (
     AgentNotFoundError,
     Policy,
     PolicyFactory,
+    agent_source,
     load_factory,
     resolve_agent,
     stack_observations,
@@ -154,8 +155,8 @@ class RunConfig:
         if "model" in options:
             data["model_sha256"] = _sha256(Path(options["model"]))
         data["code"] = {
-            "env": _source_digest(self.env.partition(":")[0], ENV_SOURCES),
-            "agent": _source_digest(resolve_agent(self.agent).partition(":")[0]),
+            "env": _source_digest(self.env.partition(":")[0].split(".")[0], ENV_SOURCES),
+            "agent": _source_digest(agent_source(self.agent)),
         }
         return json.loads(json.dumps(data))  # tuples -> lists: compares equal to the stored JSON
 
@@ -176,14 +177,13 @@ ENV_SOURCES = ("env.py", "physics.py", "wrappers.py", "protocol.py")
 
 
 def _source_digest(module_name: str, names: Sequence[str] | None = None) -> str | None:
-    """sha256 of the Python sources of ``module_name``'s top-level package (or module).
+    """sha256 of the Python sources of ``module_name``: every file of a package, or one module.
 
     ``names`` limits a package to those files. None when the sources cannot be found. Part
     of a run's configuration, so that results of changed code are not mixed with old ones.
     """
-    top = module_name.split(".")[0]
     try:
-        spec = importlib.util.find_spec(top)
+        spec = importlib.util.find_spec(module_name)
     except (ImportError, ValueError):
         return None
     if spec is None:
