@@ -117,6 +117,46 @@ class AIFPolicy:
         """The agent's trace (SPEC 2.3)."""
         return self.agent.trace()
 
+    def overlay(self, index: int) -> dict[str, Any]:
+        """What ``toolreach video`` draws over trial ``index`` of the batch (read only).
+
+        ``arms``: the potential configurations for the tool and the ball (joints from the
+        base through the extrinsic beliefs of levels 1-5 of those pathways, px);
+        ``markers``: the arm entity's belief of its hand; ``text``: the most probable
+        discrete state and next discrete action, short for the video's status line (e.g.
+        ``"at tool/grasped -> ball"``, the next action being stay, tool or ball).
+        """
+        from .discrete import ACTION_NAMES
+        from .recorder import state_name
+
+        st = self.agent.state
+        if st is None:
+            return {}
+        first = self.agent.params.model.policies[:, 0]
+        p_action = [st.q_pi[index, first == u].sum() for u in range(len(ACTION_NAMES))]
+        action = ACTION_NAMES[int(np.argmax(p_action))].removeprefix("to_")
+        text = f"{state_name(int(np.argmax(st.s[index]))).replace(' / ', '/')} -> {action}"
+        return belief_overlay(st.mu_ext[index], self.agent.config.arm_length, text)
+
+
+TOOL_GHOST = (230, 140, 0)
+BALL_GHOST = (40, 160, 70)
+HAND_BELIEF = (40, 90, 220)
+
+
+def belief_overlay(mu_ext: np.ndarray, arm_length: float, text: str = "") -> dict[str, Any]:
+    """Overlay dict (arms, markers, text) from one trial's ``mu_ext`` ``(L, E, 3)``.
+
+    Shared by :meth:`AIFPolicy.overlay` and the figures drawn from recorded traces.
+    """
+    base = np.zeros((1, 2))
+    arms = [
+        (label, np.vstack((base, mu_ext[:, e, :2] * arm_length)), color)
+        for label, e, color in (("tool configuration", 1, TOOL_GHOST), ("ball configuration", 2, BALL_GHOST))
+    ]
+    hand = mu_ext[3, 0, :2] * arm_length
+    return {"arms": arms, "markers": [("hand belief", hand, HAND_BELIEF)], "text": text}
+
 
 def make_policy(batch_size: int, env_kwargs: dict | None = None, **options: Any) -> AIFPolicy:
     """Factory for the runner: ``options`` override :class:`AgentConfig` fields."""

@@ -391,3 +391,37 @@ def joint_gauss_newton_step(
     out[..., 0] = step[..., :n_lvl].transpose(0, 2, 1)
     out[:, -1, :, 1] = step[..., n_lvl]
     return out
+
+
+UPDATE_COMPONENTS: tuple[str, ...] = ("derivative", "prev_level", "next_level", "visual", "dynamics")
+"""Names of the terms of :func:`extrinsic_update_components`, in order."""
+
+
+def extrinsic_update_components(
+    mu_int: np.ndarray,
+    mu_ext1: np.ndarray,
+    err: Errors,
+    pi_ext: np.ndarray,
+    pi_vis: np.ndarray,
+    dyn_grad: np.ndarray,
+) -> np.ndarray:
+    """The terms of Algorithm 6's 0th-order update (paper eq. of the extrinsic update), apart.
+
+    Returns ``(B, 5, L, E, 3)`` stacked in the order of :data:`UPDATE_COMPONENTS`:
+
+    0. ``mu_ext1``, the 1st-order derivative;
+    1. ``-Pi_e eps_e``, the extrinsic prediction error from the previous level (the level's
+       own error against the prediction of its parent);
+    2. ``dg_e/dx_e^T Pi_e eps_e,child``, the extrinsic prediction error from the next level;
+    3. ``dg_v^T Pi_v eps_v``, the visual prediction error;
+    4. ``d eta'/d mu^T Pi_x eps_x``, the backward dynamics error (``dyn_grad``).
+
+    Their sum is :func:`extrinsic_update`'s ``dmu_ext`` for the same inputs. ``pi_ext``
+    ``(L, E, 3)``, ``pi_vis`` ``(L, E)``; the rest as in :func:`extrinsic_update`.
+    """
+    w_ext = pi_ext * err.eps_ext
+    nxt = np.zeros_like(w_ext)
+    nxt[:, :-1] = vjp_ext(w_ext[:, 1:], mu_int[:, 1:, :, 1], err.c[:, 1:], err.s[:, 1:])
+    vis = np.zeros_like(w_ext)
+    vis[..., :2] = pi_vis[..., None] * err.eps_vis
+    return np.stack((np.broadcast_to(mu_ext1, w_ext.shape), -w_ext, nxt, vis, dyn_grad), axis=1)

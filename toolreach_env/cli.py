@@ -187,6 +187,48 @@ def build_parser() -> argparse.ArgumentParser:
     video.add_argument("--out", type=Path, required=True, help="output file, .mp4 or .gif")
     video.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+    trace = commands.add_parser(
+        "trace",
+        help="record the aif agent's beliefs over one trial (.npz) for `toolreach figures`",
+        description=(
+            "Run the aif agent on trial --trial of --condition and write its per-step beliefs,"
+            " errors, evidences, hidden causes and discrete states to OUT/traces/COND-KKK.npz."
+            " If OUT is a run directory of `toolreach evaluate`, its protocol (trials, steps,"
+            " seed, env) is the default, so the trace is of one of the run's trials."
+        ),
+    )
+    trace.add_argument("--condition", required=True, help=f"one of {', '.join(CONDITIONS)}")
+    trace.add_argument("--trial", type=_non_negative_int, default=0, help="trial index (default 0)")
+    trace.add_argument("--trials", type=_positive_int, help="trials per condition (default: the run's, or 150)")
+    trace.add_argument("--steps", type=_positive_int, help="env steps (default: the run's, or 3000)")
+    trace.add_argument("--seed", type=_non_negative_int, help="base seed (default: the run's, or 0)")
+    trace.add_argument(
+        "--env", type=_key_value, action="append", default=None, metavar="KEY=VALUE", help="env keyword argument"
+    )
+    trace.add_argument(
+        "--agent-option", type=_key_value, action="append", default=[], metavar="KEY=VALUE",
+        help="AgentConfig override (JSON value), repeatable",
+    )
+    trace.add_argument("--out", type=Path, required=True, help="run directory to write traces/ into")
+    trace.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    figures = commands.add_parser(
+        "figures",
+        help="the paper's figures (PNGs) from a run directory with traces",
+        description=(
+            "Write one PNG per paper figure to RUN_DIR/figures/: (a) frames with the agent's"
+            " potential configurations, (b) log evidences and discrete states, (c) hidden causes"
+            " and dynamics, (d) terms of the extrinsic update (these need a trace from"
+            " `toolreach trace --out RUN_DIR`), (e) scores against speed (needs a run of"
+            " `toolreach evaluate`). Default: every figure whose inputs RUN_DIR holds."
+        ),
+    )
+    figures.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="run directory")
+    figures.add_argument("--only", help="comma-separated figure letters, e.g. a,b,e")
+    figures.add_argument("--condition", help="condition of the trace to plot (default: the first recorded)")
+    figures.add_argument("--trial", type=_non_negative_int, help="trial of the trace to plot")
+    figures.add_argument("--out", type=Path, help="output directory (default RUN_DIR/figures)")
+
     commands.add_parser(
         "train-ppo",
         add_help=False,
@@ -380,6 +422,44 @@ def _video(args: argparse.Namespace) -> int:
     return 0
 
 
+def _trace(args: argparse.Namespace) -> int:
+    from aif_agent.figures import FigureError, record_trial_trace, trace_path
+
+    protocol: dict[str, Any] = {}
+    options = dict(args.agent_option)
+    if (args.out / "config.json").is_file():
+        run_config = json.loads((args.out / "config.json").read_text())
+        protocol = run_config.get("protocol", {})
+        if not options and run_config.get("agent") == "aif":
+            options = dict(run_config.get("agent_options", {}))
+    n_trials = args.trials or protocol.get("n_trials", 150)
+    steps = args.steps or protocol.get("n_steps", 3000)
+    seed = protocol.get("seed", 0) if args.seed is None else args.seed
+    env = dict(args.env) if args.env is not None else dict(protocol.get("env_kwargs", {}))
+    path = trace_path(args.out, args.condition, args.trial)
+    try:
+        record_trial_trace(
+            args.condition, args.trial, path, n_trials=n_trials, steps=steps, seed=seed,
+            env_kwargs=env, agent_options=options, progress=not args.no_progress,
+        )
+    except FigureError as exc:
+        raise RunError(str(exc)) from None
+    print(f"wrote {path} ({steps} steps, {path.stat().st_size / 1e6:.1f} MB)")
+    return 0
+
+
+def _figures(args: argparse.Namespace) -> int:
+    from aif_agent.figures import FigureError, make_figures
+
+    try:
+        paths = make_figures(args.run_dir, args.only, condition=args.condition, trial=args.trial, out=args.out)
+    except FigureError as exc:
+        raise RunError(str(exc)) from None
+    for path in paths:
+        print(f"wrote {path}")
+    return 0
+
+
 def _agents(_: argparse.Namespace) -> int:
     for name, spec in AGENTS.items():
         status = "available" if agent_available(name) else "not available"
@@ -395,7 +475,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if os.getcwd() not in sys.path:  # so that --agent mymodule:make_policy finds ./mymodule.py
         sys.path.insert(0, os.getcwd())
-    handlers = {"evaluate": _evaluate, "compare": _compare, "demo": _demo, "video": _video, "agents": _agents}
+    handlers = {
+        "evaluate": _evaluate, "compare": _compare, "demo": _demo, "video": _video,
+        "trace": _trace, "figures": _figures, "agents": _agents,
+    }
     try:
         return handlers[args.command](args)
     except RunError as exc:
