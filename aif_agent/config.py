@@ -123,11 +123,14 @@ class AgentConfig:
     from their observations (the reference's 45-110 px hand-belief drift, and the tool
     pathway losing the tool after the grasp); the arm is moved by the intrinsic
     intentions instead, the extrinsic ones mainly feed model comparison."""
-    lambda_int: float = 0.3
+    lambda_int: float = 0.2
     """Gain of intrinsic potential dynamics (joint space, levels 1-5), per env step.
-    ref 0.5 per 0.3 time units (0.15 per step) -> 0.3 per step: the arm closes 30 % of
+    ref 0.5 per 0.3 time units (0.15 per step) -> 0.2 per step: the arm closes 20 % of
     its joint-space gap to the potential configuration per step (saturating the motors
-    when far)."""
+    when far). Full protocol (seed 0 / seed 1, with pi_grasp_axis 0.5), accuracy moving
+    ball / moving both: 0.3 -> 94.7/88.0 and 92.7/90.0 %, 0.2 -> 96.0/89.3 and
+    92.7/92.0 %: a slower approach leaves the tool pathway time to settle on an in-line
+    grip before the hand meets the origin."""
     intrinsic_intentions: bool = True
     """Intentions also at the intrinsic level: the arm's joint beliefs pursue the potential
     configuration's (paper: 'similar functions can be defined at every level')."""
@@ -137,7 +140,7 @@ class AgentConfig:
     configuration is a posture of this body, so the inverse kinematics is the nearest one
     (no drift in the redundant null space). Not in the paper (0); measured: 0.2 biases the
     potential configurations off their targets (tens of px) and 0 works, so 0."""
-    pi_grasp_axis: float = 0.1
+    pi_grasp_axis: float = 0.5
     """Prior precision of the tool pathway's virtual joint angle towards 0 while the tool
     is free: the tool's affordance, to be held at its origin in line with the hand, so the
     grasped tool extends the arm (a reversed grip leaves the tip behind the hand). Not in
@@ -145,8 +148,10 @@ class AgentConfig:
     ``origin - l_4 * tool direction`` within 0.95 of the first three links' reach),
     otherwise it would hold the hand off the origin. Measured on moving balls at 5/6/7/8
     px/step (10 trials each): 0 -> 0.8/0.9/1.0/0.7, 0.1 -> 1.0/1.0/1.0/1.0 (origin
-    precision 1), and at 5/8 px/step with origin precision 5: 0 -> 0.8/0.6, 0.1 -> 0.8/0.8;
-    0.5 loses grasps. Limitation: it shapes the tool pathway, not the approach; the hand
+    precision 1), and at 5/8 px/step with origin precision 5: 0 -> 0.8/0.6, 0.1 -> 0.8/0.8.
+    Full protocol (150 trials per condition, seed 0 / seed 1, lambda_int 0.3), accuracy
+    moving ball / moving both: 0.1 -> 90.0/86.7 and 92.0/89.3 %, 0.5 -> 94.7/88.0 and
+    92.7/90.0 % (moving tool 100 % in all). Limitation: it shapes the tool pathway, not the approach; the hand
     usually meets the origin on its way (median grasp at step ~36), so 40-50 % of grips
     stay reversed (|angle| > 90 deg) for any precision 0.1-1.0, which costs reach."""
     pi_x_grip: float = 4.0
