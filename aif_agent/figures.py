@@ -21,6 +21,7 @@ e. accuracy, time and error against speed for the conditions of the run, 95 % in
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -83,33 +84,30 @@ def record_trial_trace(
 ) -> Path:
     """Run the aif agent on trial ``trial`` of ``condition`` (the benchmark layout for ``seed``
     and ``n_trials``) and write its trace to ``out`` (``.npz``, :class:`TraceRecorder`)."""
-    from tqdm import tqdm
+    from toolreach_env.runner import play_trial
 
-    from toolreach_env.env import ToolReachEnv
-    from toolreach_env.policy import stack_observations
-    from toolreach_env.protocol import CONDITIONS, ProtocolConfig, make_trial
-
-    from .adapter import make_policy
-
-    if condition not in CONDITIONS:
-        raise FigureError(f"condition={condition!r} is invalid: expected one of {', '.join(CONDITIONS)}")
-    if not 0 <= trial < n_trials:
-        raise FigureError(f"trial={trial} is out of range: expected an index in [0, {n_trials - 1}]")
+    try:
+        playback = play_trial(
+            "aif",
+            condition,
+            trial,
+            n_trials=n_trials,
+            steps=steps,
+            seed=seed,
+            env_kwargs=env_kwargs,
+            agent_options=agent_options,
+            progress=progress,
+            desc=f"trace aif {condition} #{trial}",
+        )
+        first = next(playback)  # validates the arguments
+    except ValueError as exc:
+        raise FigureError(str(exc)) from None
+    spec = first.spec
+    recorder = TraceRecorder(first.policy.agent, steps)
+    for step in itertools.chain([first], playback):
+        recorder.record([{**step.env.scene_state(), **step.info}])
+    info = step.info
     env_kwargs = dict(env_kwargs or {})
-    protocol = ProtocolConfig.create(env_kwargs, conditions=(condition,), n_trials=n_trials,
-                                     n_steps=steps, seed=seed)
-    spec = make_trial(protocol, condition, trial)
-    kwargs = {"condition": condition, **env_kwargs}
-    policy = make_policy(1, kwargs, **(agent_options or {}))
-    env = ToolReachEnv(**kwargs)
-    obs, info = env.reset(seed=spec.seed, options=spec.reset_options())
-    policy.reset(stack_observations([obs]))
-    recorder = TraceRecorder(policy.agent, steps)
-    for _ in tqdm(range(steps), desc=f"trace aif {condition} #{trial}", disable=not progress, unit="step"):
-        action = policy.act(stack_observations([obs]))[0]
-        obs, _, _, _, info = env.step(action)
-        recorder.record([{**env.scene_state(), **info}])
-    env.close()
     return recorder.save(out, condition=condition, trial=trial, speed=spec.speed, seed=seed,
                          n_trials=n_trials, grasp_step=int(info["grasp_step"]), env_kwargs=env_kwargs)
 

@@ -313,6 +313,72 @@ class _BatchRunner:
         return records
 
 
+@dataclass(frozen=True)
+class TrialStep:
+    """One step of :func:`play_trial`: the step index, the env after it, its info."""
+
+    t: int
+    env: Any
+    policy: Policy
+    spec: TrialSpec
+    info: dict[str, Any]
+
+
+def play_trial(
+    agent: str,
+    condition: str,
+    trial: int,
+    *,
+    n_trials: int = 150,
+    steps: int = 3000,
+    seed: int = 0,
+    env_kwargs: Mapping[str, Any] | None = None,
+    agent_options: Mapping[str, Any] | None = None,
+    progress: bool = False,
+    desc: str | None = None,
+) -> Iterator[TrialStep]:
+    """Run one benchmark trial with a batch-of-one policy, yielding after every step.
+
+    The trial is ``trial`` of ``condition`` in the protocol of ``n_trials`` trials and base
+    ``seed``, laid out exactly as :func:`run` lays it out; videos and traces use this loop.
+
+    Raises:
+        ValueError: unknown condition, ``trial`` outside ``[0, n_trials)``, ``steps <= 0``.
+        AgentNotFoundError: unknown agent.
+    """
+    from toolreach_env.protocol import CONDITIONS as ALL_CONDITIONS
+    from toolreach_env.protocol import ProtocolConfig, make_trial
+
+    if condition not in ALL_CONDITIONS:
+        raise ValueError(f"condition={condition!r} is invalid: expected one of {', '.join(ALL_CONDITIONS)}")
+    if not 0 <= trial < n_trials:
+        raise ValueError(f"trial={trial} is out of range: expected an index in [0, {n_trials - 1}]")
+    if steps <= 0:
+        raise ValueError(f"steps={steps} is invalid: expected a positive integer")
+    env_kwargs = dict(env_kwargs or {})
+    protocol = ProtocolConfig.create(env_kwargs, conditions=(condition,), n_trials=n_trials, n_steps=steps, seed=seed)
+    spec = make_trial(protocol, condition, trial)
+    kwargs = {"condition": condition, **env_kwargs}
+    policy = load_factory(agent)(1, kwargs, **dict(agent_options or {}))
+    env_cls = _import_attribute(DEFAULT_ENV)
+    env = env_cls(obs_mode=getattr(policy, "obs_mode", "dict"), **kwargs)
+    from tqdm import tqdm
+
+    try:
+        obs, _ = env.reset(seed=spec.seed, options=spec.reset_options())
+        seeder = getattr(policy, "seed", None)
+        if callable(seeder):
+            seeder([spec.seed])
+        policy.reset(stack_observations([obs]))
+        label = desc or f"{agent} {condition} #{trial}"
+        for t in tqdm(range(steps), desc=label, disable=not progress, unit="step"):
+            action = np.asarray(policy.act(stack_observations([obs])))[0]
+            obs, _, _, _, info = env.step(action)
+            yield TrialStep(t, env, policy, spec, info)
+    finally:
+        env.close()
+
+
 def run_trials(config: RunConfig, specs: Sequence[TrialSpec]) -> list[dict[str, Any]]:
     """Run ``specs`` in this process, in batches of ``config.batch_size`` (no files written).
 

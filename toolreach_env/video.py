@@ -14,17 +14,15 @@ env's own renderer, so the video shows exactly what ``render_mode="rgb_array"`` 
 
 from __future__ import annotations
 
+import itertools
 import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
-from toolreach_env.env import ToolReachEnv
-from toolreach_env.policy import load_factory, stack_observations
-from toolreach_env.protocol import CONDITIONS, ProtocolConfig, make_trial
+from toolreach_env.runner import play_trial
 
 __all__ = ["VIDEO_SUFFIXES", "VideoResult", "record_trial_video"]
 
@@ -87,40 +85,32 @@ def record_trial_video(
     """
     out = Path(out)
     if out.suffix.lower() not in VIDEO_SUFFIXES:
-        raise ValueError(
-            f"out={str(out)!r} is invalid: expected a file ending in {' or '.join(VIDEO_SUFFIXES)}"
-        )
-    if condition not in CONDITIONS:
-        raise ValueError(f"condition={condition!r} is invalid: expected one of {', '.join(CONDITIONS)}")
-    if not 0 <= trial < n_trials:
-        raise ValueError(f"trial={trial} is out of range: expected an index in [0, {n_trials - 1}]")
-    for name, value in (("steps", steps), ("every", every), ("fps", fps)):
+        raise ValueError(f"out={str(out)!r} is invalid: expected a file ending in {' or '.join(VIDEO_SUFFIXES)}")
+    for name, value in (("every", every), ("fps", fps)):
         if value <= 0:
             raise ValueError(f"{name}={value} is invalid: expected a positive integer")
-    env_kwargs = dict(env_kwargs or {})
-    protocol = ProtocolConfig.create(
-        env_kwargs, conditions=(condition,), n_trials=n_trials, n_steps=steps, seed=seed
+    playback = play_trial(
+        agent,
+        condition,
+        trial,
+        n_trials=n_trials,
+        steps=steps,
+        seed=seed,
+        env_kwargs=env_kwargs,
+        agent_options=agent_options,
+        progress=progress,
     )
-    spec = make_trial(protocol, condition, trial)
-    factory = load_factory(agent)  # raises a clear error for unknown agents
-    kwargs = {"condition": condition, **env_kwargs}
-    policy = factory(1, kwargs, **(agent_options or {}))
-    env = ToolReachEnv(obs_mode=getattr(policy, "obs_mode", "dict"), render_mode="rgb_array", **kwargs)
+    first = next(playback)  # validates the arguments before any file is opened
 
     import imageio.v2 as imageio
     import pygame
 
     from toolreach_env.rendering import Renderer, surface_to_array
 
-    obs, info = env.reset(seed=spec.seed, options=spec.reset_options())
-    seeder = getattr(policy, "seed", None)
-    if callable(seeder):
-        seeder([spec.seed])
-    policy.reset(stack_observations([obs]))
-    renderer = Renderer(env.unwrapped._arena_size, 650, "rgb_array")
+    renderer = Renderer(first.env.unwrapped._arena_size, 650, "rgb_array")
     pygame.font.init()
     font = pygame.font.Font(None, 22)
-    overlay_fn = getattr(policy, "overlay", None)
+    overlay_fn = getattr(first.policy, "overlay", None)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.stem + ".part" + out.suffix)
     writer_kwargs: dict[str, Any] = {"fps": fps}
@@ -130,14 +120,13 @@ def record_trial_video(
         writer_kwargs = {"duration": 1000.0 / fps, "loop": 0}
     frames = 0
     with imageio.get_writer(tmp, **writer_kwargs) as writer:
-        for t in tqdm(range(steps), desc=f"{agent} {condition} #{trial}", disable=not progress, unit="step"):
-            action = np.asarray(policy.act(stack_observations([obs])))[0]
-            obs, _, _, _, info = env.step(action)
+        for step in itertools.chain([first], playback):
+            t, info = step.t, step.info
             if t % every and t != steps - 1:
                 continue
-            surface = renderer.draw(env.unwrapped.scene_state())
+            surface = renderer.draw(step.env.unwrapped.scene_state())
             status = (
-                f"step {t + 1}  {agent}  {condition}  speed {spec.speed:g}"
+                f"step {t + 1}  {agent}  {condition}  speed {step.spec.speed:g}"
                 f"  {'grasped' if info['grasped'] else 'free'}  tip-ball {info['tip_to_ball']:.0f} px"
             )
             if callable(overlay_fn):
@@ -149,5 +138,4 @@ def record_trial_video(
             writer.append_data(surface_to_array(surface))
             frames += 1
     tmp.replace(out)  # the file appears only when complete
-    env.close()
     return VideoResult(out, frames, steps, int(info["grasp_step"]), float(info["tip_to_ball"]))
