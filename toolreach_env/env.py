@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any
 
 import gymnasium as gym
@@ -29,12 +30,14 @@ RESET_OPTION_KEYS = (
 MAX_SPEED = 20.0  # px/step: the largest object speed accepted
 BENCHMARK_SPEED_RANGE = (0.0, 8.0)  # px/step, the paper's speeds, drawn when a speed is None
 SUCCESS_DISTANCE = 100.0  # px: tip-ball distance that counts as the task done
-_MOVING = {
-    "static": (False, False),
-    "moving_tool": (True, False),
-    "moving_ball": (False, True),
-    "moving_both": (True, True),
-}
+_MOVING = MappingProxyType(
+    {
+        "static": (False, False),
+        "moving_tool": (True, False),
+        "moving_ball": (False, True),
+        "moving_both": (True, True),
+    }
+)
 
 
 @dataclass(frozen=True)
