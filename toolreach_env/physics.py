@@ -92,11 +92,6 @@ class SceneConfig:
     joint_limits: tuple[tuple[float, float], ...] | None = None  # rad, relative, per joint
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """Wrap angles to [-pi, pi)."""
-    return (a + np.pi) % (2.0 * np.pi) - np.pi
-
-
 class Scene:
     """One episode's pymunk world.
 
@@ -358,58 +353,25 @@ class Scene:
         return ang + spin + ends + tool + tool_vel + [v[b + 1], v[b + 2], v[b + 3] * k, v[b + 4] * k]
 
     # ------------------------------------------------------------------ state
+    # Views of the cached ``state`` (refreshed by every ``step``; layout in ``_read``).
     def link_angles(self) -> np.ndarray:
         """(n_links,) absolute link angles, rad (unwrapped)."""
-        return np.array([b.angle for b in self.links])
-
-    def joint_angles(self) -> np.ndarray:
-        """(n_links,) relative joint angles wrapped to [-pi, pi), rad."""
-        return _wrap(np.diff(self.link_angles(), prepend=0.0))
-
-    def joint_velocities(self) -> np.ndarray:
-        """(n_links,) relative joint angular velocities, rad/step."""
-        w = np.array([b.angular_velocity for b in self.links])
-        return np.diff(w, prepend=0.0) * self.config.step_dt
+        return np.array(self.state[0:4])
 
     def link_positions(self) -> np.ndarray:
         """(n_links, 2) end point of each link, px (the last row is the hand)."""
-        return np.array(
-            [
-                b.local_to_world((length, 0.0))
-                for b, length in zip(self.links, self.config.link_lengths, strict=True)
-            ]
-        )
-
-    def joint_positions(self) -> np.ndarray:
-        """(n_links, 2) position of each link's joint (its body origin), px."""
-        return np.array([b.position for b in self.links])
-
-    def hand(self) -> np.ndarray:
-        return np.array(self.links[-1].local_to_world(self._hand_local))
+        return np.array(self.state[8:16]).reshape(4, 2)
 
     def tool_points(self) -> np.ndarray:
         """(2, 2) tool origin and tip, px."""
-        if self.grasped:
-            link = self.links[-1]
-            o, t = self._tool_local
-            return np.array([link.local_to_world(o), link.local_to_world(t)])
-        b = self.tool_body
-        return np.array([b.position, b.local_to_world((self.config.tool_length, 0.0))])
-
-    def tool_velocity(self) -> np.ndarray:
-        """(2,) velocity of the tool origin, px/step (the real one, also when held)."""
-        if self.grasped:
-            link = self.links[-1]
-            v = link.velocity_at_local_point(self._tool_local[0])
-        else:
-            v = self.tool_body.velocity
-        return np.array(v) * self._to_px_step
+        return np.array(self.state[16:20]).reshape(2, 2)
 
     def ball(self) -> np.ndarray:
-        return np.array(self.ball_body.position)
+        return np.array(self.state[22:24])
 
-    def ball_velocity(self) -> np.ndarray:
-        return np.array(self.ball_body.velocity) * self._to_px_step
+    def joint_positions(self) -> np.ndarray:
+        """(n_links, 2) position of each link's joint (its body origin), px, read from pymunk."""
+        return np.array([b.position for b in self.links])
 
     def joint_drift(self) -> float:
         """Largest distance between a link's end and the next link's joint, px."""
