@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from toolreach_env.benchmark.agents import describe
+
 from .agent import N_ENTITY, N_LEVEL, AIFAgent, Inputs
 from .config import AgentConfig
 
@@ -158,6 +160,7 @@ def belief_overlay(mu_ext: np.ndarray, arm_length: float, text: str = "") -> dic
     return {"arms": arms, "markers": [("hand belief", hand, HAND_BELIEF)], "text": text}
 
 
+@describe(sources=("aif_agent",), demo_priority=10)
 def make_policy(batch_size: int, env_kwargs: dict | None = None, **options: Any) -> AIFPolicy:
     """Factory for the runner: ``options`` override :class:`AgentConfig` fields."""
     return AIFPolicy(batch_size, config_from_env_kwargs(env_kwargs, **options))

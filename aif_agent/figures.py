@@ -84,7 +84,7 @@ def record_trial_trace(
 ) -> Path:
     """Run the aif agent on trial ``trial`` of ``condition`` (the benchmark layout for ``seed``
     and ``n_trials``) and write its trace to ``out`` (``.npz``, :class:`TraceRecorder`)."""
-    from toolreach_env.runner import play_trial
+    from toolreach_env.benchmark.episode import play_trial
 
     try:
         playback = play_trial(
@@ -319,8 +319,9 @@ def figure_updates(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
 
 
 def figure_scores(run_dir: Path, path: Path) -> None:
-    """(e) The run's score figure (:func:`toolreach_env.runner.plot_scores`)."""
-    from toolreach_env.runner import load_run, plot_scores
+    """(e) The run's score figure (:func:`toolreach_env.benchmark.report.plot_scores`)."""
+    from toolreach_env.benchmark.report import plot_scores
+    from toolreach_env.benchmark.rundir import load_run
 
     config, summary = load_run(run_dir)
     trials = config.get("protocol", {}).get("n_trials", "?")

@@ -27,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from toolreach_env.policy import scale_to_action
+from toolreach_env.benchmark.policy import scale_to_action
+from toolreach_env.conditions import DEFAULT_GEOMETRY
 
 __all__ = ["OracleConfig", "OraclePolicy", "dls_step", "make_policy", "planar_jacobian"]
 
@@ -106,7 +107,7 @@ class OraclePolicy:
     obs_mode = "dict"
 
     def __init__(
-        self, batch_size: int, max_joint_speed: float = 0.05, config: OracleConfig | None = None
+        self, batch_size: int, max_joint_speed: float = DEFAULT_GEOMETRY.max_joint_speed, config: OracleConfig | None = None
     ) -> None:
         self.batch_size = batch_size
         self.max_joint_speed = float(max_joint_speed)
@@ -160,4 +161,4 @@ class OraclePolicy:
 def make_policy(batch_size: int, env_kwargs: Mapping[str, Any], **options: Any) -> OraclePolicy:
     """Registry factory of the ``oracle`` agent; ``options`` override :class:`OracleConfig`."""
     config = OracleConfig(**options)
-    return OraclePolicy(batch_size, float(env_kwargs.get("max_joint_speed", 0.05)), config)
+    return OraclePolicy(batch_size, float(env_kwargs.get("max_joint_speed", DEFAULT_GEOMETRY.max_joint_speed)), config)

@@ -49,7 +49,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from toolreach_env.env import CONDITIONS, ToolReachEnv
+from toolreach_env.benchmark.agents import describe
+from toolreach_env.conditions import CONDITIONS
+from toolreach_env.env import ToolReachEnv
 from toolreach_env.wrappers import VECTOR_OBS_SIZE
 
 __all__ = [
@@ -545,6 +547,7 @@ def load_model(path: str | os.PathLike[str]) -> tuple[Any, ObsNormalizer | None]
     return model, normalizer
 
 
+@describe(requires_model=True)
 def make_policy(
     batch_size: int,
     env_kwargs: Mapping[str, Any],
@@ -683,8 +686,9 @@ def _append_jsonl(path: Path, record: Mapping[str, Any]) -> None:
 
 def _evaluate_live(model: Any, normalizer: ObsNormalizer | None, config: TrainConfig) -> dict[str, Any]:
     """Protocol success of the current model on the fixed evaluation trials."""
-    from toolreach_env.protocol import ProtocolConfig, make_trials, summarize
-    from toolreach_env.runner import RunConfig, run_trials
+    from toolreach_env.benchmark.protocol import ProtocolConfig, make_trials
+    from toolreach_env.benchmark.runner import RunConfig, run_trials
+    from toolreach_env.benchmark.stats import summarize
 
     conditions = tuple(c for c in CONDITIONS if c in config.conditions)
     protocol = ProtocolConfig.create(

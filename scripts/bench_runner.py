@@ -33,9 +33,9 @@ import numpy as np
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
+from toolreach_env.benchmark.protocol import DEFAULT_CONDITIONS, ProtocolConfig, make_trials  # noqa: E402
+from toolreach_env.benchmark.runner import RunConfig, run, run_trials  # noqa: E402
 from toolreach_env.env import ToolReachEnv  # noqa: E402
-from toolreach_env.protocol import DEFAULT_CONDITIONS, ProtocolConfig, make_trials  # noqa: E402
-from toolreach_env.runner import RunConfig, run, run_trials  # noqa: E402
 
 
 class NullPolicy:

@@ -5,7 +5,7 @@
     python scripts/compare_agents.py --no-run              # only rebuild table/figures from run dirs
 
 For each agent (``aif``, ``ppo`` once per model in ``--ppo-models``, ``oracle``, ``random``)
-it runs :func:`toolreach_env.runner.run` into ``OUT/runs/<name>/`` with ``resume=True``, so
+it runs :func:`toolreach_env.benchmark.runner.run` into ``OUT/runs/<name>/`` with ``resume=True``, so
 a finished run directory is reused as it is and an interrupted one continues (the runner
 fingerprints each directory with the protocol, model file and agent and env code; a
 directory made by other code is deleted and redone unless ``--keep-stale``). Run
@@ -42,9 +42,11 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from toolreach_env.policy import agent_available  # noqa: E402
-from toolreach_env.protocol import DEFAULT_CONDITIONS, ProtocolConfig, mean_interval  # noqa: E402
-from toolreach_env.runner import RunConfig, RunError, load_records, run  # noqa: E402
+from toolreach_env.benchmark.agents import agent_available  # noqa: E402
+from toolreach_env.benchmark.protocol import DEFAULT_CONDITIONS, ProtocolConfig  # noqa: E402
+from toolreach_env.benchmark.rundir import load_records  # noqa: E402
+from toolreach_env.benchmark.runner import RunConfig, RunError, run  # noqa: E402
+from toolreach_env.benchmark.stats import mean_interval  # noqa: E402
 
 BANDS: tuple[tuple[str, float, float], ...] = (("0-2", 0, 2), ("3-5", 3, 5), ("6-8", 6, 8))
 """Speed bands (px/step, inclusive) of the table."""

@@ -1,7 +1,7 @@
 """Evaluate the AIF agent (and the true-state oracle) on protocol trials, batched.
 
 A simple loop until the protocol runner is used for the agent: trial layouts come from
-``toolreach_env.protocol.make_trial`` (so every agent faces identical trials); each
+``toolreach_env.benchmark.protocol.make_trial`` (so every agent faces identical trials); each
 condition/speed group runs as one batch of envs driven by one policy. Reports per
 condition and speed: success (tool picked and mean tip-ball distance over the last
 ``window`` steps < 100 px), pick rate, and for the agent the hand-belief error (median over
@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aif_agent import make_policy  # noqa: E402
 from toolreach_env import ToolReachEnv  # noqa: E402
-from toolreach_env.protocol import ProtocolConfig, make_trial  # noqa: E402
+from toolreach_env.benchmark.protocol import ProtocolConfig, make_trial  # noqa: E402
 
 
 def parse_value(text: str):

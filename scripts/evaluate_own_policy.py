@@ -23,8 +23,10 @@ import numpy as np
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
-from toolreach_env.protocol import ProtocolConfig, make_trials, summarize, summary_markdown  # noqa: E402
-from toolreach_env.runner import RunConfig, run, run_trials  # noqa: E402
+from toolreach_env.benchmark.protocol import ProtocolConfig, make_trials  # noqa: E402
+from toolreach_env.benchmark.report import summary_markdown  # noqa: E402
+from toolreach_env.benchmark.runner import RunConfig, run, run_trials  # noqa: E402
+from toolreach_env.benchmark.stats import summarize  # noqa: E402
 
 
 class JacobianTransposePolicy:

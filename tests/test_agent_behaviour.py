@@ -8,7 +8,7 @@ import pytest
 toolreach_env = pytest.importorskip("toolreach_env")
 
 from aif_agent import make_policy  # noqa: E402
-from toolreach_env.protocol import ProtocolConfig, make_trial  # noqa: E402
+from toolreach_env.benchmark.protocol import ProtocolConfig, make_trial  # noqa: E402
 
 
 def _run(condition: str, indices: list[int], n_steps: int, env_kwargs: dict | None = None):

@@ -11,15 +11,11 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
 from baselines.oracle import dls_step, planar_jacobian  # noqa: E402
 from baselines.random_policy import RandomPolicy  # noqa: E402
-from toolreach_env.policy import (  # noqa: E402
-    AGENTS,
-    AgentNotFoundError,
-    load_factory,
-    scale_to_action,
-    stack_observations,
-)
-from toolreach_env.protocol import ProtocolConfig, make_trials  # noqa: E402
-from toolreach_env.runner import RunConfig, run_trials  # noqa: E402
+from toolreach_env.benchmark.agents import load_factory, registered_agents  # noqa: E402
+from toolreach_env.benchmark.errors import AgentNotFoundError  # noqa: E402
+from toolreach_env.benchmark.policy import scale_to_action, stack_observations  # noqa: E402
+from toolreach_env.benchmark.protocol import ProtocolConfig, make_trials  # noqa: E402
+from toolreach_env.benchmark.runner import RunConfig, run_trials  # noqa: E402
 
 
 def _success_rate(agent, protocol):
@@ -98,7 +94,7 @@ def test_random_policy_streams_follow_the_trial_seeds():
 
 
 def test_registry_loads_baselines_lazily_and_names_missing_agents():
-    assert AGENTS["oracle"] == "baselines.oracle:make_policy"
+    assert registered_agents()["oracle"] == "baselines.oracle:make_policy"
     policy = load_factory("oracle")(2, {"condition": "static"})
     assert policy.obs_mode == "dict"
     with pytest.raises(AgentNotFoundError, match="unknown agent"):

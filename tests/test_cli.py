@@ -9,7 +9,7 @@ import pytest
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
-from toolreach_env.cli import main  # noqa: E402
+from toolreach_env.benchmark.cli import main  # noqa: E402
 
 FAST = ["--trials", "2", "--steps", "60", "--workers", "1", "--no-progress"]
 

@@ -14,7 +14,7 @@ from aif_agent.agent import make_params
 from aif_agent.figures import figure_builders
 from aif_agent.recorder import TraceRecorder, load_trace
 from aif_agent.units import extrinsic_update, extrinsic_update_components, prediction_errors
-from toolreach_env.cli import main
+from toolreach_env.benchmark.cli import main
 
 STEPS = 120
 

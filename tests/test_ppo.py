@@ -12,9 +12,9 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from baselines import ppo  # noqa: E402
-from toolreach_env import cli  # noqa: E402
-from toolreach_env.protocol import ProtocolConfig, make_trials  # noqa: E402
-from toolreach_env.runner import RunConfig, run_trials  # noqa: E402
+from toolreach_env.benchmark import cli  # noqa: E402
+from toolreach_env.benchmark.protocol import ProtocolConfig, make_trials  # noqa: E402
+from toolreach_env.benchmark.runner import RunConfig, run_trials  # noqa: E402
 
 # A tiny in-process setup (DummyVecEnv, 64-step rollouts, short episodes) for the unit tests.
 TINY = {

@@ -11,18 +11,10 @@ import pytest
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
-from toolreach_env.protocol import (  # noqa: E402
-    CONDITIONS,
-    ProtocolConfig,
-    make_trial,
-    make_trials,
-    mean_interval,
-    summarize,
-    summary_markdown,
-    t_quantile,
-    trial_metrics,
-    wilson_interval,
-)
+from toolreach_env.benchmark.protocol import ProtocolConfig, make_trial, make_trials, trial_metrics  # noqa: E402
+from toolreach_env.benchmark.report import summary_markdown  # noqa: E402
+from toolreach_env.benchmark.stats import mean_interval, summarize, t_quantile, wilson_interval  # noqa: E402
+from toolreach_env.conditions import CONDITIONS  # noqa: E402
 
 ARM, TOOL, HALF = 500.0, 150.0, 650.0
 HAND = 500.0 * np.array([math.cos(math.radians(-40)), math.sin(math.radians(-40))])

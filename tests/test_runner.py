@@ -15,14 +15,9 @@ import pytest
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
-from toolreach_env.protocol import ProtocolConfig, make_trials  # noqa: E402
-from toolreach_env.runner import (  # noqa: E402
-    RunConfig,
-    RunError,
-    load_records,
-    run,
-    run_trials,
-)
+from toolreach_env.benchmark.protocol import ProtocolConfig, make_trials  # noqa: E402
+from toolreach_env.benchmark.rundir import load_records  # noqa: E402
+from toolreach_env.benchmark.runner import RunConfig, RunError, run, run_trials  # noqa: E402
 
 SMALL = ProtocolConfig(conditions=("static", "moving_both"), n_trials=4, n_steps=120)
 REPO = Path(__file__).resolve().parents[1]
@@ -153,7 +148,7 @@ def test_sigterm_mid_run_then_resume_gives_the_uninterrupted_summary(tmp_path):
 
 def test_toolreach_env_imports_no_agent_code():
     code = (
-        "import sys, toolreach_env, toolreach_env.cli, toolreach_env.runner, toolreach_env.policy;"
+        "import sys, toolreach_env, toolreach_env.cli, toolreach_env.benchmark.runner, toolreach_env.benchmark.agents;"
         "bad = [m for m in sys.modules if m.split('.')[0] in ('baselines', 'aif_agent', 'torch')];"
         "assert not bad, bad"
     )

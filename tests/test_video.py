@@ -8,7 +8,7 @@ import imageio.v2 as imageio
 import numpy as np
 import pytest
 
-from toolreach_env.cli import main
+from toolreach_env.benchmark.cli import main
 
 
 @pytest.mark.parametrize("suffix", [".mp4", ".gif"])

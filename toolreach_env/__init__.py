@@ -1,4 +1,7 @@
-"""toolreach_env: the ToolReach Gymnasium environment (pymunk physics, pygame rendering).
+"""toolreach_env: the ToolReach world, a Gymnasium environment (pymunk physics, pygame rendering).
+
+The world knows nothing of agents or of the benchmark; the agent-agnostic harness lives in
+:mod:`toolreach_env.benchmark`, which is imported only when asked for.
 
 Importing the package registers the ids ``toolreach/ToolReach-v0`` (moving tool and ball),
 ``toolreach/ToolReachStatic-v0``, ``toolreach/ToolReachMovingTool-v0``,
@@ -9,7 +12,9 @@ from types import MappingProxyType
 
 from gymnasium.envs.registration import register, registry
 
-from toolreach_env.env import CONDITIONS, ToolReachEnv, forward_kinematics, sample_start
+from toolreach_env.conditions import CONDITIONS, DEFAULT_GEOMETRY, Geometry
+from toolreach_env.env import ToolReachEnv
+from toolreach_env.layout import forward_kinematics, sample_start
 from toolreach_env.wrappers import VectorObservation, vector_observation
 
 ENV_IDS = MappingProxyType(
@@ -34,7 +39,9 @@ for _id, _condition in ENV_IDS.items():
 
 __all__ = [
     "CONDITIONS",
+    "DEFAULT_GEOMETRY",
     "ENV_IDS",
+    "Geometry",
     "MAX_EPISODE_STEPS",
     "ToolReachEnv",
     "VectorObservation",

@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from types import MappingProxyType
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from toolreach_env.conditions import CONDITIONS, DEFAULT_GEOMETRY, MAX_SPEED, SUCCESS_DISTANCE, moving
+from toolreach_env.layout import StartState, sample_start
 from toolreach_env.physics import DEFAULT_FRAME_SKIP, STEP_DT, Scene, SceneConfig
 from toolreach_env.wrappers import VECTOR_OBS_SIZE, vector_observation
 
-CONDITIONS = ("static", "moving_tool", "moving_ball", "moving_both")
 REWARD_MODES = ("dense", "sparse")
 OBS_MODES = ("dict", "vector")
 RESET_OPTION_KEYS = (
@@ -27,104 +26,6 @@ RESET_OPTION_KEYS = (
     "ball_speed",
     "start_angles",
 )
-MAX_SPEED = 20.0  # px/step: the largest object speed accepted
-BENCHMARK_SPEED_RANGE = (0.0, 8.0)  # px/step, the paper's speeds, drawn when a speed is None
-SUCCESS_DISTANCE = 100.0  # px: tip-ball distance that counts as the task done
-_MOVING = MappingProxyType(
-    {
-        "static": (False, False),
-        "moving_tool": (True, False),
-        "moving_ball": (False, True),
-        "moving_both": (True, True),
-    }
-)
-
-
-@dataclass(frozen=True)
-class StartState:
-    """Everything that fixes an episode's start (what ``reset(options=...)`` can set)."""
-
-    start_angles: np.ndarray  # (n,) rad, relative
-    tool_pos: np.ndarray  # (2,) px, tool origin
-    tool_angle: float  # rad
-    tool_direction: float  # rad
-    tool_speed: float  # px/step
-    ball_pos: np.ndarray  # (2,) px
-    ball_direction: float  # rad
-    ball_speed: float  # px/step
-
-
-def forward_kinematics(start_angles: np.ndarray, link_lengths: np.ndarray) -> np.ndarray:
-    """(n, 2) end of each link for relative joint angles (rad) and link lengths (px)."""
-    absolute = np.cumsum(start_angles)
-    steps = np.stack([np.cos(absolute), np.sin(absolute)], axis=-1) * np.asarray(link_lengths)[:, None]
-    return np.cumsum(steps, axis=0)
-
-
-def sample_start(
-    rng: np.random.Generator,
-    *,
-    condition: str,
-    start_angles: np.ndarray,
-    link_lengths: np.ndarray,
-    tool_length: float,
-    ball_radius: float,
-    arena_size: float,
-    tool_speed: float | None = None,
-    ball_speed: float | None = None,
-) -> StartState:
-    """Draw a start state as SPEC 1.1 prescribes.
-
-    A moving object starts uniformly in the arena (its whole extent inside, a margin of its
-    radius from the walls); a static one (speed 0, whatever the condition) where the task is
-    possible: the tool origin within 0.9 x arm length of the base and over 100 px from it, the
-    ball within 0.9 x (arm + tool).
-    Neither starts within 60 px of the hand. Tool angle and directions are uniform; a speed of
-    None is drawn uniformly in [0, 8] px/step for a moving object (0 for a static one).
-    """
-    tool_moving, ball_moving = _MOVING[condition]
-    arm = float(np.sum(link_lengths))
-    hand = forward_kinematics(start_angles, link_lengths)[-1]
-    half = arena_size / 2.0
-
-    def speed(moving: bool, given: float | None) -> float:
-        if not moving:
-            return 0.0
-        return float(rng.uniform(*BENCHMARK_SPEED_RANGE)) if given is None else float(given)
-
-    t_speed, b_speed = speed(tool_moving, tool_speed), speed(ball_moving, ball_speed)
-    margin = 4.0  # px: the tool's collision radius plus a little
-    while True:
-        angle = float(rng.uniform(-math.pi, math.pi))
-        if t_speed > 0.0:
-            origin = rng.uniform(-half + margin, half - margin, size=2)
-        else:
-            r = math.sqrt(rng.uniform(100.0**2, (0.9 * arm) ** 2))
-            a = rng.uniform(-math.pi, math.pi)
-            origin = np.array([r * math.cos(a), r * math.sin(a)])
-        tip = origin + tool_length * np.array([math.cos(angle), math.sin(angle)])
-        inside = np.all(np.abs(origin) <= half - margin) and np.all(np.abs(tip) <= half - margin)
-        if inside and np.hypot(*(origin - hand)) > 60.0:
-            break
-    while True:
-        if b_speed > 0.0:
-            ball = rng.uniform(-half + ball_radius, half - ball_radius, size=2)
-        else:
-            r = math.sqrt(rng.uniform(0.0, (0.9 * (arm + tool_length)) ** 2))
-            a = rng.uniform(-math.pi, math.pi)
-            ball = np.array([r * math.cos(a), r * math.sin(a)])
-        if np.all(np.abs(ball) <= half - ball_radius) and np.hypot(*(ball - hand)) > 60.0:
-            break
-    return StartState(
-        start_angles=np.asarray(start_angles, dtype=float),
-        tool_pos=origin,
-        tool_angle=angle,
-        tool_direction=float(rng.uniform(-math.pi, math.pi)),
-        tool_speed=t_speed,
-        ball_pos=ball,
-        ball_direction=float(rng.uniform(-math.pi, math.pi)),
-        ball_speed=b_speed,
-    )
 
 
 def _check_speed(name: str, value: Any, allow_none: bool = True) -> float | None:
@@ -270,12 +171,12 @@ class ToolReachEnv(gym.Env):
         *,
         tool_speed: float | None = None,
         ball_speed: float | None = None,
-        tool_length: float = 150.0,
-        link_lengths: tuple[float, ...] = (100.0, 140.0, 180.0, 80.0),
-        start_angles: tuple[float, ...] | str = (-40.0, 0.0, 0.0, 0.0),
-        grasp_radius: float = 15.0,
-        max_joint_speed: float = 0.05,
-        arena_size: float = 1300.0,
+        tool_length: float = DEFAULT_GEOMETRY.tool_length,
+        link_lengths: tuple[float, ...] = DEFAULT_GEOMETRY.link_lengths,
+        start_angles: tuple[float, ...] | str = DEFAULT_GEOMETRY.start_angles,
+        grasp_radius: float = DEFAULT_GEOMETRY.grasp_radius,
+        max_joint_speed: float = DEFAULT_GEOMETRY.max_joint_speed,
+        arena_size: float = DEFAULT_GEOMETRY.arena_size,
         frame_skip: int = DEFAULT_FRAME_SKIP,
         vision_noise_std: float = 0.0,
         proprio_noise_std: float = 0.0,
@@ -286,7 +187,7 @@ class ToolReachEnv(gym.Env):
         render_size: int = 650,
     ) -> None:
         self._condition = _check_choice("condition", condition, CONDITIONS)
-        self._tool_moving, self._ball_moving = _MOVING[condition]
+        self._tool_moving, self._ball_moving = moving(condition)
         self._tool_speed = _check_speed("tool_speed", tool_speed)
         self._ball_speed = _check_speed("ball_speed", ball_speed)
         if not self._tool_moving and self._tool_speed not in (None, 0.0):
@@ -506,11 +407,11 @@ class ToolReachEnv(gym.Env):
             raise ValueError(
                 f"options has unknown keys {sorted(unknown)}: accepted keys are {', '.join(RESET_OPTION_KEYS)}"
             )
-        for obj, moving in (("tool", self._tool_moving), ("ball", self._ball_moving)):
+        for obj, obj_moves in (("tool", self._tool_moving), ("ball", self._ball_moving)):
             key = f"{obj}_speed"
             if key in options:
                 v = _check_speed(f"options[{key!r}]", options[key], allow_none=False)
-                if not moving and v != 0.0:
+                if not obj_moves and v != 0.0:
                     raise ValueError(
                         f"options[{key!r}]={options[key]!r} is invalid: condition={self._condition!r} keeps the {obj} static (expected 0)"
                     )

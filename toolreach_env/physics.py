@@ -60,6 +60,8 @@ import numpy as np
 import pymunk
 import pymunk.batch
 
+from toolreach_env.conditions import DEFAULT_GEOMETRY
+
 DEFAULT_FRAME_SKIP = 5
 STEP_DT = 1.0 / 60.0  # seconds of simulated time per env step
 
@@ -79,11 +81,11 @@ _HAND_TRAVEL_SAFETY = 1.5  # x the hand-travel bound sum|w| * reach, for skippin
 class SceneConfig:
     """Geometry and solver settings of a scene (lengths in px, time in env steps)."""
 
-    link_lengths: tuple[float, ...] = (100.0, 140.0, 180.0, 80.0)
-    tool_length: float = 150.0
-    ball_radius: float = 24.0
-    arena_size: float = 1300.0
-    grasp_radius: float = 15.0
+    link_lengths: tuple[float, ...] = DEFAULT_GEOMETRY.link_lengths
+    tool_length: float = DEFAULT_GEOMETRY.tool_length
+    ball_radius: float = DEFAULT_GEOMETRY.ball_radius
+    arena_size: float = DEFAULT_GEOMETRY.arena_size
+    grasp_radius: float = DEFAULT_GEOMETRY.grasp_radius
     frame_skip: int = DEFAULT_FRAME_SKIP
     step_dt: float = STEP_DT
     motor_max_force: float = 5.0e7

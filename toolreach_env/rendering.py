@@ -21,6 +21,8 @@ import numpy as np
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame  # noqa: E402
 
+from toolreach_env.conditions import DEFAULT_GEOMETRY  # noqa: E402
+
 Color = tuple[int, int, int]
 BACKGROUND: Color = (245, 245, 240)
 WALL: Color = (60, 60, 60)
@@ -103,7 +105,7 @@ def draw_ball(
     surface: pygame.Surface,
     view: View,
     ball: np.ndarray,
-    radius: float = 24.0,
+    radius: float = DEFAULT_GEOMETRY.ball_radius,
     color: Color = BALL,
     alpha: int = 255,
 ) -> None:
@@ -149,7 +151,7 @@ def draw_scene(
         for key, color in (("ball", BALL), ("tip", TOOL_TIP), ("hand", ARM)):
             if key in trails:
                 draw_trail(surface, view, np.asarray(trails[key]), color)
-    draw_ball(surface, view, state["ball"], float(state.get("ball_radius", 24.0)))
+    draw_ball(surface, view, state["ball"], float(state.get("ball_radius", DEFAULT_GEOMETRY.ball_radius)))
     draw_tool(surface, view, state["tool"])
     draw_arm(surface, view, state["joints"])
     base = view.to_screen(np.zeros(2))

@@ -8,6 +8,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from toolreach_env.conditions import MAX_SPEED
+
 VECTOR_OBS_SIZE = 35
 VECTOR_OBS_LAYOUT = (
     ("sin joint_angles", 4),
@@ -22,7 +24,7 @@ VECTOR_OBS_LAYOUT = (
     ("(ball - tool tip) / D", 2),
     ("touch", 1),
 )
-_SPEED_SCALE = 20.0  # px/step: the largest object speed
+_SPEED_SCALE = MAX_SPEED  # px/step
 
 
 def vector_observation(obs: dict[str, np.ndarray], half_width: float, max_joint_speed: float) -> np.ndarray:

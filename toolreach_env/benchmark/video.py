@@ -8,7 +8,7 @@ dict may hold
 - ``"markers"``: a list of ``(label, point (2,) px, (r, g, b))``: rings (e.g. belief of the hand);
 - ``"text"``: a short status line (e.g. the current discrete state).
 
-Policies without ``overlay`` (oracle, PPO, random) get the plain scene. Frames come from the
+Policies without ``overlay`` get the plain scene. Frames come from the
 env's own renderer, so the video shows exactly what ``render_mode="rgb_array"`` shows.
 """
 
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from toolreach_env.runner import play_trial
+from toolreach_env.benchmark.episode import play_trial
 
 __all__ = ["VIDEO_SUFFIXES", "VideoResult", "record_trial_video"]
 
@@ -72,8 +72,8 @@ def record_trial_video(
     """Run trial ``trial`` of ``condition`` (the benchmark's layout for ``seed``) and film it.
 
     Args:
-        agent: registered agent name (``aif``, ``oracle``, ``ppo``, ``random``) or "module:factory".
-        condition: one of :data:`toolreach_env.protocol.CONDITIONS`.
+        agent: registered agent name or ``"module:factory"``.
+        condition: one of :data:`toolreach_env.conditions.CONDITIONS`.
         trial: trial index in ``[0, n_trials)``; its speed level is ``trial mod 9``.
         out: ``.mp4`` or ``.gif`` path.
         n_trials: trials per condition of the protocol the index refers to.

@@ -1,70 +1,52 @@
-"""The benchmark protocol of SPEC section 3: trials, metrics and summaries.
+"""The benchmark protocol: which trials a run faces and what is measured in each.
 
 * :class:`ProtocolConfig` fixes what a run measures (conditions, trials, steps, base seed,
   env arguments). :func:`make_trials` turns it into :class:`TrialSpec` objects; each trial is
   fully determined by ``(condition, trial index, base seed)``, so every agent faces the same
   trials, and ``TrialSpec.reset_options()`` gives the env's ``reset(options=...)``.
-* :func:`trial_metrics` computes the per-trial metrics from the per-step info of one trial.
-* :func:`summarize` aggregates per-trial records per condition and per speed, with 95 %
-  intervals (Wilson for rates, Student t for means); :func:`summary_markdown` renders it.
+* :func:`trial_metrics` computes the per-trial metrics from the per-step info of one trial;
+  :func:`make_record` turns a trial and its metrics into the record a run directory stores.
+  :mod:`toolreach_env.benchmark.stats` summarises records.
 
-Trial layout (SPEC 1.1). Trial ``k`` moves its moving object(s) at ``k mod 9`` px/step in
-a uniform direction. An object that does not move (a static condition, or speed level 0)
-starts where the task is possible: tool origin within ``0.9 x`` arm length of the base and
-over 100 px from it; ball within ``0.9 x (arm + tool)`` of the base. A moving object starts
+Trial layout. Trial ``k`` moves its moving object(s) at ``k mod 9`` px/step in a uniform
+direction. An object that does not move (a static condition, or speed level 0) starts
+where the task is possible: tool origin within ``0.9 x`` arm length of the base and over
+100 px from it; ball within ``0.9 x (arm + tool)`` of the base. A moving object starts
 uniformly in the arena, at least its size from the walls. Every object starts over 60 px
 from the hand at the start angles, the tool fully inside the arena, the tool angle uniform.
-The env's :func:`~toolreach_env.env.sample_start` draws the layout, so both agree.
+The world's :func:`~toolreach_env.layout.sample_start` draws the layout, so env and
+benchmark agree.
 """
 
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
-from toolreach_env.env import sample_start
+from toolreach_env.conditions import BENCHMARK_CONDITIONS, CONDITIONS, DEFAULT_GEOMETRY, moving
+from toolreach_env.layout import sample_start
 
 __all__ = [
-    "BALL_RADIUS",
     "CONDITIONS",
     "DEFAULT_CONDITIONS",
     "ProtocolConfig",
     "TrialMetrics",
     "TrialSpec",
     "make_record",
+    "make_trial",
     "make_trials",
-    "mean_interval",
-    "summarize",
-    "summary_markdown",
-    "t_quantile",
+    "records_equal",
     "trial_metrics",
-    "wilson_interval",
 ]
 
-CONDITIONS: tuple[str, ...] = ("static", "moving_tool", "moving_ball", "moving_both")
-"""Every condition the env knows; the index is part of each trial's seed."""
-DEFAULT_CONDITIONS: tuple[str, ...] = ("moving_tool", "moving_ball", "moving_both")
+DEFAULT_CONDITIONS: tuple[str, ...] = BENCHMARK_CONDITIONS
 """The paper's three conditions (``static`` is a sanity condition, on request)."""
-
-BALL_RADIUS = 24.0
-"""Ball radius in px (SPEC 1.1; not an env argument)."""
-
-_ENV_DEFAULTS: Mapping[str, Any] = {
-    "link_lengths": (100.0, 140.0, 180.0, 80.0),
-    "tool_length": 150.0,
-    "arena_size": 1300.0,
-    "start_angles": (-40.0, 0.0, 0.0, 0.0),
-}
-
-
-def _moving(condition: str) -> tuple[bool, bool]:
-    """(tool moves, ball moves) in ``condition``."""
-    return condition in ("moving_tool", "moving_both"), condition in ("moving_ball", "moving_both")
+_GEOMETRY_KEYS = ("link_lengths", "tool_length", "arena_size", "start_angles")
+"""The env arguments that trial layouts depend on."""
 
 
 def _freeze(value: Any) -> Any:
@@ -154,11 +136,8 @@ class ProtocolConfig:
 
     def geometry(self) -> dict[str, Any]:
         """Link lengths, tool length, arena size and start angles this config places against."""
-        geometry = dict(_ENV_DEFAULTS)
-        for key in geometry:
-            if key in self.env_kwargs_dict:
-                geometry[key] = self.env_kwargs_dict[key]
-        return geometry
+        given = self.env_kwargs_dict
+        return {key: given.get(key, getattr(DEFAULT_GEOMETRY, key)) for key in _GEOMETRY_KEYS}
 
 
 @dataclass(frozen=True)
@@ -227,7 +206,7 @@ def make_trial(config: ProtocolConfig, condition: str, index: int) -> TrialSpec:
     env_seed = int(sequence.generate_state(1)[0])
     rng = np.random.default_rng(sequence)
     geometry = config.geometry()
-    tool_moves, ball_moves = _moving(condition)
+    tool_moves, ball_moves = moving(condition)
     speed = float(index % config.speed_levels) if (tool_moves or ball_moves) else 0.0
     random_start = isinstance(geometry["start_angles"], str)
     if random_start:
@@ -240,7 +219,7 @@ def make_trial(config: ProtocolConfig, condition: str, index: int) -> TrialSpec:
         start_angles=np.deg2rad(start_deg),
         link_lengths=np.asarray(geometry["link_lengths"], dtype=np.float64),
         tool_length=float(geometry["tool_length"]),
-        ball_radius=BALL_RADIUS,
+        ball_radius=DEFAULT_GEOMETRY.ball_radius,
         arena_size=float(geometry["arena_size"]),
         tool_speed=speed if tool_moves else None,
         ball_speed=speed if ball_moves else None,
@@ -272,7 +251,7 @@ def make_trials(config: ProtocolConfig) -> list[TrialSpec]:
 
 @dataclass(frozen=True)
 class TrialMetrics:
-    """The per-trial metrics of SPEC 3.
+    """The per-trial metrics.
 
     Attributes:
         picked: the tool was grasped during the trial.
@@ -350,159 +329,6 @@ def make_record(spec: TrialSpec, metrics: TrialMetrics) -> dict[str, Any]:
     record.update(metrics.to_dict())
     record["spec"] = spec.to_dict()
     return record
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """The Wilson score interval of a binomial rate (95 % by default); ``(0, 1)`` for n = 0."""
-    if n <= 0:
-        return 0.0, 1.0
-    if not 0 <= successes <= n:
-        raise ValueError(f"successes must lie in [0, n], got {successes} of {n}")
-    p = successes / n
-    denominator = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denominator
-    half = z / denominator * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
-def _t_cdf(x: float, df: int) -> float:
-    """Student t CDF for ``x >= 0`` by Simpson integration of the density."""
-    log_norm = (
-        math.lgamma((df + 1) / 2) - math.lgamma(df / 2) - 0.5 * math.log(df * math.pi)
-    )
-    grid = np.linspace(0.0, x, 2001)
-    density = np.exp(log_norm - (df + 1) / 2 * np.log1p(grid * grid / df))
-    h = x / 2000
-    integral = h / 3 * (density[0] + density[-1] + 4 * density[1:-1:2].sum() + 2 * density[2:-1:2].sum())
-    return 0.5 + float(integral)
-
-
-def t_quantile(probability: float, df: int) -> float:
-    """The ``probability`` quantile (> 0.5) of Student's t with ``df`` degrees of freedom."""
-    if not 0.5 < probability < 1.0:
-        raise ValueError(f"probability must lie in (0.5, 1), got {probability}")
-    if df < 1:
-        raise ValueError(f"df must be >= 1, got {df}")
-    low, high = 0.0, 1.0
-    while _t_cdf(high, df) < probability:
-        high *= 2.0
-    for _ in range(60):
-        middle = 0.5 * (low + high)
-        if _t_cdf(middle, df) < probability:
-            low = middle
-        else:
-            high = middle
-    return 0.5 * (low + high)
-
-
-def mean_interval(
-    values: Sequence[float] | np.ndarray, *, lower_bound: float | None = None
-) -> tuple[float | None, float | None, float | None]:
-    """Mean and 95 % Student t interval; ``(None, None, None)`` for no values, a point for one.
-
-    ``lower_bound`` clips the interval of a quantity that cannot go below it (time, error).
-    """
-    data = np.asarray(values, dtype=np.float64)
-    if data.size == 0:
-        return None, None, None
-    mean = float(data.mean())
-    if data.size == 1:
-        return mean, mean, mean
-    half = t_quantile(0.975, data.size - 1) * float(data.std(ddof=1)) / math.sqrt(data.size)
-    low = mean - half if lower_bound is None else max(lower_bound, mean - half)
-    return mean, low, mean + half
-
-
-def _group_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    n = len(records)
-    successes = sum(bool(r["success"]) for r in records)
-    picks = sum(bool(r["picked"]) for r in records)
-    times = [r["time"] for r in records if r["success"] and r["time"] is not None]
-    errors = [r["error"] for r in records]
-    time_mean, time_low, time_high = mean_interval(times, lower_bound=0.0)
-    error_mean, error_low, error_high = mean_interval(errors, lower_bound=0.0)
-    return {
-        "n": n,
-        "accuracy": successes / n if n else None,
-        "accuracy_ci": list(wilson_interval(successes, n)),
-        "pick_rate": picks / n if n else None,
-        "pick_rate_ci": list(wilson_interval(picks, n)),
-        "time_mean": time_mean,
-        "time_ci": [time_low, time_high],
-        "time_n": len(times),
-        "error_mean": error_mean,
-        "error_ci": [error_low, error_high],
-    }
-
-
-def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
-    """Aggregate per-trial records per condition (``overall``) and per speed (``by_speed``).
-
-    Accuracy and pick rate carry 95 % Wilson intervals; mean time (over successful trials)
-    and mean error (over all trials) carry 95 % t intervals. Records are sorted by
-    ``(condition, trial)`` first, so the summary does not depend on the order trials
-    finished in.
-    """
-    ordered = sorted(records, key=lambda r: (CONDITIONS.index(r["condition"]), r["trial"]))
-    summary: dict[str, Any] = {}
-    for condition in CONDITIONS:
-        group = [r for r in ordered if r["condition"] == condition]
-        if not group:
-            continue
-        speeds = sorted({float(r["speed"]) for r in group})
-        summary[condition] = {
-            "overall": _group_stats(group),
-            "by_speed": {
-                _speed_key(speed): _group_stats([r for r in group if float(r["speed"]) == speed])
-                for speed in speeds
-            },
-        }
-    return summary
-
-
-def _speed_key(speed: float) -> str:
-    return f"{speed:g}"
-
-
-def _fmt(value: float | None, digits: int) -> str:
-    return "-" if value is None else f"{value:.{digits}f}"
-
-
-def _fmt_interval(mean: float | None, interval: Sequence[float | None], digits: int) -> str:
-    if mean is None:
-        return "-"
-    return f"{mean:.{digits}f} [{_fmt(interval[0], digits)}, {_fmt(interval[1], digits)}]"
-
-
-def _row(label: Sequence[str], stats: Mapping[str, Any]) -> str:
-    cells = [
-        *label,
-        str(stats["n"]),
-        _fmt_interval(
-            None if stats["accuracy"] is None else 100 * stats["accuracy"],
-            [100 * c for c in stats["accuracy_ci"]],
-            1,
-        ),
-        _fmt_interval(stats["time_mean"], stats["time_ci"], 0),
-        _fmt_interval(stats["error_mean"], stats["error_ci"], 1),
-        _fmt(None if stats["pick_rate"] is None else 100 * stats["pick_rate"], 1),
-    ]
-    return "| " + " | ".join(cells) + " |"
-
-
-def summary_markdown(summary: Mapping[str, Any], *, by_speed: bool = True, title: str = "") -> str:
-    """Markdown tables of a :func:`summarize` result (per condition, then per speed)."""
-    header = "| {} | n | accuracy % [95% CI] | time (steps) [95% CI] | error (px) [95% CI] | picked % |"
-    lines = [f"### {title}", ""] if title else []
-    lines += [header.format("condition"), "|---|---:|---:|---:|---:|---:|"]
-    for condition, block in summary.items():
-        lines.append(_row([condition], block["overall"]))
-    if by_speed:
-        lines += ["", header.format("condition | speed (px/step)"), "|---|---:|---:|---:|---:|---:|---:|"]
-        for condition, block in summary.items():
-            for speed, stats in block["by_speed"].items():
-                lines.append(_row([condition, speed], stats))
-    return "\n".join(lines) + "\n"
 
 
 def records_equal(a: Iterable[Mapping[str, Any]], b: Iterable[Mapping[str, Any]]) -> bool:

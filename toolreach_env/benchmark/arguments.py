@@ -1,0 +1,124 @@
+"""Command-line building blocks shared by every ``toolreach`` subcommand.
+
+Packages that contribute subcommands (entry-point group ``toolreach.commands``) use these
+argument types, so every command parses and reports input the same way: a bad value is
+one ``toolreach: error:`` line naming the argument, exit code 2.
+
+A contributed command is a function ``register(commands)`` that receives the ``toolreach``
+subparsers, adds its parser with ``commands.add_parser(NAME, ...)`` and sets
+``parser.set_defaults(handler=fn)``; ``fn(args) -> int`` returns the exit code and raises
+:class:`~toolreach_env.benchmark.errors.RunError` for input it cannot use.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Sequence
+from typing import Any
+
+from toolreach_env.benchmark.errors import RunError
+from toolreach_env.benchmark.protocol import DEFAULT_CONDITIONS
+from toolreach_env.conditions import CONDITIONS
+
+__all__ = [
+    "COMMANDS_GROUP",
+    "add_protocol_arguments",
+    "conditions",
+    "key_value",
+    "non_negative_int",
+    "positive_int",
+]
+
+COMMANDS_GROUP = "toolreach.commands"
+"""The entry-point group of contributed subcommands."""
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer > 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
+def key_value(text: str) -> tuple[str, Any]:
+    """argparse type: ``KEY=VALUE`` with a JSON value (a plain string if it is not JSON; lists become tuples)."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    if isinstance(value, list):
+        value = tuple(value)
+    return key, value
+
+
+def conditions(values: Sequence[str] | None) -> tuple[str, ...]:
+    """The conditions named on the command line: none = the paper's three, ``all`` = every one.
+
+    Raises:
+        RunError: an unknown condition.
+    """
+    if not values:
+        return DEFAULT_CONDITIONS
+    if list(values) == ["all"]:
+        return CONDITIONS
+    for value in values:
+        if value not in CONDITIONS:
+            raise RunError(
+                f"unknown condition {value!r}: use {', '.join(CONDITIONS)} or 'all'"
+            )
+    return tuple(values)
+
+
+def add_protocol_arguments(parser: argparse.ArgumentParser, *, trials: int, steps: int) -> None:
+    """The protocol's options (conditions, trials, steps, seed, workers, batch size, env, progress)."""
+    parser.add_argument(
+        "--conditions",
+        nargs="+",
+        metavar="COND",
+        help=f"conditions ({', '.join(CONDITIONS)} or all; default: {' '.join(DEFAULT_CONDITIONS)})",
+    )
+    parser.add_argument(
+        "--trials", type=positive_int, default=trials, help=f"trials per condition (default {trials})"
+    )
+    parser.add_argument(
+        "--steps", type=positive_int, default=steps, help=f"env steps per trial (default {steps})"
+    )
+    parser.add_argument(
+        "--seed", type=non_negative_int, default=0, help="base seed of the trials (default 0)"
+    )
+    parser.add_argument(
+        "--workers", type=positive_int, help="worker processes (default: the number of cores)"
+    )
+    parser.add_argument(
+        "--batch-size",
+        type=positive_int,
+        help="envs driven by one policy instance (default: balanced over the workers, <= 100)",
+    )
+    parser.add_argument(
+        "--env",
+        type=key_value,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="extra ToolReachEnv argument (JSON value), e.g. vision_noise_std=2; repeatable",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")

@@ -1,0 +1,313 @@
+"""The ``toolreach`` command: evaluate agents on the benchmark, compare runs, film trials.
+
+``toolreach evaluate --agent oracle`` runs the benchmark protocol (3 conditions x 150 trials x
+3000 steps) and writes a run directory; ``toolreach compare DIR ...`` puts several runs in
+one table and figure; ``toolreach demo`` runs a small protocol with the best agent
+installed. Installed packages add agents (entry-point group ``toolreach.agents``) and
+subcommands (``toolreach.commands``, see :mod:`toolreach_env.benchmark.arguments`). Bad
+input prints one ``toolreach: error: ...`` line and exits with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+from collections.abc import Sequence
+from importlib import metadata
+from pathlib import Path
+from typing import Any, NoReturn
+
+from toolreach_env.benchmark.agents import agent_available, agent_info, registered_agents
+from toolreach_env.benchmark.arguments import (
+    COMMANDS_GROUP,
+    add_protocol_arguments,
+    conditions,
+    key_value,
+    non_negative_int,
+    positive_int,
+)
+from toolreach_env.benchmark.errors import AgentNotFoundError, RunError, RunInterrupted
+from toolreach_env.benchmark.protocol import ProtocolConfig
+from toolreach_env.benchmark.report import comparison_table, plot_scores, summary_markdown
+from toolreach_env.benchmark.rundir import PLOT_FILE, TABLE_FILE, load_run
+from toolreach_env.benchmark.runner import RunConfig, run
+from toolreach_env.conditions import CONDITIONS
+
+__all__ = ["build_parser", "main"]
+
+EXIT_USAGE = 2
+DEMO_TRIALS = 18
+DEMO_STEPS = 3000
+DEMO_FALLBACK = "oracle"
+"""The demo's agent when no installed agent asks for the demo (the scripted controller)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line on stderr (exit code 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        sys.stderr.write(f"toolreach: error: {message} (see {self.prog} --help)\n")
+        raise SystemExit(EXIT_USAGE)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``toolreach``, with the subcommands installed packages contribute."""
+    parser = _Parser(prog="toolreach", description="Evaluate agents on the ToolReach tool-use benchmark.")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
+    names = ", ".join(registered_agents())
+
+    evaluate = commands.add_parser(
+        "evaluate",
+        help="run an agent through the benchmark protocol",
+        description=(
+            "Run an agent through the protocol: per-trial results are appended to"
+            " OUT/trials.jsonl as trials finish; OUT/summary.json, summary.md and scores.png"
+            " are written at the end. An interrupted run continues with --resume."
+        ),
+    )
+    evaluate.add_argument("--agent", required=True, help=f"agent name ({names}) or 'module:factory' for your own policy")
+    add_protocol_arguments(evaluate, trials=150, steps=3000)
+    evaluate.add_argument(
+        "--out", type=Path, help="run directory (default: runs/AGENT-<hash of the configuration and code>)"
+    )
+    evaluate.add_argument("--resume", action="store_true", help="continue the run in --out, rerunning nothing")
+    evaluate.add_argument("--model", type=Path, help="model file, for agents that need one (ppo)")
+    evaluate.add_argument(
+        "--agent-option",
+        type=key_value,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="extra keyword option for the agent factory (JSON value), repeatable",
+    )
+    evaluate.add_argument("--by-speed", action="store_true", help="also print the per-speed table")
+    evaluate.set_defaults(handler=_evaluate)
+
+    compare = commands.add_parser(
+        "compare",
+        help="one table and one figure for several runs",
+        description="Compare run directories written by `toolreach evaluate`.",
+    )
+    compare.add_argument("dirs", nargs="+", type=Path, metavar="DIR", help="run directories")
+    compare.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/compare"),
+        help="prefix of the written files PREFIX.md and PREFIX.png (default: runs/compare)",
+    )
+    compare.add_argument("--by-speed", action="store_true", help="include the per-speed rows")
+    compare.set_defaults(handler=_compare)
+
+    demo = commands.add_parser(
+        "demo",
+        help="a small protocol with the best agent installed",
+        description=(
+            f"Run {DEMO_TRIALS} trials x {DEMO_STEPS} steps per condition with the best agent"
+            " installed (the one with the highest demo priority, else the oracle), print its"
+            " table and write its plot."
+        ),
+    )
+    demo.add_argument("--agent", help="agent to run instead of the best installed")
+    add_protocol_arguments(demo, trials=DEMO_TRIALS, steps=DEMO_STEPS)
+    demo.add_argument(
+        "--out", type=Path, help="run directory (default: runs/demo-AGENT-<hash of the configuration and code>)"
+    )
+    demo.set_defaults(handler=_demo)
+
+    video = commands.add_parser(
+        "video",
+        help="film one benchmark trial (mp4 or gif), with the agent's beliefs drawn on top",
+        description=(
+            "Run trial --trial of --condition (the benchmark layout for --seed) with an agent and"
+            " write its frames to OUT (.mp4 or .gif). Agents that expose an overlay (aif: its"
+            " beliefs) get it drawn translucently; others show the plain scene."
+        ),
+    )
+    video.add_argument("--agent", required=True, help=f"agent name ({names}) or 'module:factory'")
+    video.add_argument("--condition", required=True, help=f"one of {', '.join(CONDITIONS)}")
+    video.add_argument("--trial", type=non_negative_int, default=0, help="trial index (default 0)")
+    video.add_argument("--trials", type=positive_int, default=150, help="trials per condition (default 150)")
+    video.add_argument("--steps", type=positive_int, default=3000, help="env steps (default 3000)")
+    video.add_argument("--seed", type=non_negative_int, default=0, help="base seed of the trials (default 0)")
+    video.add_argument("--every", type=positive_int, default=3, help="keep one frame every N steps (default 3)")
+    video.add_argument("--fps", type=positive_int, default=30, help="frames per second (default 30)")
+    video.add_argument("--model", type=Path, help="model file, for agents that need one (ppo)")
+    video.add_argument(
+        "--env", type=key_value, action="append", default=[], metavar="KEY=VALUE", help="env keyword argument"
+    )
+    video.add_argument("--out", type=Path, required=True, help="output file, .mp4 or .gif")
+    video.add_argument("--no-progress", action="store_true", help="no progress bar")
+    video.set_defaults(handler=_video)
+
+    agents = commands.add_parser(
+        "agents",
+        help="list the installed agents and whether they can be loaded",
+        description="List the agents installed packages register, and whether each can be loaded here.",
+    )
+    agents.set_defaults(handler=_agents)
+
+    for entry in sorted(metadata.entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
+        entry.load()(commands)
+    return parser
+
+
+def _run_config(args: argparse.Namespace, agent: str) -> RunConfig:
+    try:
+        protocol = ProtocolConfig.create(
+            env_kwargs=dict(args.env),
+            conditions=conditions(args.conditions),
+            n_trials=args.trials,
+            n_steps=args.steps,
+            seed=args.seed,
+        )
+    except ValueError as exc:
+        raise RunError(str(exc)) from exc
+    options = dict(getattr(args, "agent_option", []))
+    model = getattr(args, "model", None)
+    if model is not None:
+        options["model"] = str(model)
+    return RunConfig(
+        protocol=protocol,
+        agent=agent,
+        agent_options=tuple(options.items()),
+        batch_size=args.batch_size,
+        workers=args.workers,
+        progress=not args.no_progress,
+    )
+
+
+def _default_out(config: RunConfig, prefix: str) -> Path:
+    digest = hashlib.sha256(json.dumps(config.fingerprint(), sort_keys=True).encode()).hexdigest()
+    return Path("runs") / f"{prefix}-{digest[:8]}"
+
+
+def _report(result_out: Path, summary: dict[str, Any], by_speed: bool) -> None:
+    print(summary_markdown(summary, by_speed=by_speed), end="")
+    print(f"\nresults: {result_out}/  (table {TABLE_FILE}, plot {PLOT_FILE})")
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    config = _run_config(args, args.agent)
+    out = args.out or _default_out(config, args.agent.replace(":", "_").replace("/", "_"))
+    result = run(config, out, resume=args.resume)
+    _report(result.out, result.summary, args.by_speed)
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    summaries: dict[str, dict[str, Any]] = {}
+    protocols = []
+    for directory in args.dirs:
+        config, summary = load_run(directory)
+        label = config.get("agent", directory.name)
+        if label in summaries:
+            label = f"{label} ({directory.name})"
+        summaries[label] = summary
+        protocols.append(config["protocol"])
+    if any(p != protocols[0] for p in protocols[1:]):
+        print(
+            "toolreach: warning: the runs used different protocols (trials, steps, seed or env);"
+            " compare with care",
+            file=sys.stderr,
+        )
+    parts = [summary_markdown(s, by_speed=args.by_speed, title=label) for label, s in summaries.items()]
+    table = comparison_table(summaries) + "\n" + "\n".join(parts)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    md_path, png_path = args.out.with_suffix(".md"), args.out.with_suffix(".png")
+    md_path.write_text(table)
+    plot_scores(summaries, png_path)
+    print(table, end="")
+    print(f"\nwritten: {md_path} and {png_path}")
+    return 0
+
+
+def _video(args: argparse.Namespace) -> int:
+    from toolreach_env.benchmark.video import record_trial_video
+
+    options: dict[str, Any] = {}
+    if args.model is not None:
+        if not args.model.exists():
+            raise RunError(f"--model {str(args.model)!r} does not exist")
+        options["model"] = str(args.model)
+    if args.out.exists():
+        raise RunError(f"--out {str(args.out)!r} already exists: remove it or choose another file")
+    try:
+        result = record_trial_video(
+            args.agent,
+            args.condition,
+            args.trial,
+            args.out,
+            n_trials=args.trials,
+            steps=args.steps,
+            seed=args.seed,
+            every=args.every,
+            fps=args.fps,
+            env_kwargs=dict(args.env),
+            agent_options=options,
+            progress=not args.no_progress,
+        )
+    except ValueError as exc:
+        raise RunError(str(exc)) from None
+    grasp = "not grasped" if result.grasp_step < 0 else f"grasped at step {result.grasp_step}"
+    print(
+        f"wrote {result.path} ({result.frames} frames of {result.steps} steps; {grasp};"
+        f" final tip-ball {result.final_tip_to_ball:.0f} px)"
+    )
+    return 0
+
+
+def _demo_agent() -> str:
+    """The available agent with the highest demo priority (ties: by name), else the fallback."""
+    ranked = []
+    for name in registered_agents():
+        try:
+            ranked.append((-agent_info(name).demo_priority, name))
+        except AgentNotFoundError:
+            continue
+    return min(ranked)[1] if ranked and min(ranked)[0] < 0 else DEMO_FALLBACK
+
+
+def _demo(args: argparse.Namespace) -> int:
+    agent = args.agent or _demo_agent()
+    config = _run_config(args, agent)
+    out = args.out or _default_out(config, f"demo-{agent}")
+    print(
+        f"toolreach demo: agent {agent!r}, {len(config.protocol.conditions)} conditions x"
+        f" {config.protocol.n_trials} trials x {config.protocol.n_steps} steps -> {out}/",
+        file=sys.stderr,
+    )
+    result = run(config, out, resume=True)
+    if not result.new_trials:
+        print(f"toolreach demo: {out} was already complete; shown as stored", file=sys.stderr)
+    _report(result.out, result.summary, by_speed=False)
+    return 0
+
+
+def _agents(_: argparse.Namespace) -> int:
+    for name, spec in registered_agents().items():
+        status = "available" if agent_available(name) else "not available"
+        print(f"{name:10s} {spec:45s} {status}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``toolreach`` console script; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if os.getcwd() not in sys.path:  # so that --agent mymodule:make_policy finds ./mymodule.py
+        sys.path.insert(0, os.getcwd())
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.handler(args))
+    except RunError as exc:
+        print(f"toolreach: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except RunInterrupted as exc:
+        print(f"toolreach: {exc}; finished trials are kept, rerun with --resume to continue", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

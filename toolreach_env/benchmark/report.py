@@ -1,0 +1,175 @@
+"""Reports of runs: markdown tables and the score figure (accuracy, time, error against speed).
+
+One table (:func:`summary_markdown`) and one figure (:func:`plot_scores`) serve a single
+run and several runs alike; :func:`comparison_table` puts several runs side by side.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from toolreach_env.conditions import CONDITIONS
+
+__all__ = ["comparison_table", "plot_scores", "summary_markdown"]
+
+
+def _fmt(value: float | None, digits: int) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def _fmt_interval(mean: float | None, interval: Sequence[float | None], digits: int) -> str:
+    if mean is None:
+        return "-"
+    return f"{mean:.{digits}f} [{_fmt(interval[0], digits)}, {_fmt(interval[1], digits)}]"
+
+
+def _row(label: Sequence[str], stats: Mapping[str, Any]) -> str:
+    cells = [
+        *label,
+        str(stats["n"]),
+        _fmt_interval(
+            None if stats["accuracy"] is None else 100 * stats["accuracy"],
+            [100 * c for c in stats["accuracy_ci"]],
+            1,
+        ),
+        _fmt_interval(stats["time_mean"], stats["time_ci"], 0),
+        _fmt_interval(stats["error_mean"], stats["error_ci"], 1),
+        _fmt(None if stats["pick_rate"] is None else 100 * stats["pick_rate"], 1),
+    ]
+    return "| " + " | ".join(cells) + " |"
+
+
+def summary_markdown(summary: Mapping[str, Any], *, by_speed: bool = True, title: str = "") -> str:
+    """Markdown tables of a :func:`summarize` result (per condition, then per speed)."""
+    header = "| {} | n | accuracy % [95% CI] | time (steps) [95% CI] | error (px) [95% CI] | picked % |"
+    lines = [f"### {title}", ""] if title else []
+    lines += [header.format("condition"), "|---|---:|---:|---:|---:|---:|"]
+    for condition, block in summary.items():
+        lines.append(_row([condition], block["overall"]))
+    if by_speed:
+        lines += ["", header.format("condition | speed (px/step)"), "|---|---:|---:|---:|---:|---:|---:|"]
+        for condition, block in summary.items():
+            for speed, stats in block["by_speed"].items():
+                lines.append(_row([condition, speed], stats))
+    return "\n".join(lines) + "\n"
+
+
+def comparison_table(summaries: dict[str, dict[str, Any]]) -> str:
+    """Accuracy % per agent (rows) and condition (columns), with time and error."""
+    conditions = [c for c in CONDITIONS if any(c in s for s in summaries.values())]
+    head = "| agent | " + " | ".join(conditions) + " |"
+    lines = [
+        "accuracy % / mean time (steps) / mean error (px) per condition",
+        "",
+        head,
+        "|---|" + "---:|" * len(conditions),
+    ]
+    for label, summary in summaries.items():
+        cells = []
+        for condition in conditions:
+            if condition not in summary:
+                cells.append("-")
+                continue
+            stats = summary[condition]["overall"]
+            time = "-" if stats["time_mean"] is None else f"{stats['time_mean']:.0f}"
+            cells.append(f"{100 * stats['accuracy']:.1f} / {time} / {stats['error_mean']:.1f}")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+_METRICS = (
+    ("accuracy", "accuracy_ci", "accuracy (%)", 100.0),
+    ("time_mean", "time_ci", "time (steps)", 1.0),
+    ("error_mean", "error_ci", "error (px)", 1.0),
+)
+
+
+def _series(block: Mapping[str, Any], key: str, ci_key: str, scale: float) -> tuple[np.ndarray, ...]:
+    speeds, values, low, high = [], [], [], []
+    for speed, stats in block["by_speed"].items():
+        value = stats[key]
+        speeds.append(float(speed))
+        values.append(np.nan if value is None else scale * value)
+        low.append(np.nan if stats[ci_key][0] is None else scale * stats[ci_key][0])
+        high.append(np.nan if stats[ci_key][1] is None else scale * stats[ci_key][1])
+    return tuple(np.asarray(v, dtype=float) for v in (speeds, values, low, high))
+
+
+def _set_limits(ax: Any, key: str, peak: float) -> None:
+    """Accuracy on 0-100 %; time and error up to a little over the highest mean.
+
+    The intervals of a few trials per speed can be far wider than the data; they are drawn
+    but do not set the scale.
+    """
+    if key == "accuracy":
+        ax.set_ylim(-3, 103)
+    elif np.isfinite(peak) and peak > 0:
+        ax.set_ylim(0, 1.3 * peak)
+
+
+def plot_scores(summaries: Mapping[str, Mapping[str, Any]], path: str | os.PathLike[str]) -> None:
+    """Accuracy, time and error against speed (the paper's score figure) as a PNG.
+
+    One run: three panels, one line per condition. Several runs (``label -> summary``): a
+    grid of metric rows by condition columns, one line per run. Shaded bands: 95 % intervals.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    conditions = [c for c in CONDITIONS if any(c in s for s in summaries.values())]
+    single = len(summaries) == 1
+    if single:
+        fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), squeeze=False)
+        (summary,) = summaries.values()
+        for column, (key, ci_key, label, scale) in enumerate(_METRICS):
+            ax = axes[0, column]
+            peak = 0.0
+            for condition in conditions:
+                speeds, values, low, high = _series(summary[condition], key, ci_key, scale)
+                (line,) = ax.plot(speeds, values, marker="o", label=condition)
+                ax.fill_between(speeds, low, high, color=line.get_color(), alpha=0.2)
+                peak = np.nanmax([peak, *values]) if column else peak
+            _set_limits(ax, key, peak)
+            ax.set_xlabel("speed (px/step)")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+        axes[0, 0].legend(fontsize="small")
+        fig.suptitle(next(iter(summaries)))
+    else:
+        fig, axes = plt.subplots(
+            3, len(conditions), figsize=(4.2 * len(conditions), 9), squeeze=False, sharex=True
+        )
+        handles: dict[str, Any] = {}
+        for column, condition in enumerate(conditions):
+            for row, (key, ci_key, label, scale) in enumerate(_METRICS):
+                ax = axes[row, column]
+                peak = 0.0
+                for name, summary in summaries.items():
+                    if condition not in summary:
+                        continue
+                    speeds, values, low, high = _series(summary[condition], key, ci_key, scale)
+                    color = f"C{list(summaries).index(name)}"
+                    (line,) = ax.plot(speeds, values, marker="o", label=name, color=color)
+                    ax.fill_between(speeds, low, high, color=color, alpha=0.2)
+                    handles.setdefault(name, line)
+                    peak = np.nanmax([peak, *values])
+                _set_limits(ax, key, peak)
+                ax.grid(alpha=0.3)
+                if column == 0:
+                    ax.set_ylabel(label)
+                if row == 0:
+                    ax.set_title(condition)
+                if row == 2:
+                    ax.set_xlabel("speed (px/step)")
+        fig.legend(list(handles.values()), list(handles), loc="upper center", ncol=len(handles))
+        fig.tight_layout(rect=(0, 0, 1, 0.96))
+    if single:
+        fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

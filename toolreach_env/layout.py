@@ -1,0 +1,103 @@
+"""Start layouts: where the tool and the ball begin an episode (the env's Starting State).
+
+:func:`sample_start` is the one implementation of the placement rules; the env draws its
+own episodes with it and the benchmark draws its trials with it, so both agree.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from toolreach_env.conditions import BENCHMARK_SPEED_RANGE, moving
+
+__all__ = ["StartState", "forward_kinematics", "sample_start"]
+
+
+@dataclass(frozen=True)
+class StartState:
+    """Everything that fixes an episode's start (what ``reset(options=...)`` can set)."""
+
+    start_angles: np.ndarray  # (n,) rad, relative
+    tool_pos: np.ndarray  # (2,) px, tool origin
+    tool_angle: float  # rad
+    tool_direction: float  # rad
+    tool_speed: float  # px/step
+    ball_pos: np.ndarray  # (2,) px
+    ball_direction: float  # rad
+    ball_speed: float  # px/step
+
+
+def forward_kinematics(start_angles: np.ndarray, link_lengths: np.ndarray) -> np.ndarray:
+    """(n, 2) end of each link for relative joint angles (rad) and link lengths (px)."""
+    absolute = np.cumsum(start_angles)
+    steps = np.stack([np.cos(absolute), np.sin(absolute)], axis=-1) * np.asarray(link_lengths)[:, None]
+    return np.cumsum(steps, axis=0)
+
+
+def sample_start(
+    rng: np.random.Generator,
+    *,
+    condition: str,
+    start_angles: np.ndarray,
+    link_lengths: np.ndarray,
+    tool_length: float,
+    ball_radius: float,
+    arena_size: float,
+    tool_speed: float | None = None,
+    ball_speed: float | None = None,
+) -> StartState:
+    """Draw a start state as SPEC 1.1 prescribes.
+
+    A moving object starts uniformly in the arena (its whole extent inside, a margin of its
+    radius from the walls); a static one (speed 0, whatever the condition) where the task is
+    possible: the tool origin within 0.9 x arm length of the base and over 100 px from it, the
+    ball within 0.9 x (arm + tool).
+    Neither starts within 60 px of the hand. Tool angle and directions are uniform; a speed of
+    None is drawn uniformly in [0, 8] px/step for a moving object (0 for a static one).
+    """
+    tool_moving, ball_moving = moving(condition)
+    arm = float(np.sum(link_lengths))
+    hand = forward_kinematics(start_angles, link_lengths)[-1]
+    half = arena_size / 2.0
+
+    def speed(moving: bool, given: float | None) -> float:
+        if not moving:
+            return 0.0
+        return float(rng.uniform(*BENCHMARK_SPEED_RANGE)) if given is None else float(given)
+
+    t_speed, b_speed = speed(tool_moving, tool_speed), speed(ball_moving, ball_speed)
+    margin = 4.0  # px: the tool's collision radius plus a little
+    while True:
+        angle = float(rng.uniform(-math.pi, math.pi))
+        if t_speed > 0.0:
+            origin = rng.uniform(-half + margin, half - margin, size=2)
+        else:
+            r = math.sqrt(rng.uniform(100.0**2, (0.9 * arm) ** 2))
+            a = rng.uniform(-math.pi, math.pi)
+            origin = np.array([r * math.cos(a), r * math.sin(a)])
+        tip = origin + tool_length * np.array([math.cos(angle), math.sin(angle)])
+        inside = np.all(np.abs(origin) <= half - margin) and np.all(np.abs(tip) <= half - margin)
+        if inside and np.hypot(*(origin - hand)) > 60.0:
+            break
+    while True:
+        if b_speed > 0.0:
+            ball = rng.uniform(-half + ball_radius, half - ball_radius, size=2)
+        else:
+            r = math.sqrt(rng.uniform(0.0, (0.9 * (arm + tool_length)) ** 2))
+            a = rng.uniform(-math.pi, math.pi)
+            ball = np.array([r * math.cos(a), r * math.sin(a)])
+        if np.all(np.abs(ball) <= half - ball_radius) and np.hypot(*(ball - hand)) > 60.0:
+            break
+    return StartState(
+        start_angles=np.asarray(start_angles, dtype=float),
+        tool_pos=origin,
+        tool_angle=angle,
+        tool_direction=float(rng.uniform(-math.pi, math.pi)),
+        tool_speed=t_speed,
+        ball_pos=ball,
+        ball_direction=float(rng.uniform(-math.pi, math.pi)),
+        ball_speed=b_speed,
+    )
