@@ -14,7 +14,8 @@ from gymnasium.envs.registration import register, registry
 
 from toolreach_env.conditions import CONDITIONS, DEFAULT_GEOMETRY, Geometry
 from toolreach_env.env import ToolReachEnv
-from toolreach_env.layout import forward_kinematics, sample_start
+from toolreach_env.layout import sample_start
+from toolreach_env.planar import forward_kinematics, wrap_angle
 from toolreach_env.wrappers import VectorObservation, vector_observation
 
 ENV_IDS = MappingProxyType(
@@ -48,4 +49,5 @@ __all__ = [
     "forward_kinematics",
     "sample_start",
     "vector_observation",
+    "wrap_angle",
 ]

@@ -12,8 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from toolreach_env.conditions import BENCHMARK_SPEED_RANGE, moving
+from toolreach_env.planar import forward_kinematics
 
-__all__ = ["StartState", "forward_kinematics", "sample_start"]
+__all__ = ["StartState", "sample_start"]
 
 
 @dataclass(frozen=True)
@@ -28,13 +29,6 @@ class StartState:
     ball_pos: np.ndarray  # (2,) px
     ball_direction: float  # rad
     ball_speed: float  # px/step
-
-
-def forward_kinematics(start_angles: np.ndarray, link_lengths: np.ndarray) -> np.ndarray:
-    """(n, 2) end of each link for relative joint angles (rad) and link lengths (px)."""
-    absolute = np.cumsum(start_angles)
-    steps = np.stack([np.cos(absolute), np.sin(absolute)], axis=-1) * np.asarray(link_lengths)[:, None]
-    return np.cumsum(steps, axis=0)
 
 
 def sample_start(

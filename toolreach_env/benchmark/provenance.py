@@ -14,7 +14,7 @@ from pathlib import Path
 __all__ = ["ENV_SOURCES", "env_code_digest", "file_sha256", "source_digest"]
 
 ENV_SOURCES: tuple[tuple[str, tuple[str, ...] | None], ...] = (
-    ("toolreach_env", ("conditions.py", "layout.py", "env.py", "physics.py", "wrappers.py")),
+    ("toolreach_env", ("conditions.py", "planar.py", "layout.py", "env.py", "physics.py", "wrappers.py")),
     ("toolreach_env.benchmark", ("protocol.py", "episode.py")),
 )
 """(package, files) whose code determines every agent's results: the world and the loop."""
