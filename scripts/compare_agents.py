@@ -44,59 +44,40 @@ if str(ROOT) not in sys.path:
 
 from toolreach_env.benchmark.agents import agent_available  # noqa: E402
 from toolreach_env.benchmark.protocol import DEFAULT_CONDITIONS, ProtocolConfig  # noqa: E402
+from toolreach_env.benchmark.report import plot_scores  # noqa: E402
 from toolreach_env.benchmark.rundir import load_records  # noqa: E402
 from toolreach_env.benchmark.runner import RunConfig, RunError, run  # noqa: E402
-from toolreach_env.benchmark.stats import mean_interval  # noqa: E402
+from toolreach_env.benchmark.stats import SPEED_BANDS, group_stats, summarize  # noqa: E402
 
-BANDS: tuple[tuple[str, float, float], ...] = (("0-2", 0, 2), ("3-5", 3, 5), ("6-8", 6, 8))
-"""Speed bands (px/step, inclusive) of the table."""
 METRICS = ("accuracy", "time", "error")
+GROUPS = ("all", *(name for name, _, _ in SPEED_BANDS))
+"""Columns of the table per condition: all speeds, then each speed band."""
 
 
-def _stats(records: Sequence[Mapping[str, Any]]) -> dict[str, float | None]:
-    """Accuracy (%), mean time over successes (steps), mean error (px), pick rate (%)."""
-    if not records:
-        return {"n": 0, "accuracy": None, "time": None, "error": None, "picked": None}
-    times = [r["time"] for r in records if r["success"] and r["time"] is not None]
-    return {
-        "n": len(records),
-        "accuracy": 100.0 * float(np.mean([bool(r["success"]) for r in records])),
-        "time": mean_interval(times)[0],
-        "error": float(np.mean([r["error"] for r in records])),
-        "picked": 100.0 * float(np.mean([bool(r["picked"]) for r in records])),
-    }
+def _value(stats: Mapping[str, Any], metric: str) -> float | None:
+    """One number of a :func:`summarize` group: accuracy and pick rate in %, time, error."""
+    key = {"accuracy": "accuracy", "time": "time_mean", "error": "error_mean", "picked": "pick_rate"}[metric]
+    value = stats[key]
+    if value is None:
+        return None
+    return 100.0 * value if metric in ("accuracy", "picked") else value
 
 
-def run_stats(records: Sequence[Mapping[str, Any]], conditions: Sequence[str]) -> dict[str, Any]:
-    """``{condition: {"all" | band: stats}}`` of one run's records."""
-    out: dict[str, Any] = {}
-    for condition in conditions:
-        group = [r for r in records if r["condition"] == condition]
-        out[condition] = {"all": _stats(group)}
-        for band, low, high in BANDS:
-            out[condition][band] = _stats([r for r in group if low <= float(r["speed"]) <= high])
-        out[condition]["by_speed"] = {
-            f"{s:g}": _stats([r for r in group if float(r["speed"]) == s])
-            for s in sorted({float(r["speed"]) for r in group})
-        }
-    return out
+def _group(summary: Mapping[str, Any], condition: str, group: str) -> Mapping[str, Any]:
+    block = summary[condition]
+    return block["overall"] if group == "all" else block["by_band"].get(group, group_stats([]))
 
 
 def seed_spread(per_seed: Sequence[Mapping[str, Any]], conditions: Sequence[str]) -> dict[str, Any]:
-    """Mean, standard deviation (ddof 1), min and max over seeds of every statistic."""
+    """Mean, standard deviation (ddof 1), min and max over seeds of every table cell."""
     out: dict[str, Any] = {}
     for condition in conditions:
         out[condition] = {}
-        groups = ["all", *(b for b, _, _ in BANDS)]
-        speeds = list(per_seed[0][condition]["by_speed"])
-        for group in groups + [f"speed {s}" for s in speeds]:
-            cells = [
-                s[condition]["by_speed"][group.removeprefix("speed ")] if group.startswith("speed ") else s[condition][group]
-                for s in per_seed
-            ]
+        for group in GROUPS:
+            cells = [_group(s, condition, group) for s in per_seed]
             entry: dict[str, Any] = {"n_seeds": len(cells)}
             for metric in (*METRICS, "picked"):
-                values = [c[metric] for c in cells if c[metric] is not None]
+                values = [v for v in (_value(c, metric) for c in cells) if v is not None]
                 entry[metric] = {
                     "mean": float(np.mean(values)) if values else None,
                     "std": float(np.std(values, ddof=1)) if len(values) > 1 else None,
@@ -105,6 +86,19 @@ def seed_spread(per_seed: Sequence[Mapping[str, Any]], conditions: Sequence[str]
                     "n": len(values),
                 }
             out[condition][group] = entry
+    return out
+
+
+def _cells(stats: Mapping[str, Any]) -> dict[str, Any]:
+    return {"n": stats["n"], **{m: _value(stats, m) for m in (*METRICS, "picked")}}
+
+
+def _single(summary: Mapping[str, Any], conditions: Sequence[str]) -> dict[str, Any]:
+    """The table cells of one run: ``{condition: {group or "by_speed": cells}}``."""
+    out: dict[str, Any] = {}
+    for c in conditions:
+        out[c] = {g: _cells(_group(summary, c, g)) for g in GROUPS}
+        out[c]["by_speed"] = {speed: _cells(stats) for speed, stats in summary[c]["by_speed"].items()}
     return out
 
 
@@ -124,7 +118,7 @@ def _cell(stats: Mapping[str, Any], metric: str) -> str:
 
 def markdown_table(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], protocol: ProtocolConfig) -> str:
     """One table per metric: agents as rows, condition x speed band as columns."""
-    groups = ["all", *(b for b, _, _ in BANDS)]
+    groups = GROUPS
     titles = {
         "accuracy": "Accuracy (% of trials successful)",
         "time": "Time (env steps to first reach the ball, successful trials only)",
@@ -154,53 +148,6 @@ def markdown_table(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[s
     for name, stats in rows.items():
         lines.append(f"| {name} | " + " | ".join(_cell(stats[c]["all"], "picked") for c in conditions) + " |")
     return "\n".join(lines) + "\n"
-
-
-def plot_scores(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], path: Path) -> None:
-    """Accuracy, time and error against speed, one column per condition, one line per agent."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(3, len(conditions), figsize=(4.3 * len(conditions), 9), squeeze=False, sharex=True)
-    labels = {"accuracy": "accuracy (%)", "time": "time (steps)", "error": "error (px)"}
-    for column, condition in enumerate(conditions):
-        for row, metric in enumerate(METRICS):
-            ax = axes[row, column]
-            for index, (name, stats) in enumerate(rows.items()):
-                block = stats[condition]
-                keys = sorted(
-                    (k.removeprefix("speed ") for k in block if k.startswith("speed ")), key=float
-                ) or sorted(block.get("by_speed", {}), key=float)
-                if not keys:
-                    continue
-                speeds = [float(k) for k in keys]
-                color = f"C{index}"
-                if any(k.startswith("speed ") for k in block):
-                    cells = [block[f"speed {k}"][metric] for k in keys]
-                    mean = [np.nan if c["mean"] is None else c["mean"] for c in cells]
-                    low = [np.nan if c["min"] is None else c["min"] for c in cells]
-                    high = [np.nan if c["max"] is None else c["max"] for c in cells]
-                    ax.plot(speeds, mean, marker="o", color=color, label=name)
-                    ax.fill_between(speeds, low, high, color=color, alpha=0.2)
-                else:
-                    values = [block["by_speed"][k][metric] for k in keys]
-                    ax.plot(speeds, [np.nan if v is None else v for v in values], marker="o", color=color, label=name)
-            if metric == "accuracy":
-                ax.set_ylim(-3, 103)
-            ax.grid(alpha=0.3)
-            if column == 0:
-                ax.set_ylabel(labels[metric])
-            if row == 0:
-                ax.set_title(condition)
-            if row == 2:
-                ax.set_xlabel("speed (px/step)")
-    handles, names = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, names, loc="upper center", ncol=max(1, len(names)))
-    fig.tight_layout(rect=(0, 0, 1, 0.95))
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def _read_jsonl(path: Path) -> list[dict[str, Any]]:
@@ -328,6 +275,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows: dict[str, Any] = {}
     notes: list[str] = []
     per_seed: dict[str, Any] = {}
+    summaries: dict[str, Any] = {}
     for agent in args.agents:
         if agent == "ppo":
             seeds = []
@@ -339,12 +287,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                     notes.append(f"{name}: {exc}")
                     continue
                 if records:
-                    per_seed[name] = run_stats(records, conditions)
+                    per_seed[name] = summarize(records)
                     seeds.append(per_seed[name])
             if not seeds:
                 notes.append("ppo: no trained model found under models/ppo/seed*/ (train one: docs/ppo.md)")
                 continue
-            rows[f"ppo ({len(seeds)} seeds)"] = seed_spread(seeds, conditions)
+            label = f"ppo ({len(seeds)} seeds)"
+            rows[label] = seed_spread(seeds, conditions)
+            summaries[label] = seeds
             continue
         if not args.no_run and not agent_available(agent):
             notes.append(f"{agent}: not available here (cannot be imported), skipped")
@@ -364,9 +314,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             notes.append(f"{agent}: {exc}")
             continue
         if records:
-            rows[label] = run_stats(records, conditions)
-    for name, stats in per_seed.items():
-        rows[f"  {name}"] = stats
+            summaries[label] = summarize(records)
+            rows[label] = _single(summaries[label], conditions)
+    for name, summary in per_seed.items():
+        rows[f"  {name}"] = _single(summary, conditions)
     if args.ppo_models is None:
         dirs = sorted(d for d in (ROOT / "models" / "ppo").glob("seed*") if (d / "curve.jsonl").is_file())
     else:
@@ -382,7 +333,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     (out / "comparison.json").write_text(
         json.dumps({"protocol": protocol.to_dict(), "rows": rows, "notes": notes}, indent=1, default=_json_default) + "\n"
     )
-    plot_scores({k: v for k, v in rows.items() if not k.startswith("  ")}, conditions, out / "scores.png")
+    plot_scores(summaries, out / "scores.png")
     print(table)
     print(f"written: {out}/table.md, comparison.json, scores.png" + (", learning_curves.png" if curves else ""))
     return 0

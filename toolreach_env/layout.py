@@ -43,7 +43,7 @@ def sample_start(
     tool_speed: float | None = None,
     ball_speed: float | None = None,
 ) -> StartState:
-    """Draw a start state as SPEC 1.1 prescribes.
+    """Draw a start state by the task's placement rules.
 
     A moving object starts uniformly in the arena (its whole extent inside, a margin of its
     radius from the walls); a static one (speed 0, whatever the condition) where the task is

@@ -27,7 +27,7 @@ like the arm.
 
 Substeps (``frame_skip``)
 -------------------------
-Chosen as SPEC 1.3 asks: the smallest count for which the pivot-joint drift (the distance
+Chosen as the smallest count for which the pivot-joint drift (the distance
 between a link's end computed from its own body and the next link's joint) stays under 0.5 px
 over 3000 steps at full joint speed. Each link's motor drives its absolute angular velocity
 (the cumulative sum of the commanded relative ones) against the static body, which converges

@@ -89,6 +89,7 @@ _METRICS = (
 
 
 def _series(block: Mapping[str, Any], key: str, ci_key: str, scale: float) -> tuple[np.ndarray, ...]:
+    """(speeds, values, low, high) of one condition of one summary; the band is the 95 % interval."""
     speeds, values, low, high = [], [], [], []
     for speed, stats in block["by_speed"].items():
         value = stats[key]
@@ -97,6 +98,22 @@ def _series(block: Mapping[str, Any], key: str, ci_key: str, scale: float) -> tu
         low.append(np.nan if stats[ci_key][0] is None else scale * stats[ci_key][0])
         high.append(np.nan if stats[ci_key][1] is None else scale * stats[ci_key][1])
     return tuple(np.asarray(v, dtype=float) for v in (speeds, values, low, high))
+
+
+def _seed_series(blocks: Sequence[Mapping[str, Any]], key: str, scale: float) -> tuple[np.ndarray, ...]:
+    """(speeds, mean over runs, lowest, highest run) of one condition of several runs (seeds)."""
+    speeds = sorted({float(s) for block in blocks for s in block["by_speed"]})
+    table = np.full((len(blocks), len(speeds)), np.nan)
+    for row, block in enumerate(blocks):
+        for speed, stats in block["by_speed"].items():
+            if stats[key] is not None:
+                table[row, speeds.index(float(speed))] = scale * stats[key]
+    counted = np.isfinite(table).any(axis=0)
+    mean, low, high = (np.full(len(speeds), np.nan) for _ in range(3))
+    mean[counted] = np.nanmean(table[:, counted], axis=0)
+    low[counted] = np.nanmin(table[:, counted], axis=0)
+    high[counted] = np.nanmax(table[:, counted], axis=0)
+    return np.asarray(speeds, dtype=float), mean, low, high
 
 
 def _set_limits(ax: Any, key: str, peak: float) -> None:
@@ -111,19 +128,24 @@ def _set_limits(ax: Any, key: str, peak: float) -> None:
         ax.set_ylim(0, 1.3 * peak)
 
 
-def plot_scores(summaries: Mapping[str, Mapping[str, Any]], path: str | os.PathLike[str]) -> None:
+def plot_scores(
+    summaries: Mapping[str, Mapping[str, Any] | Sequence[Mapping[str, Any]]], path: str | os.PathLike[str]
+) -> None:
     """Accuracy, time and error against speed (the paper's score figure) as a PNG.
 
     One run: three panels, one line per condition. Several runs (``label -> summary``): a
     grid of metric rows by condition columns, one line per run. Shaded bands: 95 % intervals.
+    A label may map to a list of summaries (e.g. the seeds of one RL algorithm): its line is
+    their mean, shaded from the lowest to the highest.
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    conditions = [c for c in CONDITIONS if any(c in s for s in summaries.values())]
-    single = len(summaries) == 1
+    runs = [s for v in summaries.values() for s in (v if isinstance(v, Sequence) else [v])]
+    conditions = [c for c in CONDITIONS if any(c in s for s in runs)]
+    single = len(summaries) == 1 and not isinstance(next(iter(summaries.values())), Sequence)
     if single:
         fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), squeeze=False)
         (summary,) = summaries.values()
@@ -151,9 +173,15 @@ def plot_scores(summaries: Mapping[str, Mapping[str, Any]], path: str | os.PathL
                 ax = axes[row, column]
                 peak = 0.0
                 for name, summary in summaries.items():
-                    if condition not in summary:
+                    if isinstance(summary, Sequence):
+                        blocks = [s[condition] for s in summary if condition in s]
+                        if not blocks:
+                            continue
+                        speeds, values, low, high = _seed_series(blocks, key, scale)
+                    elif condition in summary:
+                        speeds, values, low, high = _series(summary[condition], key, ci_key, scale)
+                    else:
                         continue
-                    speeds, values, low, high = _series(summary[condition], key, ci_key, scale)
                     color = f"C{list(summaries).index(name)}"
                     (line,) = ax.plot(speeds, values, marker="o", label=name, color=color)
                     ax.fill_between(speeds, low, high, color=color, alpha=0.2)

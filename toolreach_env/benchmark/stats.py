@@ -14,7 +14,11 @@ import numpy as np
 
 from toolreach_env.conditions import CONDITIONS
 
-__all__ = ["group_stats", "mean_interval", "summarize", "t_quantile", "wilson_interval"]
+__all__ = ["SPEED_BANDS", "group_stats", "mean_interval", "speed_band", "summarize", "t_quantile", "wilson_interval"]
+
+SPEED_BANDS: tuple[tuple[str, float, float], ...] = (("0-2", 0.0, 2.0), ("3-5", 3.0, 5.0), ("6-8", 6.0, 8.0))
+"""Speed bands (name, lowest, highest speed in px/step, inclusive) that pool the benchmark's
+nine speed levels into slow, medium and fast."""
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
@@ -100,8 +104,18 @@ def group_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     }
 
 
+def speed_band(speed: float) -> str | None:
+    """The name of the :data:`SPEED_BANDS` band holding ``speed``, None outside every band."""
+    for name, low, high in SPEED_BANDS:
+        if low <= speed <= high:
+            return name
+    return None
+
+
 def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
-    """Aggregate per-trial records per condition (``overall``) and per speed (``by_speed``).
+    """Aggregate per-trial records per condition: ``overall``, ``by_speed`` and ``by_band``.
+
+    ``by_band`` pools the speeds of each of :data:`SPEED_BANDS` that the records hold.
 
     Accuracy and pick rate carry 95 % Wilson intervals; mean time (over successful trials)
     and mean error (over all trials) carry 95 % t intervals. Records are sorted by
@@ -120,6 +134,11 @@ def summarize(records: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
             "by_speed": {
                 f"{speed:g}": group_stats([r for r in group if float(r["speed"]) == speed])
                 for speed in speeds
+            },
+            "by_band": {
+                name: group_stats([r for r in group if speed_band(float(r["speed"])) == name])
+                for name, _, _ in SPEED_BANDS
+                if any(speed_band(speed) == name for speed in speeds)
             },
         }
     return summary
