@@ -1,5 +1,7 @@
-"""Baseline agents for the ToolReach benchmark: ``random``, ``oracle`` (and ``ppo``, later).
+"""Baseline agents for the ToolReach benchmark: ``random``, ``oracle`` and the RL baselines (``ppo``).
 
-Each module exposes ``make_policy(batch_size, env_kwargs, **options)``, the factory the
-benchmark finds through the ``toolreach.agents`` entry points.
+``baselines.random_policy`` and ``baselines.oracle`` are one module each; the RL baselines
+are the package :mod:`baselines.rl` (training, hyperparameters, the ``train-ppo`` command).
+Each agent module exposes ``make_policy(batch_size, env_kwargs, **options)``, the factory
+the benchmark finds through the ``toolreach.agents`` entry points.
 """

@@ -1,4 +1,4 @@
-"""The ``oracle`` baseline: a scripted controller with the true state (SPEC 4).
+"""The ``oracle`` baseline: a scripted controller with the true state.
 
 Damped least-squares (DLS) inverse kinematics on the dict observation, batched with NumPy:
 
@@ -29,6 +29,7 @@ import numpy as np
 
 from toolreach_env.benchmark.policy import scale_to_action
 from toolreach_env.conditions import DEFAULT_GEOMETRY
+from toolreach_env.planar import wrap_angle
 
 __all__ = ["OracleConfig", "OraclePolicy", "dls_step", "make_policy", "planar_jacobian"]
 
@@ -91,10 +92,6 @@ def dls_step(
     return dtheta
 
 
-def _wrap(angle: np.ndarray) -> np.ndarray:
-    return (angle + np.pi) % (2 * np.pi) - np.pi
-
-
 class OraclePolicy:
     """True-state DLS controller for a batch of ToolReach envs (``obs_mode="dict"``).
 
@@ -134,7 +131,7 @@ class OraclePolicy:
         axis = tip - origin
         tool_angle = np.arctan2(axis[:, 1], axis[:, 0])
         last = hand - links[:, -2]
-        align_error = _wrap(tool_angle - np.arctan2(last[:, 1], last[:, 0]))
+        align_error = wrap_angle(tool_angle - np.arctan2(last[:, 1], last[:, 0]))
         aligned = np.abs(align_error) < cfg.align_tolerance
         unit = axis / np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-9)
         standoff_point = origin - cfg.standoff * unit

@@ -23,13 +23,13 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from baselines.ppo import latest_checkpoint  # noqa: E402
+from baselines.rl.train import latest_checkpoint  # noqa: E402
 
 
 def command(seed: int, timesteps: int, out: Path, extra: Sequence[str], resume: bool) -> list[str]:
     """The ``toolreach train-ppo`` command line of one seed (run through ``nice -n 19``)."""
     args = [
-        "nice", "-n", "19", sys.executable, "-m", "toolreach_env.cli", "train-ppo",
+        "nice", "-n", "19", sys.executable, "-m", "toolreach_env.benchmark.cli", "train-ppo",
         "--seed", str(seed), "--timesteps", str(timesteps), "--out", str(out),
     ]  # fmt: skip
     if resume:

@@ -1,9 +1,11 @@
-"""The PPO baseline: training smoke run, save/load fidelity, resume, bad input (issue 5)."""
+"""The PPO baseline: training smoke run, save/load fidelity, resume, bad input."""
 
 from __future__ import annotations
 
 import json
 import pickle
+import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,26 +13,42 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from baselines import ppo  # noqa: E402
+from baselines.rl import callbacks, hyperparams, policy, train  # noqa: E402
+from baselines.rl.envs import ENV_ID, MixedConditionEnv  # noqa: E402
 from toolreach_env.benchmark import cli  # noqa: E402
+from toolreach_env.benchmark.agents import agent_info, registered_agents  # noqa: E402
+from toolreach_env.benchmark.errors import RunError  # noqa: E402
 from toolreach_env.benchmark.protocol import ProtocolConfig, make_trials  # noqa: E402
 from toolreach_env.benchmark.runner import RunConfig, run_trials  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
 # A tiny in-process setup (DummyVecEnv, 64-step rollouts, short episodes) for the unit tests.
 TINY = {
     "n_envs": 1,
     "max_episode_steps": 200,
     "checkpoint_freq": 128,
     "eval_freq": 0,
-    "ppo.n_steps": 64,
-    "ppo.batch_size": 64,
-    "ppo.n_epochs": 1,
-    "ppo.net_arch": [16, 16],
+    "n_steps": 64,
+    "batch_size": 64,
+    "n_epochs": 1,
+    "policy_kwargs.net_arch": [16, 16],
 }
 
 
-def _tiny_config(**extra: object) -> ppo.TrainConfig:
-    return ppo.load_config(**{**TINY, **extra})
+def _tiny(**extra: object) -> dict:
+    return hyperparams.read_hyperparameters("ppo", overrides={**TINY, **extra})
+
+
+def _train(out: Path, timesteps: int | None, seed: int = 0, **kwargs: object) -> train.TrainResult:
+    return train.train("ppo", _tiny(), out, timesteps, seed, **kwargs)
+
+
+def _exit_code(argv: list[str]) -> int:
+    """``toolreach ARGV``'s exit code (argparse exits for a bad argument value)."""
+    try:
+        return cli.main(argv)
+    except SystemExit as exc:
+        return int(exc.code)
 
 
 def _snapshot(path: Path) -> dict[str, bytes]:
@@ -47,10 +65,10 @@ def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
             "--timesteps", "20000",
             "--out", str(out),
             "--set", "n_envs=2",
-            "--set", "ppo.n_steps=1024",
-            "--set", "ppo.n_epochs=1",
-            "--set", "ppo.batch_size=1024",
-            "--set", "ppo.net_arch=[32,32]",
+            "--set", "n_steps=1024",
+            "--set", "n_epochs=1",
+            "--set", "batch_size=1024",
+            "--set", "policy_kwargs.net_arch=[32,32]",
             "--set", "eval_freq=10000",
             "--set", "eval_trials=1",
             "--set", "eval_steps=200",
@@ -59,6 +77,14 @@ def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     )  # fmt: skip
     assert code == 0
     return out
+
+
+def test_ppo_agent_and_train_ppo_command_are_registered() -> None:
+    assert registered_agents()["ppo"] == "baselines.rl.policy:make_policy"
+    assert agent_info("ppo").requires_model
+    parser = cli.build_parser()
+    commands = next(a for a in parser._actions if a.dest == "command")
+    assert "train-ppo" in commands.choices
 
 
 def test_train_ppo_command_writes_model_stats_config_and_logs(smoke_run: Path) -> None:
@@ -71,13 +97,17 @@ def test_train_ppo_command_writes_model_stats_config_and_logs(smoke_run: Path) -
     assert [e["steps"] for e in evals] == [10240, 20480]
     assert {"success_moving_tool", "success_moving_ball", "success_moving_both"} <= set(evals[0])
     curve = [json.loads(line) for line in (smoke_run / "curve.jsonl").read_text().splitlines()]
-    assert curve[-1]["steps"] == 20480
+    assert [c["steps"] for c in curve] == list(range(2048, 20481, 2048))
+    assert set(curve[0]) == {"steps", "ep_return_mean", "episodes", "time"}  # what compare_agents.py reads
+    # a checkpoint at the first rollout end at or past each multiple of 8192 steps
+    assert [s for s, _ in callbacks.checkpoints(smoke_run / "checkpoints")] == [8192, 16384]
     import yaml
 
     config = yaml.safe_load((smoke_run / "config.yaml").read_text())
-    assert config["seed"] == 0 and config["train"]["n_envs"] == 2
-    assert config["ppo"]["n_steps"] == 1024
-    assert {"torch", "stable_baselines3", "gymnasium", "pymunk"} <= set(config["versions"])
+    assert config["algo"] == "ppo" and config["env"] == ENV_ID and config["seed"] == 0
+    assert config["hyperparams"]["n_envs"] == 2 and config["hyperparams"]["n_steps"] == 1024
+    assert config["hyperparams"]["n_timesteps"] == 20000
+    assert {"PyTorch", "Stable-Baselines3", "Gymnasium", "pymunk"} <= set(config["system_info"])
 
 
 def test_saved_model_evaluates_through_the_runner(smoke_run: Path, tmp_path: Path) -> None:
@@ -96,46 +126,79 @@ def test_saved_model_evaluates_through_the_runner(smoke_run: Path, tmp_path: Pat
 
 
 def test_loaded_model_acts_exactly_as_before_saving(tmp_path: Path) -> None:
-    config = _tiny_config()
-    model = ppo.build_model(config, seed=3)
+    model = train.build_model("ppo", _tiny(), seed=3)
     try:
         model.learn(128)
-        normalizer = ppo.ObsNormalizer.from_vec_normalize(model.get_env())
+        normalizer = policy.ObsNormalizer.from_vec_normalize(model.get_env())
         protocol = ProtocolConfig(n_trials=2, n_steps=1)
-        env = ppo.MixedConditionEnv()
+        env = MixedConditionEnv()
         obs = np.stack([env.reset(seed=s)[0] for s in range(6)])
         env.close()
-        before = ppo.PPOPolicy(model, normalizer, batch_size=6).act(obs)
-        path = ppo.save_model(model, tmp_path / "m.zip")
+        before = policy.RLPolicy(model, normalizer, batch_size=6).act(obs)
+        path = train.save_model(model, tmp_path / "m.zip")
     finally:
         model.get_env().close()
-    after = ppo.make_policy(6, {}, model=path).act(obs)
+    after = policy.make_policy(6, {}, model=path).act(obs)
     np.testing.assert_array_equal(before, after)
     assert before.shape == (6, 4) and np.all(np.abs(before) <= 1.0)
     # ... and the in-memory and the file model give the same protocol records.
     specs = make_trials(protocol)
-    live = RunConfig(protocol=protocol, agent="ppo", agent_options=(("model", (model, normalizer)),), workers=1)
+    live = RunConfig(
+        protocol=protocol, agent="ppo", agent_options=(("model", (model, normalizer)),), workers=1
+    )
     saved = RunConfig(protocol=protocol, agent="ppo", agent_options=(("model", str(path)),), workers=1)
     assert run_trials(live, specs) == run_trials(saved, specs)
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_committed_models_load_without_their_old_config(seed: int) -> None:
+    model = ROOT / "models" / "ppo" / f"seed{seed}" / "model.zip"
+    if not model.is_file():
+        pytest.skip("no committed model")
+    agent = policy.make_policy(3, {}, model=model)
+    actions = agent.act(np.zeros((3, 35), dtype=np.float32))
+    assert actions.shape == (3, 4) and np.all(np.abs(actions) <= 1.0)
+    np.testing.assert_array_equal(actions[0], actions[2])  # one network, row by row
+
+
+def test_model_whose_schedule_class_is_gone_still_loads_for_prediction(tmp_path: Path, monkeypatch) -> None:
+    # A model trained with a learning-rate schedule of a module that no longer exists (as
+    # models trained with an old linear schedule hold): prediction does not need it.
+    (tmp_path / "gone_schedule.py").write_text(
+        "class Linear:\n    def __init__(self, start):\n        self.start = start\n"
+        "    def __call__(self, progress):\n        return self.start * progress\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    import gone_schedule
+
+    hp = _tiny(learning_rate=gone_schedule.Linear(3e-4))
+    model = train.build_model("ppo", hp, seed=0)
+    try:
+        path = train.save_model(model, tmp_path / "m.zip")
+    finally:
+        model.get_env().close()
+    monkeypatch.delitem(sys.modules, "gone_schedule")
+    (tmp_path / "gone_schedule.py").unlink()
+    obs = np.zeros((2, 35), dtype=np.float32)
+    assert policy.make_policy(2, {}, model=path).act(obs).shape == (2, 4)
+
+
 def test_resume_from_checkpoint_reaches_the_same_steps_and_keeps_statistics(tmp_path: Path) -> None:
-    config = _tiny_config()
-    full = ppo.train(config, tmp_path / "full", 384, seed=1)
+    full = _train(tmp_path / "full", 384, seed=1)
     assert full.num_timesteps == 384
     # Interrupted: the same run stopped after its 256-step checkpoint (later files gone).
     stopped = tmp_path / "stopped"
-    ppo.train(config, stopped, 384, seed=1)
+    _train(stopped, 384, seed=1)
     (stopped / "model.zip").unlink()
-    (stopped / "checkpoints" / "step_000000384.zip").unlink()
-    steps, checkpoint = ppo.latest_checkpoint(stopped)
-    assert steps == 256
-    with ppo.stats_path(checkpoint).open("rb") as handle:
+    (stopped / "checkpoints" / "model_384_steps.zip").unlink()
+    steps, checkpoint = train.latest_checkpoint(stopped)
+    assert steps == 256 and checkpoint.name == "model_256_steps.zip"
+    with policy.stats_path(checkpoint).open("rb") as handle:
         saved = pickle.load(handle).obs_rms
-    resumed = ppo.train(config, stopped, 384, seed=1, resume=True)
+    resumed = _train(stopped, 384, seed=1, resume=True)
     assert resumed.num_timesteps == full.num_timesteps == 384
     assert resumed.session_steps == 128
-    with ppo.stats_path(resumed.model_path).open("rb") as handle:
+    with policy.stats_path(resumed.model_path).open("rb") as handle:
         after = pickle.load(handle).obs_rms
     # the statistics continued from the checkpoint's: its count plus the new observations
     # (128 steps and one reset of the single env), not a fresh start
@@ -146,19 +209,24 @@ def test_resume_from_checkpoint_reaches_the_same_steps_and_keeps_statistics(tmp_
 
 
 def test_resume_loads_normalisation_statistics_of_the_checkpoint(tmp_path: Path) -> None:
-    config = _tiny_config()
-    ppo.train(config, tmp_path / "run", 128, seed=0)
-    steps, checkpoint = ppo.latest_checkpoint(tmp_path / "run")
-    model, normalizer = ppo.load_model(checkpoint)
-    with ppo.stats_path(checkpoint).open("rb") as handle:
+    _train(tmp_path / "run", 128)
+    steps, checkpoint = train.latest_checkpoint(tmp_path / "run")
+    model, normalizer = policy.load_model(checkpoint)
+    with policy.stats_path(checkpoint).open("rb") as handle:
         rms = pickle.load(handle).obs_rms
     np.testing.assert_array_equal(normalizer.mean, rms.mean)
     np.testing.assert_array_equal(normalizer.var, rms.var)
     assert steps == model.num_timesteps == 128
 
 
+def test_only_the_newest_checkpoints_are_kept(tmp_path: Path) -> None:
+    _train(tmp_path / "run", 512)
+    assert [s for s, _ in callbacks.checkpoints(tmp_path / "run" / "checkpoints")] == [384, 512]
+    assert len(list((tmp_path / "run" / "checkpoints").iterdir())) == 4  # two models, two statistics
+
+
 def test_mixed_condition_env_replays_with_a_seed_and_draws_every_condition() -> None:
-    env_a, env_b = ppo.MixedConditionEnv(), ppo.MixedConditionEnv()
+    env_a, env_b = MixedConditionEnv(), MixedConditionEnv()
     first = [env_a.reset(seed=5)] + [env_a.reset() for _ in range(11)]
     second = [env_b.reset(seed=5)] + [env_b.reset() for _ in range(11)]
     for (oa, ia), (ob, ib) in zip(first, second, strict=True):
@@ -168,20 +236,35 @@ def test_mixed_condition_env_replays_with_a_seed_and_draws_every_condition() -> 
     assert first[0][0].shape == (35,)
 
 
+def test_hyperparameters_pass_through_to_sb3() -> None:
+    hp = _tiny(
+        learning_rate="lin_0.001", **{"policy_kwargs.activation_fn": "Tanh", "normalize.norm_reward": False}
+    )
+    model = train.build_model("ppo", hp, seed=0)
+    try:
+        assert model.n_steps == 64 and model.gamma == hp["gamma"] and model.n_epochs == 1
+        assert model.lr_schedule(1.0) == pytest.approx(0.001) and model.lr_schedule(0.25) == pytest.approx(
+            0.00025
+        )
+        assert model.policy.activation_fn.__name__ == "Tanh"
+        assert model.get_env().norm_obs and not model.get_env().norm_reward
+    finally:
+        model.get_env().close()
+
+
 # ------------------------------------------------------------------------------ bad input
 
 
 def test_missing_model_file_is_a_clear_error(tmp_path: Path) -> None:
-    with pytest.raises(ppo.PPOModelError, match="model=.*does not exist"):
-        ppo.make_policy(1, {}, model=tmp_path / "nope.zip")
+    with pytest.raises(policy.ModelError, match="model=.*does not exist"):
+        policy.make_policy(1, {}, model=tmp_path / "nope.zip")
 
 
 def test_missing_statistics_file_is_a_clear_error(tmp_path: Path) -> None:
-    config = _tiny_config()
-    result = ppo.train(config, tmp_path / "run", 64, seed=0)
-    ppo.stats_path(result.model_path).unlink()
-    with pytest.raises(ppo.PPOModelError, match="normalisation statistics"):
-        ppo.make_policy(1, {}, model=result.model_path)
+    result = _train(tmp_path / "run", 64)
+    policy.stats_path(result.model_path).unlink()
+    with pytest.raises(policy.ModelError, match="normalisation statistics"):
+        policy.make_policy(1, {}, model=result.model_path)
 
 
 def test_model_of_another_observation_size_is_rejected_by_evaluate(tmp_path: Path, capsys) -> None:
@@ -191,88 +274,116 @@ def test_model_of_another_observation_size_is_rejected_by_evaluate(tmp_path: Pat
 
     venv = VecNormalize(DummyVecEnv([lambda: gym.make("Pendulum-v1")]))
     model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64)
-    path = ppo.save_model(model, tmp_path / "pendulum.zip")
+    path = train.save_model(model, tmp_path / "pendulum.zip")
     venv.close()
-    with pytest.raises(ppo.PPOModelError, match=r"shape \(3,\).*\(35,\)"):
-        ppo.make_policy(1, {}, model=path)
+    with pytest.raises(policy.ModelError, match=r"shape \(3,\).*\(35,\)"):
+        policy.make_policy(1, {}, model=path)
     out = tmp_path / "eval"
     code = cli.main(["evaluate", "--agent", "ppo", "--model", str(path), "--trials", "1", "--out", str(out)])
     assert code == 2
-    assert "(35,)" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "(35,)" in err and err.startswith("toolreach: error:") and err.count("\n") == 1
     assert not out.exists()
 
 
 def test_unknown_hyperparameter_key_names_the_key(tmp_path: Path, capsys) -> None:
     bad = tmp_path / "bad.yaml"
-    bad.write_text("ppo:\n  learning_rat: 0.001\n")
-    with pytest.raises(ppo.PPOConfigError, match="learning_rat"):
-        ppo.load_config(bad)
-    with pytest.raises(ppo.PPOConfigError, match="ppo.bogus"):
-        ppo.load_config(**{"ppo.bogus": 1})
+    bad.write_text(f"{ENV_ID}:\n  learning_rat: 0.001\n")
+    with pytest.raises(hyperparams.HyperparameterError, match="learning_rat"):
+        hyperparams.read_hyperparameters("ppo", bad)
+    with pytest.raises(hyperparams.HyperparameterError, match="bogus"):
+        hyperparams.read_hyperparameters("ppo", overrides={"bogus": 1})
+    with pytest.raises(hyperparams.HyperparameterError, match="net_arc"):
+        hyperparams.read_hyperparameters("ppo", overrides={"policy_kwargs.net_arc": [8]})
+    with pytest.raises(hyperparams.HyperparameterError, match="norm_rewards"):
+        hyperparams.read_hyperparameters("ppo", overrides={"normalize.norm_rewards": False})
     out = tmp_path / "run"
-    assert cli.main(["train-ppo", "--config", str(bad), "--out", str(out)]) == 2
-    assert "learning_rat" in capsys.readouterr().err
+    assert _exit_code(["train-ppo", "--config", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "learning_rat" in err and err.startswith("toolreach: error:") and err.count("\n") == 1
+    assert _exit_code(["train-ppo", "--set", "ppo.n_steps=64", "--out", str(out)]) == 2
+    assert "'ppo.n_steps'" in capsys.readouterr().err  # the old schema's sections are gone
     assert not out.exists()
+
+
+def test_hyperparameter_file_without_the_env_section_is_an_error(tmp_path: Path) -> None:
+    old = tmp_path / "old.yaml"
+    old.write_text("train:\n  n_envs: 2\nppo:\n  n_steps: 64\n")
+    with pytest.raises(hyperparams.HyperparameterError, match=ENV_ID):
+        hyperparams.read_hyperparameters("ppo", old)
 
 
 @pytest.mark.parametrize("timesteps", ["0", "-5"])
 def test_non_positive_timesteps_is_an_error_and_overwrites_nothing(
     tmp_path: Path, timesteps: str, capsys
 ) -> None:
-    config = _tiny_config()
     run = tmp_path / "run"
-    ppo.train(config, run, 64, seed=0)
+    _train(run, 64)
     before = _snapshot(run)
-    with pytest.raises(ppo.PPOConfigError, match="timesteps must be a positive integer"):
-        ppo.train(config, run, int(timesteps), seed=0, resume=True)
-    assert cli.main(["train-ppo", "--timesteps", timesteps, "--out", str(run), "--resume"]) == 2
-    assert "timesteps" in capsys.readouterr().err
+    with pytest.raises(hyperparams.HyperparameterError, match="timesteps must be a positive integer"):
+        _train(run, int(timesteps), resume=True)
+    assert _exit_code(["train-ppo", "--timesteps", timesteps, "--out", str(run), "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "timesteps" in err and err.startswith("toolreach: error:") and err.count("\n") == 1
     assert _snapshot(run) == before
 
 
 def test_existing_run_is_not_overwritten_without_resume(tmp_path: Path) -> None:
-    config = _tiny_config()
     run = tmp_path / "run"
-    ppo.train(config, run, 64, seed=0)
+    _train(run, 64)
     before = _snapshot(run)
-    with pytest.raises(ppo.PPOConfigError, match="already holds files"):
-        ppo.train(config, run, 64, seed=0)
-    with pytest.raises(ppo.PPOConfigError, match="another config or seed"):
-        ppo.train(config, run, 128, seed=1, resume=True)
+    with pytest.raises(hyperparams.HyperparameterError, match="already holds files"):
+        _train(run, 64)
+    with pytest.raises(hyperparams.HyperparameterError, match="another config or seed"):
+        _train(run, 128, seed=1, resume=True)
+    with pytest.raises(hyperparams.HyperparameterError, match="another config or seed"):
+        train.train("ppo", _tiny(gamma=0.95), run, 128, 0, resume=True)
     assert _snapshot(run) == before
 
 
 def test_resume_without_checkpoint_is_an_error(tmp_path: Path) -> None:
-    with pytest.raises(ppo.PPOConfigError, match="no checkpoint"):
-        ppo.train(_tiny_config(), tmp_path / "empty", 64, resume=True)
+    with pytest.raises(hyperparams.HyperparameterError, match="no checkpoint"):
+        _train(tmp_path / "empty", 64, resume=True)
     assert not (tmp_path / "empty").exists()
 
 
-def test_bad_config_values_name_the_setting() -> None:
-    with pytest.raises(ppo.PPOConfigError, match="ppo.gamma"):
-        ppo.load_config(**{"ppo.gamma": 1.5})
-    with pytest.raises(ppo.PPOConfigError, match="train.conditions"):
-        ppo.load_config(conditions=["flying"])
-    with pytest.raises(ppo.PPOConfigError, match="dense"):
-        ppo.load_config(env_kwargs={"reward_mode": "sparse"})
+def test_resuming_a_run_of_the_old_config_schema_is_a_clear_error(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    _train(run, 64)
+    (run / "config.yaml").write_text("seed: 0\ntimesteps: 64\ntrain: {n_envs: 1}\nppo: {n_steps: 64}\n")
+    before = _snapshot(run)
+    with pytest.raises(RunError, match="older version"):
+        _train(run, 128, resume=True)
+    assert _snapshot(run) == before
+
+
+def test_bad_config_values_name_the_setting(tmp_path: Path) -> None:
+    with pytest.raises(hyperparams.HyperparameterError, match="conditions"):
+        hyperparams.read_hyperparameters("ppo", overrides={"conditions": ["flying"]})
+    with pytest.raises(hyperparams.HyperparameterError, match="dense"):
+        hyperparams.read_hyperparameters("ppo", overrides={"env_kwargs": {"reward_mode": "sparse"}})
+    with pytest.raises(hyperparams.HyperparameterError, match="n_envs must be a positive integer"):
+        hyperparams.read_hyperparameters("ppo", overrides={"n_envs": 0})
+    with pytest.raises(hyperparams.HyperparameterError, match="activation_fn"):
+        hyperparams.algo_kwargs(_tiny(**{"policy_kwargs.activation_fn": "Wiggle"}))
+    # values of SB3's own arguments are checked by SB3, before anything is written
+    with pytest.raises(hyperparams.HyperparameterError, match="batch_size"):
+        train.train("ppo", _tiny(batch_size=1), tmp_path / "run", 64)
+    assert not (tmp_path / "run").exists()
 
 
 def test_resuming_a_finished_run_touches_nothing(tmp_path: Path) -> None:
-    config = _tiny_config()
     run = tmp_path / "run"
-    ppo.train(config, run, 128, seed=0)
+    _train(run, 128)
     before = _snapshot(run)
-    result = ppo.train(config, run, 128, seed=0, resume=True)
+    result = _train(run, 128, resume=True)
     assert result.num_timesteps == 128 and result.session_steps == 0
     assert _snapshot(run) == before
 
 
 def test_resume_continues_a_run_that_holds_only_its_final_model(tmp_path: Path) -> None:
-    import shutil
-
-    config = _tiny_config()
     run = tmp_path / "run"
-    ppo.train(config, run, 128, seed=0)
+    _train(run, 128)
     shutil.rmtree(run / "checkpoints")  # what a committed model directory holds
-    result = ppo.train(config, run, 256, seed=0, resume=True)
+    result = _train(run, 256, resume=True)
     assert result.num_timesteps == 256 and result.session_steps == 128

@@ -1,0 +1,19 @@
+"""The RL baselines: stable-baselines3 algorithms trained on ToolReach's vector observation.
+
+One module per concept, each thin over stable-baselines3:
+
+* :mod:`~baselines.rl.algos`: algorithm name -> SB3 class, and its hyperparameter file.
+* :mod:`~baselines.rl.hyperparams`: reads ``hyperparams/<algo>.yml`` (rl-baselines3-zoo's
+  layout: SB3's own keyword arguments plus a few training keys), checks the names, passes
+  them through.
+* :mod:`~baselines.rl.envs`: the mixed-condition training env and its vectorised stack.
+* :mod:`~baselines.rl.policy`: a trained model and its normalisation statistics as the
+  benchmark's policy (the ``ppo`` agent).
+* :mod:`~baselines.rl.callbacks`: learning curve, protocol evaluation and checkpoints at
+  rollout ends.
+* :mod:`~baselines.rl.train`: training, resuming, the run directory.
+* :mod:`~baselines.rl.commands`: the ``toolreach train-ppo`` subcommand.
+
+Importing the package imports neither torch nor stable-baselines3; each module imports them
+when it needs them, so listing agents and commands stays fast.
+"""

@@ -1,0 +1,200 @@
+"""A trained model as the benchmark's policy: the ``ppo`` agent.
+
+``toolreach evaluate --agent ppo --model PATH`` loads ``PATH`` and the VecNormalize
+statistics saved beside it (:func:`stats_path`), applies them to every observation (no
+further updates, no reward normalisation) and predicts deterministic actions for the whole
+batch at once. Only the policy network is needed: the training-time schedules stored in
+the model file are not unpickled (``custom_objects``), so a model whose schedule class no
+longer exists still loads.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.rl.algos import algo_class
+from toolreach_env.benchmark.agents import describe
+from toolreach_env.benchmark.errors import RunError
+from toolreach_env.env import ToolReachEnv
+from toolreach_env.wrappers import VECTOR_OBS_SIZE
+
+__all__ = ["ModelError", "ObsNormalizer", "RLPolicy", "load_model", "make_policy", "stats_path"]
+
+STATS_SUFFIX = ".vecnormalize.pkl"
+_CHECKPOINT = re.compile(r"(?P<prefix>.+)_(?P<steps>\d+)_steps\.zip")
+# Training state that prediction does not need; replaced instead of unpickled on loading.
+_PREDICTION_ONLY = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
+
+
+class ModelError(RunError):
+    """A model file that is missing or does not fit the env; the message names it."""
+
+
+def stats_path(model_path: str | os.PathLike[str]) -> Path:
+    """Where the VecNormalize statistics of ``model_path`` live.
+
+    ``<stem>.vecnormalize.pkl`` beside a model, or, for a checkpoint of SB3's
+    ``CheckpointCallback`` (``<prefix>_<N>_steps.zip``), ``<prefix>_vecnormalize_<N>_steps.pkl``.
+    """
+    path = Path(model_path)
+    match = _CHECKPOINT.fullmatch(path.name)
+    if match:
+        return path.with_name(f"{match['prefix']}_vecnormalize_{match['steps']}_steps.pkl")
+    return path.with_name(path.name.removesuffix(".zip") + STATS_SUFFIX)
+
+
+@dataclass(frozen=True)
+class ObsNormalizer:
+    """The observation half of VecNormalize: ``clip((obs - mean) / sqrt(var + eps))``."""
+
+    mean: np.ndarray
+    var: np.ndarray
+    clip_obs: float
+    epsilon: float
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        scaled = (np.asarray(obs, dtype=np.float64) - self.mean) / np.sqrt(self.var + self.epsilon)
+        return np.clip(scaled, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    @classmethod
+    def from_vec_normalize(cls, vec_normalize: Any) -> ObsNormalizer | None:
+        """The statistics of a ``VecNormalize`` (None if it does not normalise observations)."""
+        if not vec_normalize.norm_obs:
+            return None
+        rms = vec_normalize.obs_rms
+        return cls(
+            mean=np.array(rms.mean, dtype=np.float64),
+            var=np.array(rms.var, dtype=np.float64),
+            clip_obs=float(vec_normalize.clip_obs),
+            epsilon=float(vec_normalize.epsilon),
+        )
+
+
+class RLPolicy:
+    """A trained stable-baselines3 model acting for a batch of envs (the runner's ``Policy``).
+
+    Args:
+        model: a stable-baselines3 model (only its policy network is used).
+        normalizer: the saved observation normalisation, or None.
+        batch_size: number of envs acted for at once.
+        deterministic: use the mean action (default) rather than sampling.
+    """
+
+    obs_mode = "vector"
+
+    def __init__(
+        self, model: Any, normalizer: ObsNormalizer | None, batch_size: int, deterministic: bool = True
+    ) -> None:
+        if batch_size <= 0:
+            raise ValueError(f"batch_size must be > 0, got {batch_size}")
+        self._model = model
+        self._normalizer = normalizer
+        self.batch_size = batch_size
+        self.deterministic = deterministic
+
+    def reset(self, obs: Any) -> None:
+        """Nothing to reset: the policy is feed-forward."""
+
+    def act(self, obs: Any) -> np.ndarray:
+        """``(B, 4)`` actions in [-1, 1] for ``(B, 35)`` vector observations."""
+        batch = np.asarray(obs, dtype=np.float32)
+        if self._normalizer is not None:
+            batch = self._normalizer(batch)
+        actions, _ = self._model.predict(batch, deterministic=self.deterministic)
+        return np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
+
+
+def load_model(path: str | os.PathLike[str], algo: str = "ppo") -> tuple[Any, ObsNormalizer | None]:
+    """Load a model file for prediction, and the normalisation statistics beside it.
+
+    Raises:
+        ModelError: the model or its statistics file is missing, unreadable, or built for
+            another observation or action size than ToolReach's ``(35,)`` / ``(4,)``.
+    """
+    import torch
+
+    torch.set_num_threads(1)
+    model_path = Path(path)
+    if not model_path.is_file():
+        raise ModelError(f"model={str(model_path)!r}: the model file does not exist")
+    cls = algo_class(algo)
+    try:
+        model = cls.load(model_path, device="cpu", custom_objects=_PREDICTION_ONLY)
+    except Exception as exc:  # noqa: BLE001 - SB3 raises many kinds for a bad zip
+        raise ModelError(
+            f"model={str(model_path)!r}: not a stable-baselines3 {cls.__name__} model ({exc})"
+        ) from exc
+    obs_shape = getattr(model.observation_space, "shape", None)
+    if obs_shape != (VECTOR_OBS_SIZE,):
+        raise ModelError(
+            f"model={str(model_path)!r} expects observations of shape {obs_shape}, but the ToolReach"
+            f" vector observation has shape ({VECTOR_OBS_SIZE},): a model of another env or version"
+        )
+    if getattr(model.action_space, "shape", None) != (4,):
+        raise ModelError(
+            f"model={str(model_path)!r} acts with shape {model.action_space.shape}, ToolReach needs (4,)"
+        )
+    stats = stats_path(model_path)
+    if not stats.is_file():
+        raise ModelError(
+            f"model={str(model_path)!r}: its normalisation statistics {stats} are missing (they are"
+            " saved beside the model by training; copy them together)"
+        )
+    try:
+        with stats.open("rb") as handle:
+            vec_normalize = pickle.load(handle)
+        normalizer = ObsNormalizer.from_vec_normalize(vec_normalize)
+    except Exception as exc:  # noqa: BLE001
+        raise ModelError(f"{stats}: not a VecNormalize statistics file ({exc})") from exc
+    if normalizer is not None and normalizer.mean.shape != (VECTOR_OBS_SIZE,):
+        raise ModelError(
+            f"{stats}: statistics of shape {normalizer.mean.shape}, expected ({VECTOR_OBS_SIZE},)"
+        )
+    return model, normalizer
+
+
+@describe(sources=("baselines.rl.policy", "baselines.rl.algos"), requires_model=True)
+def make_policy(
+    batch_size: int,
+    env_kwargs: Mapping[str, Any],
+    *,
+    model: str | os.PathLike[str] | tuple[Any, ObsNormalizer | None],
+    algo: str = "ppo",
+    deterministic: bool = True,
+) -> RLPolicy:
+    """Registry factory of the ``ppo`` agent.
+
+    Args:
+        batch_size: envs acted for at once.
+        env_kwargs: the env arguments of the trials (checked to give the 35-value vector).
+        model: path of a ``.zip`` written by training (statistics beside it), or an
+            in-memory ``(model, normaliser)`` pair (what the training evaluation uses).
+        algo: the algorithm of a model file (a key of :data:`baselines.rl.algos.ALGOS`).
+        deterministic: mean actions (default True).
+
+    Raises:
+        ModelError: see :func:`load_model`.
+    """
+    if isinstance(model, tuple):
+        network, normalizer = model
+    else:
+        network, normalizer = load_model(model, algo)
+    kwargs = {k: v for k, v in dict(env_kwargs).items() if k not in ("obs_mode", "render_mode")}
+    env = ToolReachEnv(obs_mode="vector", **kwargs)
+    try:
+        size = env.observation_space.shape
+    finally:
+        env.close()
+    if size != network.observation_space.shape:
+        raise ModelError(
+            f"model expects observations of shape {network.observation_space.shape}, the env gives {size}"
+        )
+    return RLPolicy(network, normalizer, batch_size, deterministic=deterministic)
