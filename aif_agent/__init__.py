@@ -1,13 +1,27 @@
 """Deep hybrid active-inference agent (Priorelli & Stoianov) for ToolReach.
 
-Public API: :class:`AIFAgent` (``reset``, ``act``, ``trace``), :class:`AgentConfig`
-(tuned defaults), :func:`make_policy` (the runner's factory, ``aif_agent:make_policy``).
-Math lives in pure-function modules: ``kinematics``, ``units``, ``intentions``, ``bmr``,
-``discrete``; ``agent`` holds the state and one step of Algorithm 3.
+Public API: :class:`AIFAgent` (``reset``, ``act``, ``perceive``, ``trace``),
+:class:`AgentConfig` (tuned defaults), :func:`make_policy` (the benchmark's factory,
+registered as the agent ``aif``).
+
+Modules, one concept each:
+
+* pure maths: ``kinematics`` (the roto-translation and its Jacobians), ``units``
+  (Algorithms 5 and 6, and the fixed-point sweeps), ``intentions`` (potential dynamics),
+  ``bmr`` (Bayesian model reduction, Algorithm 2), ``discrete`` (the POMDP, Algorithms 1
+  and 4);
+* the agent: ``config`` (:class:`AgentConfig`), ``state`` (the state and static
+  parameters), ``observations`` (env observations -> normalised inputs), ``dynamics``
+  (where the intentions act in the hierarchy), ``solvers`` (``sweep``: the Gauss-Newton
+  sweep; ``jacobi``: Algorithms 5-6 as written), ``agent`` (one step of Algorithm 3 and the
+  :class:`AIFAgent` shell);
+* around it: ``policy`` (the benchmark policy and the video overlay), ``recorder``
+  (per-step traces), ``figures`` (the paper's figures), ``commands`` (``toolreach trace``
+  and ``toolreach figures``).
 """
 
-from .adapter import make_policy
 from .agent import AIFAgent
 from .config import AgentConfig
+from .policy import make_policy
 
 __all__ = ["AIFAgent", "AgentConfig", "make_policy"]

@@ -1,13 +1,20 @@
 """Agent configuration: a frozen dataclass whose defaults are the tuned values.
 
-Each field says the paper / reference value (SPEC 2.2) and the tuned one, with the reason.
-Units inside the agent: angles in units of 180 deg, lengths in units of the arm length,
-time in inference time units (``n_iter * dt`` of them per env step).
+Each field gives the paper's / reference implementation's value ("ref") and the tuned one,
+with the reason. The body's geometry defaults are the env's
+(:data:`toolreach_env.conditions.DEFAULT_GEOMETRY`). Units inside the agent: angles in units
+of 180 deg, lengths in units of the arm length, time in inference time units (``n_iter *
+dt`` of them per env step).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from toolreach_env.conditions import DEFAULT_GEOMETRY
+
+EXT_SOLVERS: tuple[str, ...] = ("sweep", "jacobi")
+"""The values of :attr:`AgentConfig.ext_solver`; :data:`aif_agent.solvers.SOLVERS` implements each."""
 
 
 @dataclass(frozen=True)
@@ -15,29 +22,32 @@ class AgentConfig:
     """Parameters of the deep hybrid agent (defaults = tuned values)."""
 
     # --- body and env geometry (px, rad/step): must match the env -----------------------
-    link_lengths: tuple[float, ...] = (100.0, 140.0, 180.0, 80.0)
-    """Arm link lengths in px (SPEC 1.1). Their sum is the length unit."""
-    tool_length: float = 150.0
-    """Prior mean of the virtual link's length, px (SPEC 1.1); the tool pathway infers it."""
-    max_joint_speed: float = 0.05
-    """Env's joint speed at action 1, rad/step (SPEC 1.3); used to scale actions."""
+    link_lengths: tuple[float, ...] = DEFAULT_GEOMETRY.link_lengths
+    """Arm link lengths in px, base first (the env's). Their sum is the length unit."""
+    tool_length: float = DEFAULT_GEOMETRY.tool_length
+    """Prior mean of the virtual link's length, px (the env's tool); the tool pathway infers it."""
+    max_joint_speed: float = DEFAULT_GEOMETRY.max_joint_speed
+    """The env's joint speed at action 1, rad/step; used to scale actions."""
 
     # --- integration ---------------------------------------------------------------------
     dt: float = 1.0
     """Time step of the first temporal order per iteration (``mu += dt mu'``). With the
     preconditioned solver gradient steps have their own scale (``lr``), so ``dt`` only sets
     time: ``n_iter * dt = 1`` makes velocities per env step. ref 0.3 (also the learning
-    rate, which with precisions above ~1 diverges, SPEC 2.4)."""
+    rate of plain Euler steps, which diverge at that rate with any kinematic precision
+    above about 1)."""
     n_iter: int = 1
     """Inference iterations per env step (0th order; the first order is updated once per
     step). ref 1. With the Gauss-Newton sweep one iteration converges: 1, 2 and 3 gave the
     same success on moving balls (8 trials at 4 and 8 px/step), so 1 (the cheapest)."""
     ext_solver: str = "sweep"
-    """How extrinsic units are updated: ``"jacobi"`` = one Euler step of Algorithm 6 per
-    iteration for all levels at once (the paper; information crosses one level per
-    iteration, the lag of SPEC 2.4); ``"sweep"`` = relaxed to their fixed point by a
-    tip-to-base sweep of messages and a base-to-tip sweep of predictions (vectorised
-    cumulative sums), so an observation at the tip reaches every joint in one iteration."""
+    """How the units are updated (:mod:`aif_agent.solvers`): ``"jacobi"`` = one Euler step
+    of Algorithms 5 and 6 per iteration for all levels at once (the paper; information
+    crosses one level per iteration, so every stage of the chain lags a moving target);
+    ``"sweep"`` = the extrinsic units relaxed to their fixed point by a tip-to-base sweep
+    of messages and a base-to-tip sweep of predictions (vectorised cumulative sums), so an
+    observation at the tip reaches every joint in one iteration, and damped Gauss-Newton
+    steps on each pathway's joints."""
     precondition: bool = True
     """Jacobi solver only: scale each belief's gradient step by the inverse Gershgorin
     bound of its local curvature (a diagonal preconditioner that dominates the
@@ -65,7 +75,7 @@ class AgentConfig:
     """Proprioceptive precision (joint angles). ref 1.0."""
     pi_vis_arm: float = 1.0
     """Visual precision of the arm's link ends. ref 0.1 -> 1.0: at 0.1 the hand belief
-    drifts 40-80 px from the real hand (SPEC 2.4)."""
+    drifts 40-80 px from the real hand (as in the reference implementation)."""
     pi_vis_obj: float = 1.0
     """Visual precision of tool origin, tool tip and ball. ref 1.0."""
     pi_vis_origin: float = 5.0
@@ -202,8 +212,9 @@ class AgentConfig:
     predicted joint velocity, the P term removes the remaining position error. ref 0."""
 
     def __post_init__(self) -> None:
-        if self.ext_solver not in ("sweep", "jacobi"):
-            raise ValueError(f"ext_solver={self.ext_solver!r}: expected 'sweep' or 'jacobi'")
+        if self.ext_solver not in EXT_SOLVERS:
+            expected = " or ".join(map(repr, EXT_SOLVERS))
+            raise ValueError(f"ext_solver={self.ext_solver!r}: expected {expected}")
         if int(self.n_iter) < 1 or int(self.n_tau) < 1 or int(self.horizon) < 1:
             raise ValueError("n_iter, n_tau and horizon must be >= 1")
         if len(self.link_lengths) != 4 or min(self.link_lengths) <= 0:

@@ -21,11 +21,23 @@ from .bmr import softmax
 N_STATES = 6
 STAY, TO_TOOL, TO_BALL = 0, 1, 2
 ACTION_NAMES = ("stay", "to_tool", "to_ball")
+POSITION_NAMES = ("start", "at tool", "at ball")
+STATUS_NAMES = ("free", "grasped")
+STATE_NAMES: tuple[str, ...] = tuple(
+    f"{POSITION_NAMES[k // 2]} / {STATUS_NAMES[k % 2]}" for k in range(N_STATES)
+)
+"""Names of the discrete states, index ``2 * position + grasped``."""
 
 
 def state_index(position: int, grasped: int) -> int:
     """Index of (position in {0 none, 1 tool, 2 ball}, grasped in {0, 1})."""
     return 2 * position + grasped
+
+
+def state_name(index: int) -> str:
+    """Readable name of discrete state ``index`` (e.g. ``"at tool / grasped"``): where the
+    agent believes it is (start, at the tool, at the ball) and the tool's status."""
+    return STATE_NAMES[int(index)]
 
 
 @dataclass(frozen=True)
@@ -110,6 +122,17 @@ def first_action_probabilities(q_pi: np.ndarray, model: DiscreteModel) -> np.nda
     """Marginal probability of each first action under the policy posterior ``(batch, 3)``."""
     onehot = np.eye(3)[model.policies[:, 0]]  # (n_pi, 3)
     return (q_pi[:, :, None] * onehot[None]).sum(axis=1)
+
+
+def action_probabilities(q_pi: np.ndarray, policies: np.ndarray) -> np.ndarray:
+    """Probability of each next discrete action, for the trace and the video's status line.
+
+    q_pi ``(..., n_policies)`` summed over the policies whose first action it is; returns
+    ``(..., 3)``. The values of :func:`first_action_probabilities` (which the update uses),
+    summed in another order.
+    """
+    first = policies[:, 0]
+    return np.stack([q_pi[..., first == u].sum(axis=-1) for u in range(len(ACTION_NAMES))], axis=-1)
 
 
 def batched_matvec(M: np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -16,7 +16,8 @@ c. extrinsic hidden causes, norms of the potential and estimated dynamics at lev
 d. every term of the extrinsic belief update per level (4, 5) and entity;
 e. accuracy, time and error against speed for the conditions of the run, 95 % intervals.
 
-``toolreach_env`` is imported inside the functions that need it (the env, the renderer).
+The renderer, the episode loop and the report of ``toolreach_env`` (and matplotlib) are
+imported inside the functions that need them.
 """
 
 from __future__ import annotations
@@ -29,7 +30,10 @@ from typing import Any
 
 import numpy as np
 
-from .recorder import STATE_NAMES, TraceRecorder, load_trace
+from .bmr import softmax
+from .discrete import STATE_NAMES
+from .policy import belief_overlay
+from .recorder import TraceRecorder, load_trace
 
 __all__ = ["FIGURES", "FigureError", "figure_builders", "make_figures", "record_trial_trace",
            "trace_path"]
@@ -56,9 +60,11 @@ CAUSE_COLORS = {"stay": "C0", "reach tool": "C1", "reach ball": "C4"}
 STATE_COLORS = ("C0", "C9", "C1", "C5", "C4", "C6")
 
 
+ENTITIES = ("arm", "tool", "ball")
+
+
 def _legend(ax: Any) -> None:
     ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
-ENTITIES = ("arm", "tool", "ball")
 
 
 class FigureError(ValueError):
@@ -158,8 +164,6 @@ def figure_frames(tr: dict[str, np.ndarray], meta: dict[str, Any], n_frames: int
     """(a) Frames of the trial with the agent's potential configurations as ghost arms."""
     from toolreach_env.rendering import Renderer, draw_arm, draw_marker, surface_to_array
 
-    from .adapter import belief_overlay
-
     plt = _plt()
     n = len(tr["s"])
     g, s = _key_steps(tr)
@@ -201,11 +205,6 @@ def figure_frames(tr: dict[str, np.ndarray], meta: dict[str, Any], n_frames: int
     return fig
 
 
-def _softmax(x: np.ndarray) -> np.ndarray:
-    e = np.exp(x - x.max(axis=-1, keepdims=True))
-    return e / e.sum(axis=-1, keepdims=True)
-
-
 def figure_evidence(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
     """(b) Normalised log evidences of levels 4 and 5 and discrete states over discrete steps."""
     plt = _plt()
@@ -221,7 +220,7 @@ def figure_evidence(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
     fig, axes = plt.subplots(3, 1, figsize=(10, 8.2), sharex=True)
     for ax, key, names, label in ((axes[0], "log_ev4", CAUSES4, "level 4 (hand)"),
                                   (axes[1], "log_ev5", CAUSES5, "level 5 (virtual)")):
-        p = _softmax(gain * tr[key][ends].astype(float))
+        p = softmax(gain * tr[key][ends].astype(float))
         for i, name in enumerate(names):
             ax.plot(tau, p[:, i], lw=1.6, label=f"$l$ {name}", color=CAUSE_COLORS[name])
         ax.set_ylabel(f"normalised log evidence\n{label}")
@@ -294,8 +293,8 @@ def figure_updates(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
             else:
                 norms = np.linalg.norm(upd[:, :, level, row], axis=-1)  # (T, term)
                 for k, label in enumerate(COMPONENT_LABELS):
-                    # the previous-level error is drawn dashed on top: with the sweep solver
-                    # it equals -(next level + visual) and would hide behind them
+                    # the previous-level error is drawn dashed on top: with the Gauss-Newton
+                    # sweep it equals -(next level + visual) and would hide behind them
                     ax.plot(t, norms[:, k], lw=1.5 if k == 1 else 1.2, color=f"C{k}", label=label,
                             ls="--" if k == 1 else "-", zorder=3 if k == 1 else 2)
                 peak = np.percentile(norms, 99.5)

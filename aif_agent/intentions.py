@@ -1,6 +1,6 @@
 """Potential dynamics (intentions) and their Bayesian model average.
 
-SPEC 2.1 / paper "Implementation details": an intention ``m`` defines an intentional state
+Paper, "Implementation details": an intention ``m`` defines an intentional state
 ``i_m(x)`` in which some entities take the value of another entity, and the potential
 dynamics ``f_m(x) = lambda (i_m(x) - x)``. Because every intentional state used here copies
 whole entity states, ``f_m`` is linear in the belief: for each entity ``e`` that pursues a
@@ -67,7 +67,7 @@ def potential_dynamics(
     angle_dims: tuple[int, ...],
     mu1: np.ndarray | None = None,
 ) -> np.ndarray:
-    """All reduced dynamics ``f_m(mu)`` of one level group (SPEC 2.1).
+    """All reduced dynamics ``f_m(mu)`` of one level group (paper eqs. of ``f_m``).
 
     mu: ``(batch, level, entity, dim)``; k_m: ``(cause, entity, entity)``. With ``mu1`` (the
     first temporal order, same shape) the intentional state's own motion is added,

@@ -1,7 +1,8 @@
 """Per-step traces of chosen trials of a batch, for figures and videos of the agent's beliefs.
 
-:class:`TraceRecorder` reads an :class:`~aif_agent.agent.AIFAgent`'s state after each
-``act`` (read only: the agent's behaviour is unchanged) and keeps, for the chosen batch rows,
+:class:`TraceRecorder` reads an :class:`~aif_agent.agent.AIFAgent`'s state and last
+:class:`~aif_agent.agent.StepRecord` after each ``act`` (read only: the agent's behaviour is
+unchanged) and keeps, for the chosen batch rows,
 one float32 slot per step of preallocated arrays, so memory is fixed when it is created.
 
 Per step and row (default config, horizon 3 = 27 policies) it stores 688 float32 values,
@@ -38,10 +39,11 @@ entities arm 0, tool 1, ball 2. Evidence accumulated over one discrete step is t
 steps ``n_tau * k + n_tau - 1``.
 
 The extrinsic update terms are those of Algorithm 6 evaluated on the state of the step. With
-the default ``sweep`` solver the 0th-order extrinsic beliefs sit at their fixed point, so the
-three error terms (previous level, next level, visual) cancel, and the backward dynamics term
-is the paper's ``d eta'/d mu^T Pi_x eps_x`` which this solver applies through the intrinsic
-units instead; with ``ext_solver="jacobi"`` the sum of the terms is the Euler step taken.
+the default Gauss-Newton sweep (``ext_solver="sweep"``) the 0th-order extrinsic beliefs sit
+at their fixed point, so the three error terms (previous level, next level, visual) cancel,
+and the backward dynamics term is the paper's ``d eta'/d mu^T Pi_x eps_x`` which this solver
+applies through the intrinsic units instead; with ``ext_solver="jacobi"`` the sum of the
+terms is the Euler step taken.
 """
 
 from __future__ import annotations
@@ -54,48 +56,29 @@ from typing import Any
 
 import numpy as np
 
-from . import discrete, intentions, units
-from .agent import ARM, BALL, N_ENTITY, N_JOINT, N_LEVEL, TOOL, AgentState, AIFAgent, Params
+from . import discrete, units
+from .agent import AIFAgent, StepRecord
+from .discrete import STATE_NAMES
+from .dynamics import backward_error_ext
+from .solvers import SOLVERS
+from .state import ARM, BALL, N_ENTITY, N_JOINT, N_LEVEL, TOOL, AgentState, Params
 
-__all__ = ["STATE_NAMES", "TraceRecorder", "extrinsic_components", "load_trace", "state_name"]
-
-POSITION_NAMES = ("start", "at tool", "at ball")
-STATUS_NAMES = ("free", "grasped")
-STATE_NAMES: tuple[str, ...] = tuple(
-    f"{POSITION_NAMES[k // 2]} / {STATUS_NAMES[k % 2]}" for k in range(discrete.N_STATES)
-)
-"""Names of the discrete states, index ``2 * position + grasped``."""
+__all__ = ["ENV_SHAPES", "TraceRecorder", "extrinsic_components", "load_trace"]
 
 
-def state_name(index: int) -> str:
-    """Readable name of discrete state ``index`` (e.g. ``"at tool / grasped"``): where the
-    agent believes it is (start, at the tool, at the ball) and the tool's status."""
-    return STATE_NAMES[int(index)]
+def extrinsic_components(state: AgentState, record: StepRecord, params: Params) -> np.ndarray:
+    """Terms of the extrinsic update of a step, ``(B, 5, L, E, 3)``.
 
-
-def extrinsic_components(state: AgentState, params: Params) -> np.ndarray:
-    """Terms of the extrinsic update of the last step, ``(B, 5, L, E, 3)``.
-
-    Pure function of the state after ``act`` (its ``last`` errors and dynamics) and the
-    params; see :func:`aif_agent.units.extrinsic_update_components`. The backward dynamics
-    error ``d eta'/d mu_ext^T Pi_x eps_x`` is evaluated at levels 4 and 5 with the precisions
-    of the solver in use.
+    Pure function of the state after the step, the step's record (its errors and dynamics
+    errors) and the params; see :func:`aif_agent.units.extrinsic_update_components`. The
+    backward dynamics error ``d eta'/d mu_ext^T Pi_x eps_x`` is evaluated at levels 4 and 5
+    with the precisions of the solver in use.
     """
     cfg = params.cfg
-    last = state.last
-    err, eps_x = last["err"], last["eps_x_ext"]
-    if cfg.ext_solver == "sweep":
-        pi_x = params.pi_x_ext_le[None, :, :, None]
-    else:
-        pi_x = params.pi_x_ext[None, :, None, None]
-    w_x = pi_x * eps_x
-    g = np.zeros_like(state.mu_ext)
-    g[:, 3:4] = intentions.mixture_gradient(w_x[:, 3:4], intentions.K_LEVEL4, state.v4,
-                                            cfg.lambda_ext, cfg.pull_target)
-    g[:, 4:5] = intentions.mixture_gradient(w_x[:, 4:5], intentions.K_LEVEL5_EXT, state.v5,
-                                            cfg.lambda_ext, cfg.pull_target)
+    w_x = SOLVERS[cfg.ext_solver].ext_dynamics_precision(params) * record.eps_x_ext
+    g = backward_error_ext(w_x, state.v4, state.v5, cfg)
     g *= params.ent_mask[None, :, :, None]
-    return units.extrinsic_update_components(state.mu_int, state.mu_ext1, err, params.pi_ext,
+    return units.extrinsic_update_components(state.mu_int, state.mu_ext1, record.errors, params.pi_ext,
                                              params.pi_vis, g)
 
 
@@ -152,25 +135,22 @@ class TraceRecorder:
         """
         if self.t >= self.n_steps:
             raise RuntimeError(f"the recorder is full ({self.n_steps} steps)")
-        st, r, t, d = self.agent.state, self.rows, self.t, self.data
-        if st is None or not st.last:
+        st, rec, r, t, d = self.agent.state, self.agent.record, self.rows, self.t, self.data
+        if st is None or rec is None or rec.action is None:
             raise RuntimeError("record() must follow agent.act()")
         for key in ("mu_int", "mu_int1", "mu_ext", "mu_ext1", "log_ev4", "log_ev5", "v4", "v5", "s", "q_pi"):
             d[key][:, t] = getattr(st, key)[r]
-        last = st.last
-        d["eps_ext"][:, t] = last["err"].eps_ext[r]
-        d["eps_vis"][:, t] = last["err"].eps_vis[r]
-        d["eps_prop"][:, t] = last["eps_prop"][r]
-        d["eps_x_ext"][:, t] = last["eps_x_ext"][r]
-        d["eps_x_int"][:, t] = last["eps_x_int"][r]
-        d["action"][:, t] = last["action"][r]
-        first = self._policies[:, 0]
-        d["p_action"][:, t] = np.stack([st.q_pi[r][:, first == u].sum(axis=1) for u in range(3)], axis=1)
-        dyn = last["dyn"]
-        d["f4_ext"][:, t] = dyn["f4_ext"][r][:, :, 0]
-        d["f5_ext"][:, t] = dyn["f5_ext"][r][:, :, 0]
-        d["eta_ext1"][:, t] = dyn["eta_ext1"][r]
-        d["update"][:, t] = extrinsic_components(st, self.agent.params)[r]
+        d["eps_ext"][:, t] = rec.eps_ext[r]
+        d["eps_vis"][:, t] = rec.eps_vis[r]
+        d["eps_prop"][:, t] = rec.eps_prop[r]
+        d["eps_x_ext"][:, t] = rec.eps_x_ext[r]
+        d["eps_x_int"][:, t] = rec.eps_x_int[r]
+        d["action"][:, t] = rec.action[r]
+        d["p_action"][:, t] = discrete.action_probabilities(st.q_pi[r], self._policies)
+        d["f4_ext"][:, t] = rec.dynamics.f4_ext[r][:, :, 0]
+        d["f5_ext"][:, t] = rec.dynamics.f5_ext[r][:, :, 0]
+        d["eta_ext1"][:, t] = rec.dynamics.eta_ext1[r]
+        d["update"][:, t] = extrinsic_components(st, rec, self.agent.params)[r]
         for i, item in enumerate(env or ()):
             for key in ENV_SHAPES:
                 if key in item:

@@ -7,14 +7,20 @@ Every level ``i`` of the IE hierarchy holds, for each entity (arm 0, tool t, bal
 * an extrinsic unit, ``mu_ext (batch, level, entity, 3) = [p_x, p_y, phi]`` and
   ``mu_ext1``.
 
-All levels and entities are updated at once (a Jacobi sweep): the extrinsic prediction of
-level ``i`` uses the extrinsic belief of level ``i - 1`` (level 0's parent is the fixed arm
-base). Prediction errors come by kind:
+The first part gives the terms of Algorithms 5 and 6 for all levels and entities at once
+(as the Jacobi solver, :mod:`aif_agent.solvers.jacobi`, applies them): the extrinsic
+prediction of level ``i`` uses the extrinsic belief of level ``i - 1`` (level 0's parent is
+the fixed arm base). Prediction errors come by kind:
 
 * ``eps_ext = mu_ext - g_e(mu_int, mu_ext_parent)`` (extrinsic, every level/entity),
 * ``eps_prop = y_p - g_p(mu_int)`` (proprioceptive, arm joint angles, wrap-safe),
 * ``eps_vis = y_v - g_v(mu_ext)`` (visual, observed positions only),
 * ``eps_x_int = mu_int1 - eta'_int``, ``eps_x_ext = mu_ext1 - eta'_ext`` (dynamics).
+
+The second part is the fast-extrinsic limit used by the Gauss-Newton sweep
+(:mod:`aif_agent.solvers.sweep`): the extrinsic units relaxed to their fixed point by a
+base-to-tip sweep of predictions and a tip-to-base sweep of messages, and damped
+Gauss-Newton steps on each pathway's joints.
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ from .kinematics import ANGLE_SCALE, forward_and_vjp, vjp_ext, vjp_int, wrap_ang
 
 @dataclass
 class Errors:
-    """Prediction errors and the cached trigonometry of one sweep.
+    """Prediction errors and the cached trigonometry of one evaluation of the hierarchy.
 
     eps_ext: ``(batch, level, entity, 3)``; eps_prop: ``(batch, 4)``;
     eps_vis: ``(batch, level, entity, 2)`` (zero where unobserved); c, s: ``(batch, level,
@@ -179,8 +185,8 @@ def curvature_bounds(
     For every intrinsic and extrinsic variable ``v`` returns
     ``D_v = sum_factors sum_k |J_kv| Pi_k sum_u |J_ku|`` (over all variables ``u`` of the
     factor), which dominates the curvature matrix (``D >= H``), so that a step
-    ``D^-1 grad`` of the quadratic part never diverges (the properly damped diagonal
-    preconditioner of SPEC 2.4). The first-order likelihood has the same Jacobians, so the
+    ``D^-1 grad`` of the quadratic part never diverges (a diagonal preconditioner that,
+    unlike rescaling by the precisions alone, stays stable). The first-order likelihood has the same Jacobians, so the
     same bounds scaled by its precision apply to the first temporal orders.
     pi_ext: ``(L, E, 3)`` (zero where masked). Returns ``(D_int (B, L, E, 2),
     D_ext (B, L, E, 3))``.
@@ -316,8 +322,8 @@ def gauss_newton_step(
     Solves ``(J^T Pi J + diag(prior) + damping I) step = grad`` for every batch element and
     entity, with ``J`` from :func:`chain_jacobian`, ``pi_data`` ``(B or 1, L, E, 3)`` the
     data precisions, ``grad`` and ``prior_diag`` ``(B or 1, L, E, 2)``. Returns the step
-    ``(B, L, E, 2)``: the local Newton step of the free energy (the properly damped
-    preconditioner of SPEC 2.4; damping keeps it bounded near singular postures).
+    ``(B, L, E, 2)``: the local Newton step of the free energy (damping keeps it bounded
+    near singular postures).
 
     ``gn_vars`` ``(L, 2)`` bool selects the variables solved jointly (default all); the
     others (e.g. link lengths held by a strong prior) get a diagonal step scaled by the

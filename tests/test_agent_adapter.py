@@ -1,4 +1,4 @@
-"""Adapter: observation validation, normalisation, action mapping, the runner factory."""
+"""Observations and the benchmark policy: validation, normalisation, action mapping, the factory."""
 
 from __future__ import annotations
 
@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from aif_agent import AgentConfig, AIFAgent, make_policy
-from aif_agent.adapter import OBS_SHAPES, observation_to_inputs
+from aif_agent.agent import motor_command
+from aif_agent.observations import OBS_SHAPES, observation_to_inputs
 
 
 def _obs(batch: int | None = None) -> dict:
@@ -75,18 +76,16 @@ def test_policy_factory_rejects_unknown_option():
 def test_action_is_desired_joint_speed_over_max_speed():
     """With the belief 0.01 rad ahead of the arm and no intention, the P term asks for
     0.01 rad/step, i.e. 0.2 of max_joint_speed 0.05."""
-    from aif_agent import agent as A
-
     cfg = AgentConfig(action_ff=0.0, action_gain=1.0, n_settle=0)
     agent = AIFAgent(cfg, 1)
     o = _obs(1)
     agent.reset(o)
-    inp = agent._inputs(o)
+    inp = observation_to_inputs(o, cfg, 1)
     st = agent.state
     st.mu_int[0, :4, 0, 0] = inp.y_prop[0] + 0.01 / np.pi
-    eps = A.wrap_angle(inp.y_prop - st.mu_int[:, :4, 0, 0])
-    cmd = -cfg.action_gain * cfg.pi_prop * eps * np.pi / cfg.max_joint_speed
-    np.testing.assert_allclose(cmd, 0.2, rtol=1e-9)
+    eps_prop, action = motor_command(st, inp, cfg)
+    np.testing.assert_allclose(eps_prop, -0.01 / np.pi, rtol=1e-6)
+    np.testing.assert_allclose(action, 0.2, rtol=1e-6)
 
 
 def test_config_rejects_unknown_solver_and_bad_geometry():

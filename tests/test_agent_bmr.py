@@ -81,12 +81,14 @@ def test_agent_accumulates_evidence_of_levels_4_and_5_over_a_discrete_period():
     """The agent's accumulated l_m (Algorithm 2 summed over steps) equals the sum of the
     closed-form increments computed independently by quadrature."""
     from aif_agent import AgentConfig
-    from aif_agent import agent as A
+    from aif_agent.agent import accumulate_evidence
+    from aif_agent.dynamics import Dynamics
+    from aif_agent.state import AgentState, make_params
 
     rng = np.random.default_rng(4)
     cfg = AgentConfig()
-    params = A.make_params(cfg)
-    state = A.AgentState(
+    params = make_params(cfg)
+    state = AgentState(
         mu_int=np.zeros((1, 5, 3, 2)), mu_int1=np.zeros((1, 5, 3, 2)),
         mu_ext=np.zeros((1, 5, 3, 3)), mu_ext1=np.zeros((1, 5, 3, 3)),
         log_ev4=np.zeros((1, 3)), log_ev5=np.zeros((1, 2)), v4=np.zeros((1, 3)),
@@ -95,20 +97,21 @@ def test_agent_accumulates_evidence_of_levels_4_and_5_over_a_discrete_period():
     P, Pi = cfg.pi_bmr_post, cfg.pi_x_ext
     expect4, expect5 = np.zeros(3), np.zeros(2)
     for _ in range(3):
-        state.mu_ext1 = rng.normal(size=(1, 5, 3, 3)) * 0.1
-        dyn = {"eta_ext1": rng.normal(size=(1, 5, 3, 3)) * 0.1,
-               "f4_ext": rng.normal(size=(1, 3, 1, 3, 3)) * 0.1,
-               "f5_ext": rng.normal(size=(1, 2, 1, 3, 3)) * 0.1}
-        A.accumulate_evidence(state, params, dyn)
+        state = state._replace(mu_ext1=rng.normal(size=(1, 5, 3, 3)) * 0.1)
+        dyn = Dynamics(eta_ext1=rng.normal(size=(1, 5, 3, 3)) * 0.1,
+                       f4_ext=rng.normal(size=(1, 3, 1, 3, 3)) * 0.1,
+                       f5_ext=rng.normal(size=(1, 2, 1, 3, 3)) * 0.1,
+                       eta_int1=np.zeros((1, 5, 3, 2)))
+        state = accumulate_evidence(state, params, dyn)
         for m in range(3):
             expect4[m] += cfg.step_time * sum(
-                _quadrature_log_evidence(state.mu_ext1[0, 3, e, d], dyn["eta_ext1"][0, 3, e, d],
-                                         dyn["f4_ext"][0, m, 0, e, d], P, Pi, Pi)
+                _quadrature_log_evidence(state.mu_ext1[0, 3, e, d], dyn.eta_ext1[0, 3, e, d],
+                                         dyn.f4_ext[0, m, 0, e, d], P, Pi, Pi)
                 for e in range(3) for d in range(3))
         for m in range(2):
             expect5[m] += cfg.step_time * sum(
-                _quadrature_log_evidence(state.mu_ext1[0, 4, e, d], dyn["eta_ext1"][0, 4, e, d],
-                                         dyn["f5_ext"][0, m, 0, e, d], P, Pi, Pi)
+                _quadrature_log_evidence(state.mu_ext1[0, 4, e, d], dyn.eta_ext1[0, 4, e, d],
+                                         dyn.f5_ext[0, m, 0, e, d], P, Pi, Pi)
                 for e in (1, 2) for d in range(3))
     np.testing.assert_allclose(state.log_ev4[0], expect4, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(state.log_ev5[0], expect5, rtol=1e-6, atol=1e-9)

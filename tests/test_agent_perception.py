@@ -56,8 +56,8 @@ def _hand_error(cfg: AgentConfig) -> float:
 
 
 def test_sweep_solver_tracks_a_moving_arm_better_than_plain_euler():
-    """SPEC 2.4: one Euler step of Algorithms 5-6 per iteration lags a moving arm; the
-    fast-extrinsic sweep does not."""
+    """One Euler step of Algorithms 5-6 per iteration (the Jacobi solver) lags a moving arm;
+    the Gauss-Newton sweep does not."""
     jacobi = AgentConfig(ext_solver="jacobi", dt=0.1, pi_ext_pos=2.0, pi_ext_phi=2.0,
                          precondition=False, pi_ext1=0.0)
     assert _hand_error(AgentConfig()) < 0.2 * _hand_error(jacobi)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from aif_agent import AgentConfig, AIFAgent
-from aif_agent.agent import make_params
 from aif_agent.figures import figure_builders
 from aif_agent.recorder import TraceRecorder, load_trace
+from aif_agent.state import make_params
 from aif_agent.units import extrinsic_update, extrinsic_update_components, prediction_errors
 from toolreach_env.benchmark.cli import main
 

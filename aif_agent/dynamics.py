@@ -1,0 +1,103 @@
+"""Where the intentions act in the hierarchy: the priors ``eta'`` of the first temporal order
+and the backward dynamics errors they send to the 0th order.
+
+The paper puts extrinsic intentions at levels 4 and 5 (reach tool, reach ball; they also
+feed model comparison, Algorithm 2). Tuned, and allowed by the paper ("similar functions can
+be defined at every level"): intrinsic intentions in joint space at levels 1-4 (the arm's
+joints pursue the potential configuration's, with the target's velocity fed forward when
+``intention_ff``) and at level 5 (the ball configuration's virtual link copies the tool
+pathway's, the real grip). The intentions themselves are :mod:`aif_agent.intentions`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from . import intentions
+from .config import AgentConfig
+from .state import N_JOINT
+
+__all__ = ["Dynamics", "backward_error_ext", "backward_error_int", "level_dynamics"]
+
+
+class Dynamics(NamedTuple):
+    """Potential dynamics of one step and their mixtures.
+
+    f4_ext ``(B, 3, 1, E, 3)``: ``f_m`` of level 4's extrinsic units for each cause (stay,
+    reach tool, reach ball); f5_ext ``(B, 2, 1, E, 3)``: level 5 (stay, reach ball);
+    eta_ext1 ``(B, L, E, 3)`` and eta_int1 ``(B, L, E, 2)``: the priors of the first temporal
+    order, ``eta' = sum_m v_m f_m(mu)`` (zero where no intention acts).
+    """
+
+    f4_ext: np.ndarray
+    f5_ext: np.ndarray
+    eta_ext1: np.ndarray
+    eta_int1: np.ndarray
+
+
+def level_dynamics(
+    mu_int: np.ndarray, mu_int1: np.ndarray, mu_ext: np.ndarray, v4: np.ndarray, v5: np.ndarray,
+    cfg: AgentConfig,
+) -> Dynamics:
+    """Potential dynamics of every level group (:func:`aif_agent.intentions.potential_dynamics`)
+    and their Bayesian model averages ``eta'`` (:func:`aif_agent.intentions.mixture`).
+
+    mu_int, mu_int1 ``(B, L, E, 2)``, mu_ext ``(B, L, E, 3)``; v4 ``(B, 3)``, v5 ``(B, 2)``
+    the hidden causes of levels 4 and 5 (paper eq. for ``eta'_{x,e}``).
+    """
+    ff = cfg.intention_ff
+    f4_ext = intentions.potential_dynamics(
+        mu_ext[:, 3:4], intentions.K_LEVEL4, cfg.lambda_ext, (2,),
+    )  # (B, 3, 1, E, 3)
+    f5_ext = intentions.potential_dynamics(
+        mu_ext[:, 4:5], intentions.K_LEVEL5_EXT, cfg.lambda_ext, (2,),
+    )  # (B, 2, 1, E, 3)
+    eta_ext1 = np.zeros_like(mu_ext)
+    eta_ext1[:, 3:4] = intentions.mixture(f4_ext, v4)
+    eta_ext1[:, 4:5] = intentions.mixture(f5_ext, v5)
+    eta_int1 = np.zeros_like(mu_int)
+    if cfg.intrinsic_intentions:
+        f4_int = intentions.potential_dynamics(
+            mu_int[:, :4, :, :1], intentions.K_LEVEL4_INT, cfg.lambda_int, (0,),
+            mu_int1[:, :4, :, :1] if ff else None,
+        )  # (B, 3, 4, E, 1)
+        f5_int = intentions.potential_dynamics(
+            mu_int[:, 4:5], intentions.K_LEVEL5_INT, cfg.lambda_int, (0,),
+            mu_int1[:, 4:5] if ff else None,
+        )  # (B, 2, 1, E, 2)
+        eta_int1[:, :4, :, :1] = intentions.mixture(f4_int, v4)
+        eta_int1[:, 4:5] = intentions.mixture(f5_int, v5)
+    return Dynamics(f4_ext, f5_ext, eta_ext1, eta_int1)
+
+
+def backward_error_ext(w_x_ext: np.ndarray, v4: np.ndarray, v5: np.ndarray, cfg: AgentConfig) -> np.ndarray:
+    """Backward dynamics error ``d eta'/d mu_ext^T Pi_x eps_x`` of the extrinsic units (the
+    last term of Algorithm 6's 0th-order update), ``(B, L, E, 3)``.
+
+    w_x_ext: precision-weighted dynamics errors ``Pi_x (mu_ext1 - eta'_ext)`` ``(B, L, E, 3)``;
+    nonzero at levels 4 and 5, where the extrinsic intentions act.
+    """
+    g = np.zeros_like(w_x_ext)
+    g[:, 3:4] = intentions.mixture_gradient(
+        w_x_ext[:, 3:4], intentions.K_LEVEL4, v4, cfg.lambda_ext, cfg.pull_target)
+    g[:, 4:5] = intentions.mixture_gradient(
+        w_x_ext[:, 4:5], intentions.K_LEVEL5_EXT, v5, cfg.lambda_ext, cfg.pull_target)
+    return g
+
+
+def backward_error_int(w_x_int: np.ndarray, v4: np.ndarray, v5: np.ndarray, cfg: AgentConfig) -> np.ndarray:
+    """Backward dynamics error ``d eta'/d mu_int^T Pi_x eps_x`` of the intrinsic units (the
+    last term of Algorithm 5's 0th-order update), ``(B, L, E, 2)``; zero without intrinsic
+    intentions.
+
+    w_x_int: precision-weighted dynamics errors ``Pi_x (mu_int1 - eta'_int)`` ``(B, L, E, 2)``.
+    """
+    g = np.zeros_like(w_x_int)
+    if cfg.intrinsic_intentions:
+        g[:, :N_JOINT, :, :1] = intentions.mixture_gradient(
+            w_x_int[:, :N_JOINT, :, :1], intentions.K_LEVEL4_INT, v4, cfg.lambda_int, cfg.pull_target)
+        g[:, 4:5] = intentions.mixture_gradient(
+            w_x_int[:, 4:5], intentions.K_LEVEL5_INT, v5, cfg.lambda_int, cfg.pull_target)
+    return g

@@ -1,0 +1,117 @@
+"""The Jacobi solver (``ext_solver="jacobi"``): Algorithms 5 and 6 as written.
+
+Every iteration takes one Euler step of every intrinsic and extrinsic unit of every level at
+once, from the prediction errors of the previous iteration, so information crosses one level
+per iteration (every stage of the chain is a first-order lag of a moving target). With
+``AgentConfig.precondition`` each belief's gradient step is divided by the Gershgorin bound
+of its local curvature (:func:`aif_agent.units.curvature_bounds`) instead of using one
+learning rate for all; the first temporal order still advances the 0th by ``dt``.
+
+The static priors of this solver are the virtual link's length and ``pi_body``; the
+affordance and grip priors (``pi_grasp_axis``, ``pi_in_hand``, ``pi_grip``) belong to the
+Gauss-Newton sweep (:mod:`aif_agent.solvers.sweep`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import units
+from ..dynamics import backward_error_ext, backward_error_int, level_dynamics
+from ..kinematics import wrap_angle
+from ..observations import Inputs
+from ..state import N_JOINT, AgentState, Params
+from .base import Inference, Solver
+
+__all__ = ["SOLVER", "euler_iteration", "ext_dynamics_precision", "solve"]
+
+
+def ext_dynamics_precision(params: Params) -> np.ndarray:
+    """``Pi_x`` of the extrinsic dynamics errors: one per level, ``(L, 1, 1)``."""
+    return params.pi_x_ext[:, None, None]
+
+
+def euler_iteration(
+    mu_int: np.ndarray, mu_int1: np.ndarray, mu_ext: np.ndarray, mu_ext1: np.ndarray,
+    inp: Inputs, params: Params, v4: np.ndarray, v5: np.ndarray,
+) -> Inference:
+    """One Euler step of every unit (Algorithms 5 and 6), **in place** on the four belief
+    arrays ``(B, L, E, 2 or 3)``. Returns the errors it started from (the dynamics errors
+    ``eps_x`` are those before the step)."""
+    cfg = params.cfg
+    err = units.prediction_errors(mu_int, mu_ext, params.base, inp.y_prop, inp.y_vis,
+                                  params.vis_mask)
+    w_ext = params.pi_ext * err.eps_ext
+    dyn = level_dynamics(mu_int, mu_int1, mu_ext, v4, v5, cfg)
+    eps_x_ext = mu_ext1 - dyn.eta_ext1
+    eps_x_int = mu_int1 - dyn.eta_int1
+    w_x_ext = ext_dynamics_precision(params) * eps_x_ext
+    w_x_int = params.pi_x_int_le * eps_x_int
+    g_ext = backward_error_ext(w_x_ext, v4, v5, cfg)
+    g_int = backward_error_int(w_x_int, v4, v5, cfg)
+    prior_int = np.zeros_like(mu_int)
+    prior_int[..., 1] = cfg.pi_len * (params.eta_len - mu_int[..., 1])
+    if cfg.pi_body > 0:
+        theta = mu_int[:, :N_JOINT, :, 0]
+        prior_int[:, :N_JOINT, 1:, 0] = cfg.pi_body * wrap_angle(theta[..., :1] - theta[..., 1:])
+
+    d_int, d_int1 = units.intrinsic_update(
+        mu_int, mu_int1, err, w_ext, cfg.pi_prop, w_x_int, g_int, prior_int)
+    d_ext, d_ext1 = units.extrinsic_update(
+        mu_int, mu_ext1, err, w_ext, params.pi_vis, w_x_ext, g_ext)
+    if cfg.pi_ext1 > 0:
+        eps_ext1 = units.first_order_errors(mu_int, mu_int1, mu_ext1, params.base, err)
+        a1, b1 = units.first_order_update(mu_int, err, cfg.pi_ext1 * eps_ext1)
+        d_int1 += a1
+        d_ext1 += b1
+    # first-order observations: object velocities (per env step -> per time unit)
+    if cfg.pi_vel_obs > 0:
+        d_ext1[..., :2] += cfg.pi_vel_obs * inp.vis1_mask[..., None] * (
+            inp.y_vis1 / cfg.step_time - mu_ext1[..., :2])
+
+    m = params.ent_mask[None, :, :, None]
+    if cfg.precondition:
+        # per-variable learning rate = lr / (Gershgorin bound of the local curvature); the
+        # first temporal order mu' still advances mu by dt (the D operator, not a gradient)
+        c_int, c_ext = units.curvature_bounds(mu_int, err, params.pi_ext)
+        lam2 = 2.0 * max(cfg.lambda_int, cfg.lambda_ext) ** 2
+        D_int = c_int + params.curv_int + lam2 * params.pi_x_int_le
+        D_ext = c_ext + params.curv_ext + lam2 * params.pi_x_ext[:, None, None]
+        D_int1 = params.pi_x_int_le + cfg.pi_ext1 * c_int / np.maximum(
+            params.pi_ext[..., :2], 1e-12)
+        D_ext1 = params.pi_x_ext[:, None, None] + cfg.pi_ext1 * c_ext / np.maximum(params.pi_ext, 1e-12)
+        D_ext1[..., :2] += cfg.pi_vel_obs * inp.vis1_mask[..., None]
+        lr = cfg.lr
+        mu_int += (cfg.dt * mu_int1 + lr * (d_int - mu_int1) / D_int) * m
+        mu_ext += (cfg.dt * mu_ext1 + lr * (d_ext - mu_ext1) / D_ext) * m
+        mu_int1 += lr * d_int1 / D_int1 * m
+        mu_ext1 += lr * d_ext1 / D_ext1 * m
+    else:
+        mu_int += cfg.dt * d_int * m
+        mu_int1 += cfg.dt * d_int1 * m
+        mu_ext += cfg.dt * d_ext * m
+        mu_ext1 += cfg.dt * d_ext1 * m
+    mu_int[..., 0] = wrap_angle(mu_int[..., 0])
+    mu_ext[..., 2] = wrap_angle(mu_ext[..., 2])
+    np.clip(mu_int[..., 1], 0.02, 2.0, out=mu_int[..., 1])
+    return Inference(err, dyn, eps_x_ext, eps_x_int)
+
+
+def solve(
+    state: AgentState, inp: Inputs, params: Params, v4: np.ndarray, v5: np.ndarray, n_iter: int,
+) -> tuple[AgentState, Inference]:
+    """``n_iter`` Euler iterations (:func:`euler_iteration`) on copies of the beliefs.
+
+    Returns the new state and the :class:`~aif_agent.solvers.base.Inference` of the last
+    iteration.
+    """
+    mu_int, mu_int1 = state.mu_int.copy(), state.mu_int1.copy()
+    mu_ext, mu_ext1 = state.mu_ext.copy(), state.mu_ext1.copy()
+    out = None
+    for _ in range(n_iter):
+        out = euler_iteration(mu_int, mu_int1, mu_ext, mu_ext1, inp, params, v4, v5)
+    return state._replace(mu_int=mu_int, mu_int1=mu_int1, mu_ext=mu_ext, mu_ext1=mu_ext1), out
+
+
+SOLVER = Solver("jacobi", solve, ext_dynamics_precision)
+"""The table entry (:data:`aif_agent.solvers.SOLVERS`)."""

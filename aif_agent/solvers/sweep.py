@@ -1,0 +1,166 @@
+"""The Gauss-Newton sweep (``ext_solver="sweep"``, the default): inference in the
+fast-extrinsic limit.
+
+The extrinsic units of Algorithm 6 are relaxed to their fixed point given the intrinsic
+beliefs within every iteration: a base-to-tip sweep of predictions
+(:func:`aif_agent.units.chain_predictions`), a tip-to-base sweep of the precision-weighted
+errors (:func:`aif_agent.units.backward_messages`, the stationarity condition of Algorithm
+6), then ``mu_ext = prediction + deviations``. The intrinsic units (Algorithm 5) receive
+these messages through ``dT/dx_i^T``, and each pathway's step is preconditioned by its damped
+Gauss-Newton curvature (:func:`aif_agent.units.joint_gauss_newton_step`), so an observation
+at the tip reaches every joint in one iteration. The first temporal order gets the same
+treatment through the generalised likelihood ``x' = J x_i'``, so observed object velocities
+carry the potential configurations along.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import units
+from ..dynamics import backward_error_int, level_dynamics
+from ..kinematics import wrap_angle
+from ..observations import Inputs
+from ..state import ARM, BALL, N_ENTITY, N_JOINT, TOOL, AgentState, Params
+from .base import Inference, Solver
+
+__all__ = ["SOLVER", "ext_dynamics_precision", "extrinsic_fixed_point", "intrinsic_prior_gradient", "solve"]
+
+
+def ext_dynamics_precision(params: Params) -> np.ndarray:
+    """``Pi_x`` of the extrinsic dynamics errors: per level and entity, ``(L, E, 1)`` (only
+    the pursuing entities: the arm at level 4, the tool pathway at levels 4 and 5)."""
+    return params.pi_x_ext_le[..., None]
+
+
+def extrinsic_fixed_point(
+    mu_int: np.ndarray, inp: Inputs, params: Params,
+) -> tuple[units.Chain, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The extrinsic units at their fixed point given the intrinsic beliefs ``(B, L, E, 2)``.
+
+    Forward predictions of every pathway, visual errors and their tip-to-base messages.
+    Returns ``(chain, w, eps_vis, eps_ext, mu_ext)``: the chain's predictions, the messages
+    ``w = Pi_e eps_e`` ``(B, L, E, 3)``, the visual and extrinsic prediction errors and the
+    extrinsic beliefs (prediction + deviations) ``(B, L, E, 3)``.
+    """
+    chain = units.chain_predictions(mu_int)
+    eps_vis = (inp.y_vis - chain.pred[..., :2]) * params.vis_mask[..., None]
+    force = np.zeros_like(chain.pred)
+    force[..., :2] = params.pi_vis[..., None] * eps_vis
+    w = units.backward_messages(chain, force)
+    eps_ext = w / params.pi_ext_safe
+    mu_ext = chain.pred + units.forward_deviations(chain, eps_ext)
+    mu_ext[..., 2] = wrap_angle(mu_ext[..., 2])
+    return chain, w, eps_vis, eps_ext, mu_ext * params.ent_mask[None, :, :, None]
+
+
+def intrinsic_prior_gradient(
+    mu_int: np.ndarray, inp: Inputs, params: Params, v5: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Gradients of proprioception and the static priors on the intrinsic 0th order.
+
+    Returns ``(grad (B, L, E, 2), eps_prop (B, 4))``: ``Pi_p eps_p`` on the arm's joints, the
+    virtual link's length prior, and the tuned priors ``pi_body``, ``pi_grasp_axis``,
+    ``pi_in_hand`` and ``pi_grip`` (:class:`aif_agent.config.AgentConfig`).
+    """
+    cfg = params.cfg
+    grad = np.zeros_like(mu_int)
+    eps_prop = wrap_angle(inp.y_prop - mu_int[:, :N_JOINT, ARM, 0])
+    grad[:, :N_JOINT, ARM, 0] = cfg.pi_prop * eps_prop
+    grad[..., 1] = cfg.pi_len * (params.eta_len - mu_int[..., 1])
+    if cfg.pi_body > 0:
+        theta = mu_int[:, :N_JOINT, :, 0]
+        grad[:, :N_JOINT, 1:, 0] += cfg.pi_body * wrap_angle(theta[..., :1] - theta[..., 1:])
+    if cfg.pi_grasp_axis > 0:
+        # affordance of the free tool: grasped by its origin, in line with the hand, where
+        # that posture is reachable (the wrist point behind the origin within reach)
+        origin, tip = inp.y_vis[:, 3, TOOL], inp.y_vis[:, 4, TOOL]
+        axis = tip - origin
+        axis = axis / np.maximum(np.linalg.norm(axis, axis=-1, keepdims=True), 1e-9)
+        wrist = origin - params.eta_len[3, ARM] * axis
+        reach = 0.95 * params.eta_len[:3, ARM].sum()
+        gate = (1.0 - inp.touch) * (np.linalg.norm(wrist, axis=-1) < reach)
+        grad[:, 4, TOOL, 0] -= cfg.pi_grasp_axis * gate * wrap_angle(mu_int[:, 4, TOOL, 0])
+    if cfg.pi_in_hand > 0:
+        # once touch reports the grasp, the tool pathway's body is the arm itself
+        theta = mu_int[:, :N_JOINT, :, 0]
+        grad[:, :N_JOINT, TOOL, 0] += cfg.pi_in_hand * inp.touch[:, None] * wrap_angle(
+            theta[..., ARM] - theta[..., TOOL])
+    if cfg.pi_grip > 0 and v5 is not None:
+        # reaching the ball, the ball configuration holds the tool as the tool pathway does
+        diff = mu_int[:, 4, TOOL] - mu_int[:, 4, BALL]
+        diff[:, 0] = wrap_angle(diff[:, 0])
+        grad[:, 4, BALL] += cfg.pi_grip * v5[:, 1:2] * diff
+    return grad, eps_prop
+
+
+def solve(
+    state: AgentState, inp: Inputs, params: Params, v4: np.ndarray, v5: np.ndarray, n_iter: int,
+) -> tuple[AgentState, Inference]:
+    """One env step of inference in the fast-extrinsic limit.
+
+    Order: (1) extrinsic fixed point (:func:`extrinsic_fixed_point`) and potential dynamics
+    ``eta'`` of every unit; (2) first temporal order: the same sweeps on the generalised
+    likelihood ``x' = J x_i'`` infer the intrinsic velocities from observed object
+    velocities and the extrinsic potential dynamics, with the intrinsic potential dynamics
+    as prior (Algorithm 5, ``dmu' = -Pi_x eps_x``), once per step; (3) ``n_iter``
+    iterations of the 0th order, ``mu += dt mu' + step``, each step the gradient of
+    Algorithm 5 preconditioned by the damped Gauss-Newton curvature of its pathway.
+
+    In the returned :class:`~aif_agent.solvers.base.Inference`, ``eps_x_int`` is from before
+    the first-order update and ``eps_x_ext`` from after it.
+    """
+    cfg = params.cfg
+    m = params.ent_mask[None, :, :, None]
+    mu_int = state.mu_int.copy()  # updated in place below; mu_ext, mu_ext1 are replaced
+    chain, w, eps_vis, eps_ext, mu_ext = extrinsic_fixed_point(mu_int, inp, params)
+    dyn = level_dynamics(mu_int, state.mu_int1, mu_ext, v4, v5, cfg)
+    Jp = units.pathway_jacobian(chain)
+
+    # ---- first temporal order -------------------------------------------------------
+    mu1 = state.mu_int1
+    eps_x_int = mu1 - dyn.eta_int1
+    w_x_int = params.pi_x_int_le * eps_x_int
+    vel = units.chain_velocity(chain, mu1)
+    eta_ext1 = dyn.eta_ext1
+    pi_xe = ext_dynamics_precision(params)  # (L, E, 1)
+    force1 = pi_xe * (eta_ext1 - vel)
+    vis1 = cfg.pi_vel_obs * inp.vis1_mask
+    force1[..., :2] += vis1[..., None] * (inp.y_vis1 / cfg.step_time - vel[..., :2])
+    w1 = units.backward_messages(chain, force1)
+    grad1 = cfg.pi_ext1 * units.intrinsic_messages(chain, w1) - w_x_int
+    pi_data1 = np.empty(vis1.shape + (3,))
+    pi_data1[...] = pi_xe[None]
+    pi_data1[..., :2] += vis1[..., None]
+    rows1 = cfg.pi_ext1 * pi_data1.transpose(0, 2, 1, 3).reshape(pi_data1.shape[0], N_ENTITY, -1)
+    step1 = units.joint_gauss_newton_step(Jp, rows1, grad1 * m, params.prior1, cfg.gn_damping)
+    mu1 = mu1 + cfg.lr * step1 * m
+    mu_ext1 = (vel + units.forward_deviations(chain, w1 / max(cfg.pi_ext1, 1e-12))) * m
+
+    # backward dynamics errors d eta'/d mu^T Pi_x eps_x on the 0th order (fixed this step)
+    g_dyn = backward_error_int(params.pi_x_int_le * (mu1 - dyn.eta_int1), v4, v5, cfg)
+
+    # ---- 0th order iterations ---------------------------------------------------------
+    eps_prop = None
+    for k in range(n_iter):
+        if k > 0:
+            chain, w, eps_vis, eps_ext, mu_ext = extrinsic_fixed_point(mu_int, inp, params)
+            Jp = units.pathway_jacobian(chain)
+        grad, eps_prop = intrinsic_prior_gradient(mu_int, inp, params, v5)
+        grad += units.intrinsic_messages(chain, w) + g_dyn
+        step0 = units.joint_gauss_newton_step(Jp, params.rows0, grad * m, params.prior0,
+                                              cfg.gn_damping)
+        if cfg.gn_max_step > 0:
+            # trust region: bound each pathway's joint-space step (per iteration)
+            norm = np.sqrt((step0[..., 0] ** 2).sum(axis=1, keepdims=True))  # (B, 1, E)
+            step0 = step0 * np.minimum(1.0, cfg.gn_max_step / np.maximum(norm, 1e-12))[..., None]
+        mu_int += (cfg.dt * mu1 + cfg.lr * step0) * m
+        mu_int[..., 0] = wrap_angle(mu_int[..., 0])
+        np.clip(mu_int[..., 1], 0.02, 2.0, out=mu_int[..., 1])
+    err = units.Errors(eps_ext, eps_prop, eps_vis, chain.c, chain.s)
+    new = state._replace(mu_int=mu_int, mu_int1=mu1, mu_ext=mu_ext, mu_ext1=mu_ext1)
+    return new, Inference(err, dyn, mu_ext1 - eta_ext1, eps_x_int)
+
+
+SOLVER = Solver("sweep", solve, ext_dynamics_precision)
+"""The table entry (:data:`aif_agent.solvers.SOLVERS`)."""

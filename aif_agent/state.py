@@ -1,0 +1,132 @@
+"""The agent's state (beliefs and discrete variables) and its static parameters.
+
+Shapes: ``B`` batch, ``L`` = 5 levels (0-3 the joints, 4 the virtual tool level; the paper's
+levels 1-5), ``E`` = 3 entities (pathways): the arm, the potential configuration for the
+tool, the potential configuration for the ball. The virtual level has no arm entity (masked
+out by ``Params.ent_mask``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from . import discrete
+from .config import AgentConfig
+
+__all__ = ["ARM", "BALL", "N_ENTITY", "N_JOINT", "N_LEVEL", "TOOL", "AgentState", "Params", "make_params",
+           "stay_causes"]
+
+N_LEVEL, N_ENTITY, N_JOINT = 5, 3, 4
+ARM, TOOL, BALL = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class Params:
+    """Static arrays derived from the config (built once by :func:`make_params`)."""
+
+    cfg: AgentConfig
+    ent_mask: np.ndarray  # (L, E)
+    vis_mask: np.ndarray  # (L, E)
+    pi_vis: np.ndarray  # (L, E)
+    pi_ext: np.ndarray  # (L, E, 3)
+    pi_x_int: np.ndarray  # (E,) intrinsic dynamics precision per entity
+    pi_x_int_le: np.ndarray  # (L, E, 1) intrinsic dynamics precision per level and entity
+    pi_x_ext: np.ndarray  # (L,) extrinsic dynamics precision per level
+    pi_x_ext_le: np.ndarray  # (L, E) extrinsic dynamics precision per level and entity
+    curv_int: np.ndarray  # (L, E, 2) curvature of proprioceptive and static priors
+    pi_data0: np.ndarray  # (1, L, E, 3) data precisions of the 0th-order chain
+    prior0: np.ndarray  # (L, E, 2) prior curvature of the 0th order (sweep solver)
+    pi_ext_safe: np.ndarray  # (L, E, 3) extrinsic precisions, no zeros
+    rows0: np.ndarray  # (1, E, L * 3) data precision per Jacobian row, 0th order
+    prior1: np.ndarray  # (L, E, 2) prior curvature of the first order
+    curv_ext: np.ndarray  # (L, E, 3) curvature of visual likelihoods
+    eta_len: np.ndarray  # (L, E)
+    base: np.ndarray  # (1, 1, E, 3)
+    model: discrete.DiscreteModel
+
+
+class AgentState(NamedTuple):
+    """Beliefs and discrete variables, all arrays with a leading batch axis.
+
+    Immutable (a ``NamedTuple``, as optax's states): the step functions return a new state
+    (``state._replace(...)``) and never write into the arrays of the one they are given.
+    """
+
+    mu_int: np.ndarray  # (B, L, E, 2) [theta, l]
+    mu_int1: np.ndarray  # (B, L, E, 2)
+    mu_ext: np.ndarray  # (B, L, E, 3) [p_x, p_y, phi]
+    mu_ext1: np.ndarray  # (B, L, E, 3)
+    log_ev4: np.ndarray  # (B, 3) accumulated log evidence, level 4 (stay, tool, ball)
+    log_ev5: np.ndarray  # (B, 2) level 5 (stay, ball)
+    v4: np.ndarray  # (B, 3) hidden causes
+    v5: np.ndarray  # (B, 2)
+    s: np.ndarray  # (B, 6) discrete posterior
+    D: np.ndarray  # (B, 6) discrete prior for the next step
+    G: np.ndarray  # (B, n_policies) expected free energy
+    q_pi: np.ndarray  # (B, n_policies) policy posterior
+    t: int = 0  # env steps taken
+
+
+def make_params(cfg: AgentConfig) -> Params:
+    """Masks, precisions and priors as arrays over (level, entity)."""
+    ent_mask = np.ones((N_LEVEL, N_ENTITY))
+    ent_mask[4, ARM] = 0.0
+    vis_mask = np.zeros((N_LEVEL, N_ENTITY))
+    vis_mask[:4, ARM] = 1.0
+    vis_mask[3, TOOL] = 1.0  # tool origin at the hand level
+    vis_mask[4, TOOL] = 1.0  # tool tip at the virtual level
+    vis_mask[4, BALL] = 1.0  # ball at the virtual level
+    pi_vis = vis_mask * cfg.pi_vis_obj
+    pi_vis[:4, ARM] = cfg.pi_vis_arm
+    pi_vis[3, TOOL] = cfg.pi_vis_origin
+    pi_ext = np.empty((N_LEVEL, N_ENTITY, 3))
+    pi_ext[..., :2] = cfg.pi_ext_pos
+    pi_ext[..., 2] = cfg.pi_ext_phi
+    pi_ext *= ent_mask[..., None]
+    lengths = np.array(cfg.link_lengths) / cfg.arm_length
+    eta_len = np.empty((N_LEVEL, N_ENTITY))
+    eta_len[:4] = lengths[:, None]
+    eta_len[4] = cfg.tool_length / cfg.arm_length
+    base = np.zeros((1, 1, N_ENTITY, 3))
+    model = discrete.build_model(a_precision=cfg.a_precision, horizon=cfg.horizon)
+    pi_x_int = np.array([cfg.pi_x_int, cfg.pi_x_pot, cfg.pi_x_pot])
+    pi_x_int_le = np.broadcast_to(pi_x_int[None, :, None], (N_LEVEL, N_ENTITY, 1)).copy()
+    pi_x_int_le[4, BALL] = cfg.pi_x_grip
+    pi_x_ext = np.full(N_LEVEL, cfg.pi_x_free)
+    pi_x_ext[3:] = cfg.pi_x_ext
+    # extrinsic dynamics act on the pursuing entities (arm at level 4, tool at 4 and 5)
+    pi_x_ext_le = np.zeros((N_LEVEL, N_ENTITY))
+    pi_x_ext_le[3, ARM] = cfg.pi_x_ext
+    pi_x_ext_le[3:, TOOL] = cfg.pi_x_ext_tool
+    curv_int = np.zeros((N_LEVEL, N_ENTITY, 2))
+    curv_int[:N_JOINT, ARM, 0] += cfg.pi_prop
+    curv_int[:N_JOINT, 1:, 0] += cfg.pi_body
+    curv_int[..., 1] += cfg.pi_len
+    curv_int[4, TOOL, 0] += cfg.pi_grasp_axis
+    curv_int[4, BALL] += cfg.pi_grip
+    curv_int[:N_JOINT, TOOL, 0] += cfg.pi_in_hand
+    curv_ext = np.zeros((N_LEVEL, N_ENTITY, 3))
+    curv_ext[..., :2] += pi_vis[..., None]
+    curv_int += 1e-6
+    curv_ext += 1e-6
+    pi_data0 = np.zeros((1, N_LEVEL, N_ENTITY, 3))
+    pi_data0[..., :2] = pi_vis[None, ..., None]
+    prior0 = curv_int + 2.0 * cfg.lambda_int ** 2 * pi_x_int_le
+    pi_ext_safe = np.maximum(pi_ext, 1e-12)
+    return Params(cfg, ent_mask, vis_mask, pi_vis, pi_ext, pi_x_int, pi_x_int_le, pi_x_ext, pi_x_ext_le,
+                  curv_int, pi_data0, prior0, pi_ext_safe,
+                  pi_data0.transpose(0, 2, 1, 3).reshape(1, N_ENTITY, -1),
+                  np.broadcast_to(pi_x_int_le, (N_LEVEL, N_ENTITY, 2)).copy(), curv_ext,
+                  eta_len, base, model)
+
+
+def stay_causes(batch_size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Hidden causes ``(v4 (B, 3), v5 (B, 2))`` with all weight on 'stay' (no intention)."""
+    stay4 = np.zeros((batch_size, 3))
+    stay4[:, 0] = 1.0
+    stay5 = np.zeros((batch_size, 2))
+    stay5[:, 0] = 1.0
+    return stay4, stay5
