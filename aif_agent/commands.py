@@ -11,7 +11,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from toolreach_env.benchmark.arguments import key_value, non_negative_int, positive_int
+from toolreach_env.benchmark.arguments import add_key_values, non_negative_int, positive_int
+from toolreach_env.benchmark.episode import TrialRef
 from toolreach_env.benchmark.errors import RunError
 from toolreach_env.conditions import CONDITIONS
 
@@ -38,13 +39,8 @@ def add_trace(commands: Any) -> None:
     trace.add_argument("--trials", type=positive_int, help="trials per condition (default: the run's, or 150)")
     trace.add_argument("--steps", type=positive_int, help="env steps (default: the run's, or 3000)")
     trace.add_argument("--seed", type=non_negative_int, help="base seed (default: the run's, or 0)")
-    trace.add_argument(
-        "--env", type=key_value, action="append", default=None, metavar="KEY=VALUE", help="env keyword argument"
-    )
-    trace.add_argument(
-        "--agent-option", type=key_value, action="append", default=[], metavar="KEY=VALUE",
-        help="AgentConfig override (JSON value), repeatable",
-    )
+    add_key_values(trace, "--env", "env keyword argument (JSON value; default: the run's), repeatable", none_when_unset=True)
+    add_key_values(trace, "--agent-option", "AgentConfig override (JSON value), repeatable")
     trace.add_argument("--out", type=Path, required=True, help="run directory to write traces/ into")
     trace.add_argument("--no-progress", action="store_true", help="no progress bar")
     trace.set_defaults(handler=_trace)
@@ -74,7 +70,7 @@ def add_figures(commands: Any) -> None:
 
 
 def _trace(args: argparse.Namespace) -> int:
-    from aif_agent.figures import FigureError, record_trial_trace, trace_path
+    from aif_agent.figures import record_trial_trace, trace_path
 
     protocol: dict[str, Any] = {}
     options = dict(args.agent_option)
@@ -83,19 +79,20 @@ def _trace(args: argparse.Namespace) -> int:
         protocol = run_config.get("protocol", {})
         if not options and run_config.get("agent") == AGENT_NAME:
             options = dict(run_config.get("agent_options", {}))
-    n_trials = args.trials or protocol.get("n_trials", 150)
-    steps = args.steps or protocol.get("n_steps", 3000)
-    seed = protocol.get("seed", 0) if args.seed is None else args.seed
-    env = dict(args.env) if args.env is not None else dict(protocol.get("env_kwargs", {}))
-    path = trace_path(args.out, args.condition, args.trial)
     try:
-        record_trial_trace(
-            args.condition, args.trial, path, n_trials=n_trials, steps=steps, seed=seed,
-            env_kwargs=env, agent_options=options, progress=not args.no_progress,
+        ref = TrialRef(
+            args.condition,
+            args.trial,
+            n_trials=args.trials or protocol.get("n_trials", 150),
+            steps=args.steps or protocol.get("n_steps", 3000),
+            seed=protocol.get("seed", 0) if args.seed is None else args.seed,
+            env_kwargs=dict(args.env) if args.env is not None else dict(protocol.get("env_kwargs", {})),
         )
-    except FigureError as exc:
+    except ValueError as exc:
         raise RunError(str(exc)) from None
-    print(f"wrote {path} ({steps} steps, {path.stat().st_size / 1e6:.1f} MB)")
+    path = trace_path(args.out, args.condition, args.trial)
+    record_trial_trace(ref, path, agent_options=options, progress=not args.no_progress)
+    print(f"wrote {path} ({ref.steps} steps, {path.stat().st_size / 1e6:.1f} MB)")
     return 0
 
 

@@ -16,8 +16,8 @@ c. extrinsic hidden causes, norms of the potential and estimated dynamics at lev
 d. every term of the extrinsic belief update per level (4, 5) and entity;
 e. accuracy, time and error against speed for the conditions of the run, 95 % intervals.
 
-The renderer, the episode loop and the report of ``toolreach_env`` (and matplotlib) are
-imported inside the functions that need them.
+The renderer and the report of ``toolreach_env`` (and matplotlib) are imported inside the
+functions that need them.
 """
 
 from __future__ import annotations
@@ -29,6 +29,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from toolreach_env.benchmark.episode import TrialRef, play_trial
 
 from .bmr import softmax
 from .discrete import STATE_NAMES
@@ -47,6 +49,8 @@ FIGURES: dict[str, str] = {
 }
 """Figure letter -> file stem (``fig_<letter>_<stem>.png``)."""
 TRACE_DIR = "traces"
+POLICY_FACTORY = "aif_agent.policy:make_policy"
+"""The agent traces are recorded with (found without the entry points being installed)."""
 COMPONENT_LABELS = (
     "1st-order derivative $\\mu'_e$",
     "ext. error, previous level",
@@ -77,45 +81,27 @@ def trace_path(run_dir: str | os.PathLike[str], condition: str, trial: int) -> P
 
 
 def record_trial_trace(
-    condition: str,
-    trial: int,
+    ref: TrialRef,
     out: str | os.PathLike[str],
     *,
-    n_trials: int = 150,
-    steps: int = 3000,
-    seed: int = 0,
-    env_kwargs: dict[str, Any] | None = None,
     agent_options: dict[str, Any] | None = None,
     progress: bool = True,
 ) -> Path:
-    """Run the aif agent on trial ``trial`` of ``condition`` (the benchmark layout for ``seed``
-    and ``n_trials``) and write its trace to ``out`` (``.npz``, :class:`TraceRecorder`)."""
-    from toolreach_env.benchmark.episode import play_trial
-
-    try:
-        playback = play_trial(
-            "aif",
-            condition,
-            trial,
-            n_trials=n_trials,
-            steps=steps,
-            seed=seed,
-            env_kwargs=env_kwargs,
-            agent_options=agent_options,
-            progress=progress,
-            desc=f"trace aif {condition} #{trial}",
-        )
-        first = next(playback)  # validates the arguments
-    except ValueError as exc:
-        raise FigureError(str(exc)) from None
+    """Run the aif agent on the benchmark trial ``ref`` and write its trace to ``out``
+    (``.npz``, :class:`TraceRecorder`)."""
+    playback = play_trial(
+        POLICY_FACTORY, ref, agent_options=agent_options, progress=progress,
+        desc=f"trace aif {ref.condition} #{ref.trial}",
+    )
+    first = next(playback)
     spec = first.spec
-    recorder = TraceRecorder(first.policy.agent, steps)
+    recorder = TraceRecorder(first.policy.agent, ref.steps)
     for step in itertools.chain([first], playback):
         recorder.record([{**step.env.scene_state(), **step.info}])
     info = step.info
-    env_kwargs = dict(env_kwargs or {})
-    return recorder.save(out, condition=condition, trial=trial, speed=spec.speed, seed=seed,
-                         n_trials=n_trials, grasp_step=int(info["grasp_step"]), env_kwargs=env_kwargs)
+    return recorder.save(out, condition=ref.condition, trial=ref.trial, speed=spec.speed, seed=ref.seed,
+                         n_trials=ref.n_trials, grasp_step=int(info["grasp_step"]),
+                         env_kwargs=dict(ref.env_kwargs))
 
 
 # ------------------------------------------------------------------------------------------

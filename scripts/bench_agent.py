@@ -1,7 +1,7 @@
 """Benchmark the AIF agent: time per step at batch 1, 16 and 150.
 
 Two measurements per batch size: the agent alone (``act`` on a fixed batched observation)
-and agent + env (``act`` then stepping ``batch`` ToolReach envs). Both wall-clock and
+and agent + env (steps of the benchmark's episode loop over ``batch`` trials at 4 px/step). Both wall-clock and
 process CPU time are reported, because the machine may be shared (wall time then includes
 waiting for a core). Prints a table and writes JSON.
 
@@ -23,6 +23,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aif_agent import AgentConfig, make_policy  # noqa: E402
 from toolreach_env import ToolReachEnv  # noqa: E402
+from toolreach_env.benchmark.episode import play_episodes  # noqa: E402
+from toolreach_env.benchmark.policy import stack_observations  # noqa: E402
+from toolreach_env.benchmark.protocol import ProtocolConfig, make_trial  # noqa: E402
 
 
 def _timed(fn, n: int) -> tuple[float, float]:
@@ -33,25 +36,19 @@ def _timed(fn, n: int) -> tuple[float, float]:
 
 
 def bench(batch: int, steps: int, warmup: int = 20) -> dict:
-    envs = [ToolReachEnv(condition="moving_both", ball_speed=4.0, tool_speed=4.0)
-            for _ in range(batch)]
-    obs_list = [env.reset(seed=i)[0] for i, env in enumerate(envs)]
-    keys = list(obs_list[0])
-    obs = {k: np.stack([o[k] for o in obs_list]) for k in keys}
+    # trials at 4 px/step (tool and ball), laid out by the protocol, seeds nobody tunes on
+    protocol = ProtocolConfig(conditions=("moving_both",), n_trials=9 * batch, n_steps=steps, seed=100)
+    specs = [make_trial(protocol, "moving_both", 4 + 9 * k) for k in range(batch)]
+    envs = [ToolReachEnv(condition="moving_both") for _ in range(batch)]
+    obs = stack_observations([env.reset(seed=s.seed, options=s.reset_options())[0] for env, s in zip(envs, specs, strict=True)])
     policy = make_policy(batch, {})
     policy.reset(obs)
     for _ in range(warmup):
         policy.act(obs)
     agent_wall, agent_cpu = _timed(lambda: policy.act(obs), steps)
 
-    state = {"obs": obs}
-
-    def agent_and_env() -> None:
-        act = policy.act(state["obs"])
-        outs = [env.step(act[i]) for i, env in enumerate(envs)]
-        state["obs"] = {k: np.stack([o[0][k] for o in outs]) for k in keys}
-
-    both_wall, both_cpu = _timed(agent_and_env, steps)
+    episode = play_episodes(policy, envs, specs, steps, label="aif")
+    both_wall, both_cpu = _timed(lambda: next(episode), steps)
     for env in envs:
         env.close()
     return {

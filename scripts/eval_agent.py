@@ -1,8 +1,8 @@
 """Evaluate the AIF agent (and the true-state oracle) on protocol trials, batched.
 
-A simple loop until the protocol runner is used for the agent: trial layouts come from
-``toolreach_env.benchmark.protocol.make_trial`` (so every agent faces identical trials); each
-condition/speed group runs as one batch of envs driven by one policy. Reports per
+A diagnostic companion of ``toolreach evaluate``: trial layouts come from
+``toolreach_env.benchmark.protocol.make_trial`` (so every agent faces identical trials) and
+each condition/speed group runs as one batch through the benchmark's episode loop. Reports per
 condition and speed: success (tool picked and mean tip-ball distance over the last
 ``window`` steps < 100 px), pick rate, and for the agent the hand-belief error (median over
 trials of the median, over reaching steps, of |belief hand - true hand|, px).
@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aif_agent import make_policy  # noqa: E402
 from toolreach_env import ToolReachEnv  # noqa: E402
+from toolreach_env.benchmark.episode import play_episodes  # noqa: E402
 from toolreach_env.benchmark.protocol import ProtocolConfig, make_trial  # noqa: E402
 
 
@@ -40,32 +41,43 @@ def parse_value(text: str):
     return text
 
 
+class _Watched:
+    """A policy seen from outside: whether it ever returned NaN actions (replaced by 0), and,
+    with ``trace_hand``, its hand belief against the observed hand at every step."""
+
+    def __init__(self, policy, n_steps: int, trace_hand: bool) -> None:
+        self.policy, self.trace_hand, self.t = policy, trace_hand, 0
+        self.obs_mode = getattr(policy, "obs_mode", "dict")
+        self.nan_seen = False
+        self.hand_err: np.ndarray | None = None
+        self.n_steps = n_steps
+
+    def reset(self, obs) -> None:
+        self.policy.reset(obs)
+        self.hand_err = np.full((len(obs["joint_angles"]), self.n_steps), np.nan)
+
+    def act(self, obs):
+        act = np.asarray(self.policy.act(obs))
+        if not np.all(np.isfinite(act)):
+            self.nan_seen = True
+            act = np.nan_to_num(act)
+        if self.trace_hand:
+            hand_b = self.policy.trace()["hand_px"]
+            self.hand_err[:, self.t] = np.linalg.norm(hand_b - obs["link_positions"][:, 3], axis=1)
+        self.t += 1
+        return act
+
+
 def run_group(policy_factory, specs, condition, n_steps, window, env_kwargs, trace_hand=False):
-    """Run ``specs`` as one batch; returns per-trial dicts."""
+    """Run ``specs`` as one batch through the benchmark's episode loop; returns per-trial dicts."""
     b = len(specs)
-    envs = [ToolReachEnv(condition=condition, **env_kwargs) for _ in specs]
-    obs_list = [env.reset(seed=s.seed, options=s.reset_options())[0] for env, s in zip(envs, specs, strict=True)]
-    keys = list(obs_list[0])
-    obs = {k: np.stack([o[k] for o in obs_list]) for k in keys}
-    policy = policy_factory(b)
-    policy.reset(obs)
+    policy = _Watched(policy_factory(b), n_steps, trace_hand)
+    envs = [ToolReachEnv(condition=condition, obs_mode=policy.obs_mode, **env_kwargs) for _ in specs]
     tip = np.empty((b, n_steps))
     grasped = np.zeros((b, n_steps), bool)
-    hand_err = np.full((b, n_steps), np.nan)
-    nan_seen = False
-    for t in range(n_steps):
-        act = np.asarray(policy.act(obs))
-        if not np.all(np.isfinite(act)):
-            nan_seen = True
-            act = np.nan_to_num(act)
-        if trace_hand:
-            hand_b = policy.trace()["hand_px"]
-            hand_err[:, t] = np.linalg.norm(hand_b - obs["link_positions"][:, 3], axis=1)
-        outs = [env.step(act[i]) for i, env in enumerate(envs)]
-        for i, (_, _, _, _, info) in enumerate(outs):
-            tip[i, t] = info["tip_to_ball"]
-            grasped[i, t] = info["grasped"]
-        obs = {k: np.stack([o[0][k] for o in outs]) for k in keys}
+    for t, infos in play_episodes(policy, envs, specs, n_steps, label="eval_agent"):
+        tip[:, t] = [info["tip_to_ball"] for info in infos]
+        grasped[:, t] = [info["grasped"] for info in infos]
     for env in envs:
         env.close()
     res = []
@@ -74,11 +86,11 @@ def run_group(policy_factory, specs, condition, n_steps, window, env_kwargs, tra
         err = float(tip[i, -window:].mean())
         pick_step = int(np.argmax(grasped[i])) if picked else -1
         r = {"index": s.index, "speed": s.speed, "picked": picked, "pick_step": pick_step,
-             "error": err, "success": picked and err < 100.0, "nan": nan_seen}
+             "error": err, "success": picked and err < 100.0, "nan": policy.nan_seen}
         if trace_hand:
             # reaching steps: the whole trial before the grasp and 300 steps after it
             end = n_steps if not picked else min(n_steps, pick_step + 300)
-            r["hand_err_median"] = float(np.median(hand_err[i, :end]))
+            r["hand_err_median"] = float(np.median(policy.hand_err[i, :end]))
         res.append(r)
     return res
 

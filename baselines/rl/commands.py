@@ -12,20 +12,17 @@ from pathlib import Path
 from typing import Any
 
 from baselines.rl.algos import hyperparams_path
-from toolreach_env.benchmark.arguments import non_negative_int, positive_int
+from toolreach_env.benchmark.arguments import add_key_values, non_negative_int, positive_int
 from toolreach_env.benchmark.errors import RunError
 
 __all__ = ["add_train", "add_train_ppo"]
 
 
-def _override(text: str) -> tuple[str, Any]:
-    """argparse type of ``--set``: ``KEY=VALUE`` with a JSON or YAML value."""
+def _hyperparameter_value(raw: str) -> Any:
+    """A ``--set`` value, read as JSON or YAML (imported only when the option is used)."""
     from baselines.rl.hyperparams import parse_value
 
-    key, sep, raw = text.partition("=")
-    if not sep or not key:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    return key, parse_value(raw)
+    return parse_value(raw)
 
 
 def add_train(commands: Any, algo: str) -> None:
@@ -53,13 +50,11 @@ def add_train(commands: Any, algo: str) -> None:
         type=Path,
         help=f"hyperparameter file (default baselines/rl/hyperparams/{hyperparams_path(algo).name})",
     )
-    parser.add_argument(
+    add_key_values(
+        parser,
         "--set",
-        type=_override,
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override one hyperparameter, e.g. --set n_envs=2 --set policy_kwargs.net_arch=[64,64] (repeatable)",
+        "override one hyperparameter, e.g. --set n_envs=2 --set policy_kwargs.net_arch=[64,64] (repeatable)",
+        parse=_hyperparameter_value,
     )
     parser.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
     parser.add_argument("--progress", action="store_true", help="show a progress bar")

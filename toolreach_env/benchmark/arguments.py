@@ -13,8 +13,9 @@ subparsers, adds its parser with ``commands.add_parser(NAME, ...)`` and sets
 from __future__ import annotations
 
 import argparse
+import functools
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from toolreach_env.benchmark.errors import RunError
@@ -23,8 +24,10 @@ from toolreach_env.conditions import CONDITIONS
 
 __all__ = [
     "COMMANDS_GROUP",
+    "add_key_values",
     "add_protocol_arguments",
     "conditions",
+    "json_value",
     "key_value",
     "non_negative_int",
     "positive_int",
@@ -56,18 +59,44 @@ def non_negative_int(text: str) -> int:
     return value
 
 
-def key_value(text: str) -> tuple[str, Any]:
-    """argparse type: ``KEY=VALUE`` with a JSON value (a plain string if it is not JSON; lists become tuples)."""
-    key, sep, raw = text.partition("=")
-    if not sep or not key:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+def json_value(raw: str) -> Any:
+    """A command-line value read as JSON (a plain string if it is not JSON; lists become tuples)."""
     try:
         value = json.loads(raw)
     except json.JSONDecodeError:
         value = raw
-    if isinstance(value, list):
-        value = tuple(value)
-    return key, value
+    return tuple(value) if isinstance(value, list) else value
+
+
+def key_value(text: str, parse: Callable[[str], Any] = json_value) -> tuple[str, Any]:
+    """argparse type: ``KEY=VALUE``, the value read by ``parse`` (JSON by default)."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    return key, parse(raw)
+
+
+def add_key_values(
+    parser: argparse.ArgumentParser,
+    flag: str,
+    help: str,
+    *,
+    parse: Callable[[str], Any] = json_value,
+    none_when_unset: bool = False,
+) -> None:
+    """A repeatable ``FLAG KEY=VALUE`` option; ``args`` gets the list of ``(key, value)`` pairs.
+
+    ``none_when_unset`` makes it None (instead of an empty list) when the flag is not given,
+    for commands whose default comes from elsewhere (e.g. a run directory).
+    """
+    parser.add_argument(
+        flag,
+        type=key_value if parse is json_value else functools.partial(key_value, parse=parse),
+        action="append",
+        default=None if none_when_unset else [],
+        metavar="KEY=VALUE",
+        help=help,
+    )
 
 
 def conditions(values: Sequence[str] | None) -> tuple[str, ...]:
@@ -113,12 +142,5 @@ def add_protocol_arguments(parser: argparse.ArgumentParser, *, trials: int, step
         type=positive_int,
         help="envs driven by one policy instance (default: balanced over the workers, <= 100)",
     )
-    parser.add_argument(
-        "--env",
-        type=key_value,
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="extra ToolReachEnv argument (JSON value), e.g. vision_noise_std=2; repeatable",
-    )
+    add_key_values(parser, "--env", "extra ToolReachEnv argument (JSON value), e.g. vision_noise_std=2; repeatable")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")

@@ -23,12 +23,13 @@ from typing import Any, NoReturn
 from toolreach_env.benchmark.agents import agent_available, agent_info, registered_agents
 from toolreach_env.benchmark.arguments import (
     COMMANDS_GROUP,
+    add_key_values,
     add_protocol_arguments,
     conditions,
-    key_value,
     non_negative_int,
     positive_int,
 )
+from toolreach_env.benchmark.episode import TrialRef
 from toolreach_env.benchmark.errors import AgentNotFoundError, RunError, RunInterrupted
 from toolreach_env.benchmark.protocol import ProtocolConfig
 from toolreach_env.benchmark.report import comparison_table, plot_scores, summary_markdown
@@ -75,14 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     evaluate.add_argument("--resume", action="store_true", help="continue the run in --out, rerunning nothing")
     evaluate.add_argument("--model", type=Path, help="model file, for agents that need one (ppo)")
-    evaluate.add_argument(
-        "--agent-option",
-        type=key_value,
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="extra keyword option for the agent factory (JSON value), repeatable",
-    )
+    add_key_values(evaluate, "--agent-option", "extra keyword option for the agent factory (JSON value), repeatable")
     evaluate.add_argument("--by-speed", action="store_true", help="also print the per-speed table")
     evaluate.set_defaults(handler=_evaluate)
 
@@ -135,9 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
     video.add_argument("--every", type=positive_int, default=3, help="keep one frame every N steps (default 3)")
     video.add_argument("--fps", type=positive_int, default=30, help="frames per second (default 30)")
     video.add_argument("--model", type=Path, help="model file, for agents that need one (ppo)")
-    video.add_argument(
-        "--env", type=key_value, action="append", default=[], metavar="KEY=VALUE", help="env keyword argument"
-    )
+    add_key_values(video, "--env", "env keyword argument (JSON value), repeatable")
     video.add_argument("--out", type=Path, required=True, help="output file, .mp4 or .gif")
     video.add_argument("--no-progress", action="store_true", help="no progress bar")
     video.set_defaults(handler=_video)
@@ -235,19 +227,9 @@ def _video(args: argparse.Namespace) -> int:
     if args.out.exists():
         raise RunError(f"--out {str(args.out)!r} already exists: remove it or choose another file")
     try:
+        ref = TrialRef(args.condition, args.trial, args.trials, args.steps, args.seed, dict(args.env))
         result = record_trial_video(
-            args.agent,
-            args.condition,
-            args.trial,
-            args.out,
-            n_trials=args.trials,
-            steps=args.steps,
-            seed=args.seed,
-            every=args.every,
-            fps=args.fps,
-            env_kwargs=dict(args.env),
-            agent_options=options,
-            progress=not args.no_progress,
+            args.agent, ref, args.out, every=args.every, fps=args.fps, agent_options=options, progress=not args.no_progress
         )
     except ValueError as exc:
         raise RunError(str(exc)) from None

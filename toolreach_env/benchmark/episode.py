@@ -21,7 +21,7 @@ from toolreach_env.benchmark.policy import Policy, stack_observations
 from toolreach_env.benchmark.protocol import ProtocolConfig, TrialSpec, make_record, make_trial, trial_metrics
 from toolreach_env.conditions import CONDITIONS
 
-__all__ = ["DEFAULT_ENV", "BatchRunner", "TrialStep", "import_attribute", "play_episodes", "play_trial"]
+__all__ = ["DEFAULT_ENV", "BatchRunner", "TrialRef", "TrialStep", "import_attribute", "play_episodes", "play_trial"]
 
 DEFAULT_ENV = "toolreach_env.env:ToolReachEnv"
 """The env class the benchmark builds, as ``"module:attribute"``."""
@@ -147,6 +147,45 @@ class BatchRunner:
 
 
 @dataclass(frozen=True)
+class TrialRef:
+    """One benchmark trial by reference, laid out exactly as a run lays it out.
+
+    Attributes:
+        condition: one of :data:`~toolreach_env.conditions.CONDITIONS`.
+        trial: the trial's index in its condition; its speed level is ``trial mod 9``.
+        n_trials: trials per condition of the protocol the index refers to.
+        steps: env steps to run.
+        seed: the protocol's base seed.
+        env_kwargs: extra env arguments, as for ``toolreach evaluate --env``.
+
+    Raises:
+        ValueError: unknown condition, ``trial`` outside ``[0, n_trials)``, ``steps <= 0``.
+    """
+
+    condition: str
+    trial: int = 0
+    n_trials: int = 150
+    steps: int = 3000
+    seed: int = 0
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.condition not in CONDITIONS:
+            raise ValueError(f"condition={self.condition!r} is invalid: expected one of {', '.join(CONDITIONS)}")
+        if not 0 <= self.trial < self.n_trials:
+            raise ValueError(f"trial={self.trial} is out of range: expected an index in [0, {self.n_trials - 1}]")
+        if self.steps <= 0:
+            raise ValueError(f"steps={self.steps} is invalid: expected a positive integer")
+
+    def spec(self) -> TrialSpec:
+        """The trial's layout and seed."""
+        protocol = ProtocolConfig.create(
+            dict(self.env_kwargs), conditions=(self.condition,), n_trials=self.n_trials, n_steps=self.steps, seed=self.seed
+        )
+        return make_trial(protocol, self.condition, self.trial)
+
+
+@dataclass(frozen=True)
 class TrialStep:
     """One step of :func:`play_trial`: the step index, the env after it, its info."""
 
@@ -159,43 +198,29 @@ class TrialStep:
 
 def play_trial(
     agent: str,
-    condition: str,
-    trial: int,
+    ref: TrialRef,
     *,
-    n_trials: int = 150,
-    steps: int = 3000,
-    seed: int = 0,
-    env_kwargs: Mapping[str, Any] | None = None,
     agent_options: Mapping[str, Any] | None = None,
     progress: bool = False,
     desc: str | None = None,
 ) -> Iterator[TrialStep]:
-    """Run one benchmark trial with a batch-of-one policy, yielding after every step.
+    """Run the trial ``ref`` with a batch-of-one policy of ``agent``, yielding after every step.
 
-    The trial is ``trial`` of ``condition`` in the protocol of ``n_trials`` trials and base
-    ``seed``, laid out exactly as a run lays it out; videos and traces use this loop.
+    Videos and traces use this loop.
 
     Raises:
-        ValueError: unknown condition, ``trial`` outside ``[0, n_trials)``, ``steps <= 0``.
         AgentNotFoundError: unknown agent.
     """
-    if condition not in CONDITIONS:
-        raise ValueError(f"condition={condition!r} is invalid: expected one of {', '.join(CONDITIONS)}")
-    if not 0 <= trial < n_trials:
-        raise ValueError(f"trial={trial} is out of range: expected an index in [0, {n_trials - 1}]")
-    if steps <= 0:
-        raise ValueError(f"steps={steps} is invalid: expected a positive integer")
-    env_kwargs = dict(env_kwargs or {})
-    protocol = ProtocolConfig.create(env_kwargs, conditions=(condition,), n_trials=n_trials, n_steps=steps, seed=seed)
-    spec = make_trial(protocol, condition, trial)
-    kwargs = {"condition": condition, **env_kwargs}
+    spec = ref.spec()
+    kwargs = {"condition": ref.condition, **ref.env_kwargs}
     policy = load_factory(agent)(1, kwargs, **dict(agent_options or {}))
     env = import_attribute(DEFAULT_ENV)(obs_mode=getattr(policy, "obs_mode", "dict"), **kwargs)
     from tqdm import tqdm
 
     try:
-        with tqdm(total=steps, desc=desc or f"{agent} {condition} #{trial}", disable=not progress, unit="step") as bar:
-            for t, infos in play_episodes(policy, [env], [spec], steps, label=agent):
+        label = desc or f"{agent} {ref.condition} #{ref.trial}"
+        with tqdm(total=ref.steps, desc=label, disable=not progress, unit="step") as bar:
+            for t, infos in play_episodes(policy, [env], [spec], ref.steps, label=agent):
                 bar.update(1)
                 yield TrialStep(t, env, policy, spec, infos[0])
     finally:

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from toolreach_env.benchmark.episode import play_trial
+from toolreach_env.benchmark.episode import TrialRef, play_trial
 
 __all__ = ["VIDEO_SUFFIXES", "VideoResult", "record_trial_video"]
 
@@ -56,32 +56,23 @@ def _draw_overlay(surface: Any, view: Any, overlay: dict[str, Any], font: Any) -
 
 def record_trial_video(
     agent: str,
-    condition: str,
-    trial: int,
+    ref: TrialRef,
     out: str | os.PathLike[str],
     *,
-    n_trials: int = 150,
-    steps: int = 3000,
-    seed: int = 0,
     every: int = 3,
     fps: int = 30,
-    env_kwargs: dict[str, Any] | None = None,
     agent_options: dict[str, Any] | None = None,
     progress: bool = True,
 ) -> VideoResult:
-    """Run trial ``trial`` of ``condition`` (the benchmark's layout for ``seed``) and film it.
+    """Run the benchmark trial ``ref`` with ``agent`` and film it.
 
     Args:
         agent: registered agent name or ``"module:factory"``.
-        condition: one of :data:`toolreach_env.conditions.CONDITIONS`.
-        trial: trial index in ``[0, n_trials)``; its speed level is ``trial mod 9``.
+        ref: the trial (condition, index, protocol size, steps, seed, env arguments).
         out: ``.mp4`` or ``.gif`` path.
-        n_trials: trials per condition of the protocol the index refers to.
-        steps: env steps to run.
-        seed: the protocol's base seed.
         every: keep one frame every ``every`` steps.
         fps: frames per second of the file.
-        env_kwargs, agent_options: as for ``toolreach evaluate``.
+        agent_options: as for ``toolreach evaluate``.
     """
     out = Path(out)
     if out.suffix.lower() not in VIDEO_SUFFIXES:
@@ -89,17 +80,8 @@ def record_trial_video(
     for name, value in (("every", every), ("fps", fps)):
         if value <= 0:
             raise ValueError(f"{name}={value} is invalid: expected a positive integer")
-    playback = play_trial(
-        agent,
-        condition,
-        trial,
-        n_trials=n_trials,
-        steps=steps,
-        seed=seed,
-        env_kwargs=env_kwargs,
-        agent_options=agent_options,
-        progress=progress,
-    )
+    steps, condition = ref.steps, ref.condition
+    playback = play_trial(agent, ref, agent_options=agent_options, progress=progress)
     first = next(playback)  # validates the arguments before any file is opened
 
     import imageio.v2 as imageio
