@@ -34,6 +34,8 @@ __all__ = [
     "TRAINING_KEYS",
     "HyperparameterError",
     "algo_kwargs",
+    "check_non_negative_int",
+    "check_positive_int",
     "normalize_kwargs",
     "parse_value",
     "read_hyperparameters",
@@ -50,18 +52,24 @@ class HyperparameterError(RunError):
     """A bad hyperparameter file, key or value; the message names it."""
 
 
-def _positive_int(name: str, value: Any) -> int:
-    if isinstance(value, float) and value.is_integer():  # the zoo writes !!float 2e6
-        value = int(value)
+def check_positive_int(name: str, value: Any) -> int:
+    """``value`` if it is an int > 0 (not a bool), else :class:`HyperparameterError` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
         raise HyperparameterError(f"{name} must be a positive integer, got {value!r}")
     return value
 
 
-def _non_negative_int(name: str, value: Any) -> int:
+def check_non_negative_int(name: str, value: Any) -> int:
+    """``value`` if it is an int >= 0 (not a bool), else :class:`HyperparameterError` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
         raise HyperparameterError(f"{name} must be a non-negative integer, got {value!r}")
     return value
+
+
+def _positive_count(name: str, value: Any) -> int:
+    if isinstance(value, float) and value.is_integer():  # the zoo writes !!float 2e6
+        value = int(value)
+    return check_positive_int(name, value)
 
 
 def _conditions(name: str, value: Any) -> list[str]:
@@ -98,18 +106,18 @@ def _normalize(name: str, value: Any) -> bool | dict[str, Any]:
 
 
 TRAINING_KEYS: Mapping[str, tuple[Callable[[str, Any], Any], str]] = {
-    "n_timesteps": (_positive_int, "env-step budget (toolreach train-ppo --timesteps overrides it)"),
-    "n_envs": (_positive_int, "SubprocVecEnv workers (1 = an in-process DummyVecEnv)"),
+    "n_timesteps": (_positive_count, "env-step budget (toolreach train-ppo --timesteps overrides it)"),
+    "n_envs": (_positive_count, "SubprocVecEnv workers (1 = an in-process DummyVecEnv)"),
     "normalize": (_normalize, "VecNormalize: true, false, or its keyword arguments"),
     "conditions": (_conditions, "conditions each training episode draws from, uniformly"),
     "env_kwargs": (_env_kwargs, "extra ToolReachEnv arguments (obs_mode is always 'vector')"),
-    "max_episode_steps": (_positive_int, "env steps per training episode"),
-    "checkpoint_freq": (_positive_int, "env steps between checkpoints (at the next rollout end)"),
-    "keep_checkpoints": (_positive_int, "how many of the newest checkpoints are kept"),
-    "eval_freq": (_non_negative_int, "env steps between protocol evaluations (0 = none)"),
-    "eval_trials": (_positive_int, "trials per condition of the fixed evaluation set"),
-    "eval_steps": (_positive_int, "env steps per evaluation trial"),
-    "eval_seed": (_non_negative_int, "base seed of the evaluation set (the benchmark uses 0)"),
+    "max_episode_steps": (_positive_count, "env steps per training episode"),
+    "checkpoint_freq": (_positive_count, "env steps between checkpoints (at the next rollout end)"),
+    "keep_checkpoints": (_positive_count, "how many of the newest checkpoints are kept"),
+    "eval_freq": (check_non_negative_int, "env steps between protocol evaluations (0 = none)"),
+    "eval_trials": (_positive_count, "trials per condition of the fixed evaluation set"),
+    "eval_steps": (_positive_count, "env steps per evaluation trial"),
+    "eval_seed": (check_non_negative_int, "base seed of the evaluation set (the benchmark uses 0)"),
 }
 """The keys of a section that are not SB3 arguments: name -> (check, meaning). All required."""
 

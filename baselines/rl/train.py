@@ -33,7 +33,13 @@ from typing import Any
 
 from baselines.rl.algos import algo_class
 from baselines.rl.envs import ENV_ID, make_training_vec_env
-from baselines.rl.hyperparams import HyperparameterError, algo_kwargs, normalize_kwargs
+from baselines.rl.hyperparams import (
+    HyperparameterError,
+    algo_kwargs,
+    check_non_negative_int,
+    check_positive_int,
+    normalize_kwargs,
+)
 from baselines.rl.policy import stats_path
 
 __all__ = [
@@ -298,10 +304,8 @@ def train(
     import torch
 
     timesteps = hyperparams["n_timesteps"] if timesteps is None else timesteps
-    if isinstance(timesteps, bool) or not isinstance(timesteps, int) or timesteps <= 0:
-        raise HyperparameterError(f"timesteps must be a positive integer, got {timesteps!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise HyperparameterError(f"seed must be a non-negative integer, got {seed!r}")
+    check_positive_int("timesteps", timesteps)
+    check_non_negative_int("seed", seed)
     out = Path(out_dir)
     record = {
         "algo": algo,
