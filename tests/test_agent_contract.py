@@ -58,12 +58,7 @@ def test_agent_acts_in_range_for_a_batch(agent):
     assert np.all(np.isfinite(stacked)) and np.all(np.abs(stacked) <= 1.0)
 
 
-def test_agent_results_do_not_depend_on_the_batch_and_replay_exactly(agent, request):
-    if agent == "ppo":
-        # known defect (open, issue 11): the 10M-step PPO model's float32 torch forward pass
-        # rounds differently at batch 1 and batch 3, and a moving_both trial diverges over 3000
-        # steps; the 0.87M-step model happened to agree. Kept running so a fix shows as XPASS.
-        request.applymarker(pytest.mark.xfail(reason="PPO forward pass is batch-size dependent in float32", strict=False))
+def test_agent_results_do_not_depend_on_the_batch_and_replay_exactly(agent):
     specs = make_trials(PROTOCOL)
     together = run_trials(_config(agent, 3), specs)
     alone = [record for spec in specs for record in run_trials(_config(agent, 1), [spec])]

@@ -42,6 +42,10 @@ __all__ = [
 STATS_SUFFIX = ".vecnormalize.pkl"
 _CHECKPOINT = re.compile(r"(?P<prefix>.+)_(?P<steps>\d+)_steps\.zip")
 # Training state that prediction does not need; replaced instead of unpickled on loading.
+FORWARD_ROWS = 32
+"""Rows of every forward pass: observations are predicted in zero-padded blocks of this many,
+so each env's action does not depend on the batch it runs in (torch picks other kernels,
+and rounds differently, for other batch shapes)."""
 _PREDICTION_ONLY = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
 
 
@@ -158,8 +162,14 @@ class RLPolicy:
         batch = np.asarray(obs, dtype=np.float32)
         if self._normalizer is not None:
             batch = self._normalizer(batch)
-        actions, _ = self._model.predict(batch, deterministic=self.deterministic)
-        return np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
+        n = len(batch)
+        padded = np.zeros((-(-n // FORWARD_ROWS) * FORWARD_ROWS, batch.shape[1]), dtype=np.float32)
+        padded[:n] = batch
+        blocks = [
+            self._model.predict(padded[i : i + FORWARD_ROWS], deterministic=self.deterministic)[0]
+            for i in range(0, len(padded), FORWARD_ROWS)
+        ]
+        return np.clip(np.concatenate(blocks)[:n].astype(np.float32), -1.0, 1.0)
 
 
 def load_model(path: str | os.PathLike[str], algo: str = "ppo") -> tuple[Any, ObsNormalizer | None]:
