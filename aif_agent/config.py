@@ -181,27 +181,31 @@ class AgentConfig:
     intrinsic_intentions: bool = True
     """Intentions also at the intrinsic level: the arm's joint beliefs pursue the potential
     configuration's (paper: 'similar functions can be defined at every level')."""
-    pi_body: float = 0.0
+    pi_body: float = 0.02
     """Precision of a static prior pulling the potential configurations' joint angles
     (levels 1-4, tool and ball pathways) towards the arm's joint beliefs: a potential
-    configuration is a posture of this body, so the inverse kinematics is the nearest one
-    (no drift in the redundant null space). Not in the paper (0); measured: 0.2 biases the
-    potential configurations off their targets (tens of px) and 0 works, so 0."""
+    configuration is a posture of this body, so its inverse kinematics should be the one
+    nearest the arm's posture. Not in the paper (0). Without it the ball configuration can
+    settle on another branch of the inverse kinematics (elbow flipped, joints 50-60 deg
+    off the arm's); the arm, pulled towards it in joint space and by the hand's extrinsic
+    intention the other way round, then stops with the tool far from the ball. Tuning set,
+    with the pre-grasp on (base seed 101, 45 trials per condition; base seed 102, 90):
+    0 -> static 45/45 and 83/90, moving_tool 43/45 and 87/90 (the failures this stop);
+    0.02 -> 45/45, 90/90, 45/45, 89/90; 0.05 -> as 0.02 on seed 102, one moving_both trial
+    fewer on seed 101. An earlier measurement found 0.2 biases the potential
+    configurations off their targets by tens of px."""
     pi_grasp_axis: float = 0.5
-    """Prior precision of the tool pathway's virtual joint angle towards 0 while the tool
-    is free: the tool's affordance, to be held at its origin in line with the hand, so the
-    grasped tool extends the arm (a reversed grip leaves the tip behind the hand). Not in
-    the paper (0). Acts only while the in-line posture is reachable (wrist point
-    ``origin - l_4 * tool direction`` within 0.95 of the first three links' reach),
-    otherwise it would hold the hand off the origin. Measured on moving balls at 5/6/7/8
-    px/step (10 trials each): 0 -> 0.8/0.9/1.0/0.7, 0.1 -> 1.0/1.0/1.0/1.0 (origin
-    precision 1), and at 5/8 px/step with origin precision 5: 0 -> 0.8/0.6, 0.1 -> 0.8/0.8.
-    Full protocol (150 trials per condition, seed 0 / seed 1, lambda_int 0.3), accuracy
-    moving ball / moving both: 0.1 -> 90.0/86.7 and 92.0/89.3 %, 0.5 -> 94.7/88.0 and
-    92.7/90.0 % (moving tool 100 % in all). Limitation: it shapes the tool pathway, not the approach; the hand
-    often meets the origin on its way, and where the in-line posture is out of reach the
-    planned grasp itself is reversed, so a third of the grips stay reversed (|angle| > 90
-    deg; see ``pre_grasp_distance``)."""
+    """Prior precision of the tool pathway's virtual joint angle (the grip) towards the
+    grip nearest to in line that the arm can take (:func:`aif_agent.kinematics.nearest_grip`:
+    0 wherever the wrist point ``origin - l_4 * tool direction`` lies within
+    ``grasp_axis_reach`` of the first three links' reach, else the tool direction clipped to
+    the reachable cone) while the tool is free: the tool's affordance, to be held at its
+    origin in line with the hand, so the grasped tool extends the arm (a reversed grip
+    leaves the tip behind the hand). Not in the paper (0). Earlier measurements, pulling
+    towards 0 inside the reach only: on moving balls at 5/6/7/8 px/step (10 trials each)
+    0 -> 0.8/0.9/1.0/0.7, 0.1 -> 1.0/1.0/1.0/1.0; full protocol (seed 0 / seed 1) moving
+    ball / moving both 0.1 -> 90.0/86.7 and 92.0/89.3 %, 0.5 -> 94.7/88.0 and 92.7/90.0 %.
+    It shapes the planned grasp, not the approach (``pre_grasp_distance`` does that)."""
     pi_x_grip: float = 4.0
     """Intrinsic dynamics precision of the ball configuration's virtual link, which copies
     the tool pathway's (the real grip) under the reach-ball intention. Not in the paper."""
@@ -227,15 +231,22 @@ class AgentConfig:
     moving_both trial and nothing else, and on the tuning set (base seed 100, 36 moving_both
     trials) nothing (94.4 % both); the priors ``pi_in_hand`` and ``pi_grip`` do the same
     work. So the paper's maps."""
-    pre_grasp_distance: float = 0.0
-    """Pre-grasp phase of 'reach tool' (:func:`aif_agent.intentions.pre_grasp_offsets`): how
-    far behind the tool's origin, along its axis, the arm's hand is sent while its
-    orientation differs from the tool's (px; 0 = off, the paper's reach-tool intention).
-    Off: on the tuning set (base seed 100, moving_both, 36 trials; off: 94.4 % success,
-    36 % reversed grips) 100 px gated by the in-line posture's reach gave 94.4 % / 33 %;
-    without the gate 100 px gave 88.9 % / 15 % and 60 px 91.7 % / 21 % (the hand held
-    behind a tool whose in-line grasp is out of reach never closes on it); aiming at the
-    tool pathway's planned hand orientation instead of the tool's axis: 91.7 % / 36 %."""
+    pre_grasp_distance: float = 40.0
+    """Pre-grasp phase of 'reach tool' (:func:`aif_agent.intentions.pre_grasp_offsets`): the
+    radius (px) of the circle round the tool's origin on which the arm's hand goes round to
+    the side behind the planned grasp before it closes on the origin along the grip's
+    axis (0 = off, the paper's reach-tool intention, which sends the hand straight at the
+    origin). Touch sticks the tool wherever hand and origin meet, so a hand that arrives
+    from the tip's side grasps it reversed. Tuning set (base seed 100, 36 trials per moving
+    condition; seeds 101-103, 45-90 trials per condition), share of reversed grips (|grip|
+    > 90 deg): off 33 % (seed 100), 24 % (seed 101); 60 px with the old axis-only target
+    29 % (seed 100); 60 px round the origin 6.5 % (seed 100), 7.8 % (seed 101), 7.6 %
+    (seed 103); 40 px 7.8 % (seed 101), 8.1 % (seed 102), 9.5 % (seed 103); 80 px 8.9 %
+    (seed 101). Success stays at the level without it (seed 101: off 168/180, 40 px
+    175/180), and the grasp comes later (median pick step on moving balls 42 -> 210), as in
+    the paper's sample trial (grasp after about 350 steps). 40 px: about as few reversals
+    as 60 px, with the hand nearer the tool and earlier grasps (seed 103, median pick step
+    over the conditions 213-313 against 207-390)."""
     pre_grasp_angle: float = 45.0
     """Orientation error (deg) from which the full pre-grasp distance applies; below it the
     distance shrinks in proportion, so the hand closes on the origin as it aligns."""
@@ -283,9 +294,13 @@ class AgentConfig:
     """Initial prior D0: weight of every state but 'start / free' (before normalising; the
     trial starts at the start with a free tool). Nonzero so that no state is impossible."""
     grasp_axis_reach: float = 0.95
-    """Gate of ``pi_grasp_axis``: the in-line grip is preferred only while the wrist point
-    behind the tool origin lies within this fraction of the first three links' reach
-    (beyond it the prior would hold the tool pathway's hand off the origin)."""
+    """Fraction of the first three links' reach the wrist may use in the planned grasp
+    (``pi_grasp_axis`` and the pre-grasp's grip): a margin from the stretched arm, whose
+    Jacobian is singular. 0.99 was tried on the tuning set (base seed 103, 90 trials per
+    condition: reversed grips 9.5 -> 8.1 %, tools 400-450 px from the base then held at
+    70-85 deg instead of reversed; success unchanged) and not taken: with ``pi_body`` it
+    biases the tool pathway's perceived grasp point by up to 11 px (static trials with a
+    scripted arm; 5 px at 0.95)."""
 
     # --- action --------------------------------------------------------------------------
     action_gain: float = 1.0

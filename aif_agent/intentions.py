@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import wrap_angle
+from .kinematics import nearest_grip, wrap_angle
 
 STAY, TOOL, BALL = 0, 1, 2
 ARM, TOOL_E, BALL_E = 0, 1, 2
@@ -119,35 +119,42 @@ def mixture_gradient(
 
 def pre_grasp_offsets(
     mu_ext: np.ndarray, distance: float, angle: float, last_link: float, reach: float,
-    damping: float = 1e-3,
+    damping: float = 1e-3, orbit_step: float = 1.0 / 3.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The pre-grasp intentional state of 'reach tool': where the arm's hand should be
     before it closes on the tool's origin, as offsets from the tool pathway's configuration.
 
     The tool is to be held in line with the hand (its affordance), so the hand should meet
-    the origin with its last link along the tool's axis ``u`` (the tool pathway's virtual
-    link), where that posture is reachable (the wrist point ``x_t - last_link u`` within
-    ``reach`` of the base, the gate of ``pi_grasp_axis``). While the arm's hand orientation
-    ``phi_0`` differs from ``u``'s, the intentional state is the tool pathway's hand moved
-    back along the axis, ``x_t - d u`` with ``d = distance * min(1, |phi_0 - phi_u| /
-    angle)``, so the hand comes round behind the tool and closes on the origin along the
-    axis as it aligns. Where the in-line posture is out of reach the offset is zero.
+    the origin from behind, with its last link along the tool's axis ``u`` (the tool
+    pathway's virtual link), where that posture is reachable (the wrist point
+    ``x_t - last_link u`` within ``reach`` of the base, the gate of ``pi_grasp_axis``).
+    Touch sticks the tool to the hand wherever they meet, so a hand that came straight at a
+    point behind the origin from the tip's side would grasp it reversed on its way. The
+    intentional state therefore lies on a circle of radius ``d`` round the origin, at the
+    arm's hand's bearing ``beta`` turned towards the bearing behind the tool (``-u``) by at
+    most ``orbit_step`` (units of 180 deg): the hand goes round the origin at that distance.
+    ``d = distance * min(1, max(|phi_0 - phi_u|, |beta - beta_behind|) / angle)`` shrinks as
+    the hand comes behind the tool and its orientation ``phi_0`` aligns, so it closes on the
+    origin along the axis. Where the in-line posture is out of reach the offset is zero.
 
     mu_ext ``(B, L, E, 3)`` (normalised units: ``distance``, ``last_link`` and ``reach`` in
-    arm lengths, ``angle`` in units of 180 deg). Returns ``(d_ext (B, 3), d_theta (B, 4))``:
-    the offset of the level-4 extrinsic target ``[-d u, 0]`` and the joint-angle offset of
-    levels 1-4 that moves the tool pathway's hand by it at a fixed orientation (damped least
-    squares on the tool pathway's Jacobian).
+    arm lengths, ``angle`` and ``orbit_step`` in units of 180 deg). Returns ``(d_ext (B, 3),
+    d_theta (B, 4))``: the offset of the level-4 extrinsic target ``[offset, 0]`` and the
+    joint-angle offset of levels 1-4 that moves the tool pathway's hand by it at a fixed
+    orientation (damped least squares on the tool pathway's Jacobian).
     """
     tool = mu_ext[:, :, TOOL_E]  # (B, L, 3)
-    a = np.pi * tool[:, 4, 2]
-    u = np.stack((np.cos(a), np.sin(a)), axis=-1)  # (B, 2)
     hand = tool[:, 3, :2]
-    reachable = np.linalg.norm(hand - last_link * u, axis=-1) < reach
-    mis = np.abs(wrap_angle(mu_ext[:, 3, ARM, 2] - tool[:, 4, 2]))
-    d = distance * np.minimum(1.0, mis / angle) * reachable
+    grip_phi = tool[:, 4, 2] - nearest_grip(hand, tool[:, 4, 2], last_link, reach)  # hand orientation to grasp with
+    mis = np.abs(wrap_angle(mu_ext[:, 3, ARM, 2] - grip_phi))
+    rel = mu_ext[:, 3, ARM, :2] - hand
+    beta = np.arctan2(rel[:, 1], rel[:, 0]) / np.pi
+    turn = wrap_angle(grip_phi + 1.0 - beta)  # to the bearing behind the hand's grasp
+    d = distance * np.minimum(1.0, np.maximum(mis, np.abs(turn)) / angle)
+    goal = np.pi * (beta + np.clip(turn, -orbit_step, orbit_step))
     d_ext = np.zeros((mu_ext.shape[0], 3))
-    d_ext[:, :2] = -d[:, None] * u
+    d_ext[:, 0] = d * np.cos(goal)
+    d_ext[:, 1] = d * np.sin(goal)
     joints = np.concatenate((np.zeros_like(hand[:, None]), tool[:, :3, :2]), axis=1)  # (B, 4, 2)
     r = hand[:, None] - joints
     J = np.empty((mu_ext.shape[0], 3, 4))

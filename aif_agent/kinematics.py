@@ -123,3 +123,24 @@ def chain_forward(mu_int: np.ndarray, base: np.ndarray | None = None) -> np.ndar
         px = px + base[:, None, :, 0]
         py = py + base[:, None, :, 1]
     return np.stack((px, py, phi), axis=-1)
+
+
+def nearest_grip(origin: np.ndarray, tool_angle: np.ndarray, last_link: float, reach: float) -> np.ndarray:
+    """The grip closest to in line that the arm can take on a tool, ``(B,)`` (units of 180 deg).
+
+    A grip is the tool's angle relative to the hand's last link (0: in line, the tool
+    extends the arm). Holding the tool's origin with the last link at angle ``phi`` puts the
+    wrist at ``origin - last_link e(phi)``, which must lie within ``reach`` of the base:
+    ``cos(phi - psi) >= (|o|^2 + l^2 - R^2) / (2 l |o|)`` with ``psi`` the origin's bearing.
+    So ``phi`` is the tool's angle clipped to that cone round ``psi``; where the origin is
+    beyond reach altogether the cone is ``psi`` alone (the arm stretched towards it).
+
+    origin ``(B, 2)`` and ``last_link``, ``reach`` in the same length unit; tool_angle
+    ``(B,)`` in units of 180 deg.
+    """
+    r = np.maximum(np.linalg.norm(origin, axis=-1), 1e-9)
+    psi = np.arctan2(origin[..., 1], origin[..., 0]) / np.pi
+    c = (r**2 + last_link**2 - reach**2) / (2.0 * last_link * r)
+    half = np.arccos(np.clip(c, -1.0, 1.0)) / np.pi
+    phi = psi + np.clip(wrap_angle(tool_angle - psi), -half, half)
+    return wrap_angle(tool_angle - phi)

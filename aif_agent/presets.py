@@ -55,6 +55,7 @@ PAPER_OVERRIDES: dict[str, object] = {
     "pi_grasp_axis": 0.0,
     "pi_grip": 0.0,
     "pi_in_hand": 0.0,
+    "pre_grasp_distance": 0.0,
     "pull_target": True,
     "a_precision": 0.95,
     "gain_prior": 0.5,

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kinematics import wrap_angle
+from .kinematics import nearest_grip, wrap_angle
 from .observations import Inputs
 from .state import ARM, BALL, N_JOINT, TOOL, Params
 
@@ -36,15 +36,13 @@ def static_prior_gradient(
         theta = mu_int[:, :N_JOINT, :, 0]
         grad[:, :N_JOINT, 1:, 0] += cfg.pi_body * wrap_angle(theta[..., :1] - theta[..., 1:])
     if cfg.pi_grasp_axis > 0:
-        # affordance of the free tool: grasped by its origin, in line with the hand, where
-        # that posture is reachable (the wrist point behind the origin within reach)
+        # affordance of the free tool: grasped by its origin, as nearly in line with the hand
+        # as the arm's reach allows (the wrist point behind the origin within reach)
         origin, tip = inp.y_vis[:, 3, TOOL], inp.y_vis[:, 4, TOOL]
         axis = tip - origin
-        axis = axis / np.maximum(np.linalg.norm(axis, axis=-1, keepdims=True), 1e-9)
-        wrist = origin - params.eta_len[3, ARM] * axis
-        reach = cfg.grasp_axis_reach * params.eta_len[:3, ARM].sum()
-        gate = (1.0 - inp.touch) * (np.linalg.norm(wrist, axis=-1) < reach)
-        grad[:, 4, TOOL, 0] -= cfg.pi_grasp_axis * gate * wrap_angle(mu_int[:, 4, TOOL, 0])
+        grip = nearest_grip(origin, np.arctan2(axis[:, 1], axis[:, 0]) / np.pi, params.eta_len[3, ARM],
+                            cfg.grasp_axis_reach * params.eta_len[:3, ARM].sum())
+        grad[:, 4, TOOL, 0] += cfg.pi_grasp_axis * (1.0 - inp.touch) * wrap_angle(grip - mu_int[:, 4, TOOL, 0])
     if cfg.pi_in_hand > 0:
         # once touch reports the grasp, the tool pathway's body is the arm itself
         theta = mu_int[:, :N_JOINT, :, 0]

@@ -42,41 +42,35 @@ from toolreach_env.benchmark.stats import SPEED_BANDS, speed_band, wilson_interv
 SEED = 7
 """Base seed of every ablation run (not used for tuning or for any other result)."""
 
-FROZEN: dict[str, Any] = {"intention_targets": "grip", "lambda_int": 0.2, "n_settle": 60}
-"""Where the default frozen for the ablation differs from the current default (the three
-departures the ablation found to earn nothing were reverted after it)."""
-
 ROWS: tuple[tuple[str, str, dict[str, Any], str], ...] = (
-    ("frozen default", "aif", FROZEN,
-     "the tuned default frozen for the ablation (every row below reverts one of its departures)"),
-    ("current default", "aif", {},
-     "the default after the ablation: the departures that earned nothing reverted (intrinsic maps,"
-     " lambda_int, n_settle)"),
+    ("default", "aif", {}, "the tuned default (every row below reverts one of its departures)"),
     ("paper preset", "aif-paper", {}, "Algorithms 1-6 as written, reference parameters"),
-    ("solver: jacobi", "aif", {**FROZEN, "ext_solver": "jacobi"},
+    ("solver: jacobi", "aif", {"ext_solver": "jacobi"},
      "Euler steps of every unit (preconditioned), same priors, instead of the Gauss-Newton sweep"),
-    ("no grasp/grip priors", "aif", {**FROZEN, "pi_grasp_axis": 0.0, "pi_grip": 0.0, "pi_in_hand": 0.0},
+    ("no pre-grasp", "aif", {"pre_grasp_distance": 0.0},
+     "pre_grasp_distance 40 -> 0: the hand goes straight at the tool's origin"),
+    ("no body prior", "aif", {"pi_body": 0.0}, "pi_body 0.02 -> 0"),
+    ("no grasp/grip priors", "aif", {"pi_grasp_axis": 0.0, "pi_grip": 0.0, "pi_in_hand": 0.0},
      "pi_grasp_axis, pi_grip, pi_in_hand -> 0"),
-    ("no observed velocities", "aif", {**FROZEN, "pi_vel_obs": 0.0}, "pi_vel_obs 4 -> 0"),
-    ("no first-order chain", "aif", {**FROZEN, "pi_ext1": 0.0}, "pi_ext1 2 -> 0"),
-    ("no target feed-forward", "aif", {**FROZEN, "intention_ff": False}, "intention_ff True -> False"),
+    ("no length prior", "aif", {"pi_len": 0.0}, "pi_len 0.1 -> 0"),
+    ("no observed velocities", "aif", {"pi_vel_obs": 0.0}, "pi_vel_obs 4 -> 0"),
+    ("no first-order chain", "aif", {"pi_ext1": 0.0}, "pi_ext1 2 -> 0"),
+    ("no target feed-forward", "aif", {"intention_ff": False}, "intention_ff True -> False"),
     ("dynamics precisions 1", "aif",
-     {**FROZEN, "pi_x_ext_tool": 1.0, "pi_x_free": 1.0, "pi_x_target": 1.0, "pi_x_int": 1.0,
+     {"pi_x_ext_tool": 1.0, "pi_x_free": 1.0, "pi_x_target": 1.0, "pi_x_int": 1.0,
       "pi_x_pot": 1.0, "pi_x_grip": 1.0},
      "every dynamics precision 1 (tool pathway, levels 1-3, targets, arm joints, potential joints)"),
-    ("extrinsic precisions 0.5/1", "aif", {**FROZEN, "pi_ext_pos": 0.5, "pi_ext_phi": 1.0},
+    ("extrinsic precisions 0.5/1", "aif", {"pi_ext_pos": 0.5, "pi_ext_phi": 1.0},
      "pi_ext_pos 20 -> 0.5, pi_ext_phi 20 -> 1"),
-    ("vision of the arm 0.1", "aif", {**FROZEN, "pi_vis_arm": 0.1}, "pi_vis_arm 1.0 -> 0.1"),
-    ("lambda_int 0.15", "aif", {**FROZEN, "lambda_int": 0.15}, "lambda_int 0.2 -> 0.5 per 0.3 time units"),
-    ("lambda_ext 0.24", "aif", {**FROZEN, "lambda_ext": 0.24}, "lambda_ext 0.1 -> 0.8 per 0.3 time units"),
-    ("paper intrinsic maps", "aif", {**FROZEN, "intention_targets": "paper"},
-     "intrinsic intentions with the extrinsic maps (no grip copy)"),
-    ("intentions pull targets", "aif", {**FROZEN, "pull_target": True}, "pull_target False -> True"),
-    ("discrete gains", "aif", {**FROZEN, "a_precision": 0.95, "gamma_policy": 1.0},
+    ("vision of the arm 0.1", "aif", {"pi_vis_arm": 0.1}, "pi_vis_arm 1.0 -> 0.1"),
+    ("vision of the origin 1", "aif", {"pi_vis_origin": 1.0}, "pi_vis_origin 5 -> 1"),
+    ("lambda_ext 0.24", "aif", {"lambda_ext": 0.24}, "lambda_ext 0.1 -> 0.8 per 0.3 time units"),
+    ("intentions pull targets", "aif", {"pull_target": True}, "pull_target False -> True"),
+    ("discrete gains", "aif", {"a_precision": 0.95, "gamma_policy": 1.0},
      "a_precision 0.999 -> 0.95, gamma_policy 4 -> 1"),
-    ("no action feed-forward", "aif", {**FROZEN, "action_ff": 0.0}, "action_ff 1 -> 0"),
-    ("vision of the origin 1", "aif", {**FROZEN, "pi_vis_origin": 1.0}, "pi_vis_origin 5 -> 1"),
-    ("no settling", "aif", {**FROZEN, "n_settle": 0}, "n_settle 60 -> 0"),
+    ("no action feed-forward", "aif", {"action_ff": 0.0}, "action_ff 1 -> 0"),
+    ("paper action update", "aif", {"action_gain": 0.3, "action_integrate": True},
+     "action_gain 1 -> 0.3 per 0.3 time units, the action integrated (a += a_dot) instead of set"),
 )
 """(row name, agent, AgentConfig overrides, what is reverted)."""
 
@@ -202,7 +196,7 @@ def plot(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], path:
         colors = ["tab:blue" if "default" in n else "tab:red" if n == "paper preset" else "tab:gray"
                   for n in names]
         ax.barh(y, vals, xerr=[lows, highs], color=colors, capsize=2)
-        ax.axvline(vals[names.index("frozen default")], color="tab:blue", lw=0.8, ls="--")
+        ax.axvline(vals[names.index("default")], color="tab:blue", lw=0.8, ls="--")
         ax.set_title(cond)
         ax.set_xlim(0, 100)
         ax.set_xlabel("accuracy (%)")
