@@ -124,18 +124,17 @@ def pre_grasp_offsets(
     """The pre-grasp intentional state of 'reach tool': where the arm's hand should be
     before it closes on the tool's origin, as offsets from the tool pathway's configuration.
 
-    The tool is to be held in line with the hand (its affordance), so the hand should meet
-    the origin from behind, with its last link along the tool's axis ``u`` (the tool
-    pathway's virtual link), where that posture is reachable (the wrist point
-    ``x_t - last_link u`` within ``reach`` of the base, the gate of ``pi_grasp_axis``).
-    Touch sticks the tool to the hand wherever they meet, so a hand that came straight at a
-    point behind the origin from the tip's side would grasp it reversed on its way. The
-    intentional state therefore lies on a circle of radius ``d`` round the origin, at the
-    arm's hand's bearing ``beta`` turned towards the bearing behind the tool (``-u``) by at
-    most ``orbit_step`` (units of 180 deg): the hand goes round the origin at that distance.
-    ``d = distance * min(1, max(|phi_0 - phi_u|, |beta - beta_behind|) / angle)`` shrinks as
-    the hand comes behind the tool and its orientation ``phi_0`` aligns, so it closes on the
-    origin along the axis. Where the in-line posture is out of reach the offset is zero.
+    The tool is to be held as nearly in line with the hand as the arm can reach (its
+    affordance, :func:`aif_agent.kinematics.nearest_grip` with the wrist within ``reach`` of
+    the base), i.e. with the hand's orientation ``phi_g`` = the tool's angle minus that grip.
+    Touch sticks the tool to the hand wherever they meet, so a hand that came straight at the
+    origin from the tip's side would grasp it reversed on its way. The intentional state
+    therefore lies on a circle of radius ``d`` round the origin, at the arm's hand's bearing
+    ``beta`` turned towards the bearing behind the grasp (``phi_g + 180 deg``) by at most
+    ``orbit_step`` (units of 180 deg): the hand goes round the origin at that distance.
+    ``d = distance * min(1, max(|phi_0 - phi_g|, |beta - beta_behind|) / angle)`` shrinks as
+    the hand comes behind the grasp and its orientation ``phi_0`` aligns, so it closes on the
+    origin along the grip's axis.
 
     mu_ext ``(B, L, E, 3)`` (normalised units: ``distance``, ``last_link`` and ``reach`` in
     arm lengths, ``angle`` and ``orbit_step`` in units of 180 deg). Returns ``(d_ext (B, 3),
