@@ -53,6 +53,9 @@ ROWS: tuple[tuple[str, str, dict[str, Any], str], ...] = (
     ("no grasp/grip priors", "aif", {"pi_grasp_axis": 0.0, "pi_grip": 0.0, "pi_in_hand": 0.0},
      "pi_grasp_axis, pi_grip, pi_in_hand -> 0"),
     ("no length prior", "aif", {"pi_len": 0.0}, "pi_len 0.1 -> 0"),
+    ("no length prior, vision of the arm 0.1", "aif", {"pi_len": 0.0, "pi_vis_arm": 0.1},
+     "pi_len 0.1 -> 0 and pi_vis_arm 1.0 -> 0.1 together (each alone costs nothing here; together"
+     " they cost 4 of 90 moving_both trials on the tuning set)"),
     ("no observed velocities", "aif", {"pi_vel_obs": 0.0}, "pi_vel_obs 4 -> 0"),
     ("no first-order chain", "aif", {"pi_ext1": 0.0}, "pi_ext1 2 -> 0"),
     ("no target feed-forward", "aif", {"intention_ff": False}, "intention_ff True -> False"),
@@ -190,8 +193,9 @@ def plot(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], path:
             cell = rows[n].get(cond, {}).get("all")
             v = cell["value"] if cell else float("nan")
             vals.append(100 * v)
-            lows.append(100 * (v - cell["ci"][0]) if cell else 0)
-            highs.append(100 * (cell["ci"][1] - v) if cell else 0)
+            # a Wilson bound can sit a rounding error on the wrong side of 0 % or 100 %
+            lows.append(max(0.0, 100 * (v - cell["ci"][0])) if cell else 0)
+            highs.append(max(0.0, 100 * (cell["ci"][1] - v)) if cell else 0)
         y = range(len(names))
         colors = ["tab:blue" if "default" in n else "tab:red" if n == "paper preset" else "tab:gray"
                   for n in names]
