@@ -55,7 +55,8 @@ def log_evidence(
     mu_m = (P * mu - Pi * eta + Pi_m * eta_m) / P_m
     dl = 0.5 * (mu_m * P_m * mu_m - eta_m * Pi_m * eta_m - mu * P * mu + eta * Pi * eta)
     if include_logdet:
-        dl = dl + 0.5 * np.log(np.broadcast_to(Pi_m * P / (P_m * Pi), dl.shape))
+        # the precisions carry no batch axis: take the log once, not once per trial
+        dl = dl + 0.5 * np.log(Pi_m * P / (P_m * Pi))
     return dl.reshape(dl.shape[0], dl.shape[1], -1).sum(axis=-1)
 
 
