@@ -58,4 +58,4 @@ system_info:
   Gymnasium: 1.4.0
   pymunk: 7.4.0
 command: .venv/bin/toolreach train --algo ppo --seed 2 --timesteps 10000000 --out
-  models/ppo/seed2
+  models/ppo/seed2 --resume
