@@ -224,8 +224,9 @@ def sample_efficiency(
     result: dict[str, Any] = {"lines": dict(lines), "algos": {}}
     fig, ax = plt.subplots(figsize=(7, 4.2))
     for index, (algo, dirs) in enumerate(algo_dirs.items()):
-        runs = [[(e["steps"], 100 * e["success"]) for e in _read_jsonl(d / "eval.jsonl")] for d in dirs]
-        runs = [r for r in runs if r]
+        evaluated = [(d, [(e["steps"], 100 * e["success"]) for e in _read_jsonl(d / "eval.jsonl")]) for d in dirs]
+        evaluated = [(d, r) for d, r in evaluated if r]
+        runs = [r for _, r in evaluated]
         if not runs:
             continue
         end = min(r[-1][0] for r in runs)
@@ -233,7 +234,11 @@ def sample_efficiency(
         values = np.array([np.interp(grid, *np.array(r, dtype=float).T) for r in runs])
         mean = values.mean(axis=0)
         color = f"C{index}"
-        ax.plot(grid, mean, color=color, marker="o", ms=3, label=f"{algo} (mean of {len(runs)} seeds)")
+        # each seed's own curve too: seeds trained for different lengths show beyond the mean
+        for r in runs:
+            xs, ys = np.array(r, dtype=float).T
+            ax.plot(xs, ys, color=color, lw=0.7, alpha=0.5)
+        ax.plot(grid, mean, color=color, marker="o", ms=3, label=f"{algo} (mean of {len(runs)} seeds; thin: each seed)")
         ax.fill_between(grid, values.min(axis=0), values.max(axis=0), color=color, alpha=0.2)
         crossing = None
         if "aif" in lines:
@@ -249,15 +254,22 @@ def sample_efficiency(
             "best_mean": float(mean[best]),
             "best_mean_at": int(grid[best]),
             "reaches_aif_at": crossing,
+            "per_seed": [
+                {"run": str(d.name), "last_steps": int(r[-1][0]), "last": float(r[-1][1]),
+                 "best": float(max(v for _, v in r)), "best_at": int(max(r, key=lambda e: e[1])[0])}
+                for d, r in evaluated
+            ],
         }
     for style, (name, value) in zip(("-", "--", ":"), lines.items(), strict=False):
-        ax.axhline(value, color="k", ls=style, lw=1, label=f"{name} (no training steps)" if name.startswith("aif") else name)
-    ax.set_xlabel("env steps of training")
+        label = f"{name} (no training steps)" if name.startswith("aif") else name
+        ax.axhline(value, color="k", ls=style, lw=1, label=f"{label}: full protocol, mean of the conditions")
+    ax.set_xscale("log")  # PPO's 10M steps and SAC's 1M on one axis
+    ax.set_xlabel("env steps of training (log scale)")
     ax.set_ylabel("success (%)")
     ax.set_ylim(-3, 103)
-    ax.set_title("sample efficiency: RL evaluation success vs training steps")
+    ax.set_title("sample efficiency: RL evaluation success (27 fixed trials) vs training steps")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize="small")
+    ax.legend(fontsize="small", loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
