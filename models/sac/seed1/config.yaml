@@ -49,3 +49,4 @@ system_info:
   Gymnasium: 1.4.0
   pymunk: 7.4.0
 command: .venv/bin/toolreach train --algo sac --seed 1 --timesteps 1000000 --out models/sac/seed1
+  --resume
