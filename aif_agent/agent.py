@@ -114,9 +114,9 @@ def accumulate_evidence(state: AgentState, params: Params, dyn: Dynamics) -> Age
     """Algorithm 2, as Algorithms 5 and 6 call it, in every unit that has hidden causes.
 
     ``log_ev4`` (stay, reach tool, reach ball) sums the increments
-    (:func:`aif_agent.bmr.log_evidence`, times the inference time of a step) of the level-4
-    extrinsic units and of the intrinsic units of levels 1-4 (which share the level-4
-    causes); ``log_ev5`` (stay, reach ball) those of the level-5 extrinsic and intrinsic
+    (:func:`aif_agent.bmr.log_evidence_shifted_means`, times the inference time of a step)
+    of the level-4 extrinsic units and of the intrinsic units of levels 1-4 (which share the
+    level-4 causes); ``log_ev5`` (stay, reach ball) those of the level-5 extrinsic and intrinsic
     units. Each unit compares its first temporal order with its reduced dynamics under the
     prior and reduced precisions its dynamics use (``Params.pi_x_ext_le``,
     ``Params.pi_x_int_le``; a unit with precision 0 adds nothing), with the posterior
@@ -127,16 +127,15 @@ def accumulate_evidence(state: AgentState, params: Params, dyn: Dynamics) -> Age
     pi_i = params.pi_x_int_le  # (L, E, 1)
     # posterior precision P = pi_bmr_post * Pi (a unit of precision 0 then adds exactly 0)
     P_e, P_i = np.maximum(cfg.pi_bmr_post * pi_e, 1e-12), np.maximum(cfg.pi_bmr_post * pi_i, 1e-12)
-    d4 = bmr.log_evidence(state.mu_ext1[:, 3], dyn.eta_ext1[:, 3], dyn.f4_ext[:, :, 0], P_e[3],
-                          pi_e[3], pi_e[3], include_logdet=False)
-    d5 = bmr.log_evidence(state.mu_ext1[:, 4, 1:], dyn.eta_ext1[:, 4, 1:], dyn.f5_ext[:, :, 0, 1:],
-                          P_e[4, 1:], pi_e[4, 1:], pi_e[4, 1:], include_logdet=False)
+    # every reduced prior only moves the mean: Pi_m = Pi (Algorithm 2 with equal precisions)
+    ev = bmr.log_evidence_shifted_means
+    d4 = ev(state.mu_ext1[:, 3], dyn.eta_ext1[:, 3], dyn.f4_ext[:, :, 0], P_e[3], pi_e[3])
+    d5 = ev(state.mu_ext1[:, 4, 1:], dyn.eta_ext1[:, 4, 1:], dyn.f5_ext[:, :, 0, 1:], P_e[4, 1:],
+            pi_e[4, 1:])
     if dyn.f4_int is not None:
-        d4 = d4 + bmr.log_evidence(state.mu_int1[:, :N_JOINT, :, :1], dyn.eta_int1[:, :N_JOINT, :, :1],
-                                   dyn.f4_int, P_i[:N_JOINT], pi_i[:N_JOINT], pi_i[:N_JOINT],
-                                   include_logdet=False)
-        d5 = d5 + bmr.log_evidence(state.mu_int1[:, 4:5], dyn.eta_int1[:, 4:5], dyn.f5_int, P_i[4:5],
-                                   pi_i[4:5], pi_i[4:5], include_logdet=False)
+        d4 = d4 + ev(state.mu_int1[:, :N_JOINT, :, :1], dyn.eta_int1[:, :N_JOINT, :, :1],
+                     dyn.f4_int, P_i[:N_JOINT], pi_i[:N_JOINT])
+        d5 = d5 + ev(state.mu_int1[:, 4:5], dyn.eta_int1[:, 4:5], dyn.f5_int, P_i[4:5], pi_i[4:5])
     return state._replace(log_ev4=state.log_ev4 + cfg.step_time * d4,
                           log_ev5=state.log_ev5 + cfg.step_time * d5)
 

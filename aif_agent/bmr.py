@@ -60,6 +60,22 @@ def log_evidence(
     return dl.reshape(dl.shape[0], dl.shape[1], -1).sum(axis=-1)
 
 
+def log_evidence_shifted_means(
+    mu: np.ndarray, eta: np.ndarray, eta_m: np.ndarray, P: np.ndarray, Pi: np.ndarray,
+) -> np.ndarray:
+    """:func:`log_evidence` for reduced priors that only move the mean (``Pi_m = Pi``).
+
+    Then ``P_m = P``, the log-determinant term vanishes, and with ``delta = eta_m - eta``
+    the increment is ``Pi delta (2 (mu - eta) + (Pi / P - 1) delta) / 2``: the same quantity
+    in a third of the operations (every unit's evidence is of this kind). Shapes as in
+    :func:`log_evidence`; ``P > 0``.
+    """
+    gap = mu - eta
+    delta = eta_m - eta[:, None]
+    dl = 0.5 * Pi * delta * (2.0 * gap[:, None] + (Pi / P - 1.0) * delta)
+    return dl.reshape(dl.shape[0], dl.shape[1], -1).sum(axis=-1)
+
+
 def softmax(z: np.ndarray, axis: int = -1) -> np.ndarray:
     """Numerically safe softmax."""
     z = z - z.max(axis=axis, keepdims=True)

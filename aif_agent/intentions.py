@@ -59,15 +59,15 @@ INTRINSIC_TARGETS: dict[str, tuple[np.ndarray, np.ndarray]] = {
 """``AgentConfig.intention_targets`` -> the intrinsic ``K_m`` of levels 1-4 and of level 5."""
 
 
-def entity_differences(mu: np.ndarray, angle_dims: tuple[int, ...]) -> np.ndarray:
-    """``d[..., e, j, :] = mu[..., j, :] - mu[..., e, :]``, angles wrapped.
+def pursuit_targets(k_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each entity's target under every intention, read off ``K_m``.
 
-    mu: ``(..., entity, dim)``. Returns ``(..., entity, entity, dim)``.
+    Returns ``(tgt, pursues)``, both ``(cause, entity)``: the column of a pursuing row's
+    1 (its only positive entry, :func:`intention_matrices`), and the entity itself for the
+    others (whose difference is then zero).
     """
-    d = mu[..., None, :, :] - mu[..., :, None, :]
-    for k in angle_dims:
-        d[..., k] = wrap_angle(d[..., k])
-    return d
+    pursues = k_m.max(axis=-1) > 0
+    return np.where(pursues, k_m.argmax(axis=-1), np.arange(k_m.shape[-1])), pursues
 
 
 def potential_dynamics(
@@ -79,18 +79,22 @@ def potential_dynamics(
 ) -> np.ndarray:
     """All reduced dynamics ``f_m(mu)`` of one level group (paper eqs. of ``f_m``).
 
-    mu: ``(batch, level, entity, dim)``; k_m: ``(cause, entity, entity)``. With ``mu1`` (the
-    first temporal order, same shape) the intentional state's own motion is added,
-    ``f_m = lambda (i_m(mu) - mu) + i_m(mu')`` restricted to the pursuing entities, so that
-    a pursuer follows a moving target without lag.
-    Returns ``(batch, cause, level, entity, dim)``.
+    mu: ``(batch, level, entity, dim)``; k_m: ``(cause, entity, entity)`` from
+    :func:`intention_matrices`. With ``mu1`` (the first temporal order, same shape) the
+    intentional state's own motion is added, ``f_m = lambda (i_m(mu) - mu) + i_m(mu')``
+    restricted to the pursuing entities, so that a pursuer follows a moving target without
+    lag. Returns ``(batch, cause, level, entity, dim)``.
     """
-    d = entity_differences(mu, angle_dims)  # (B, L, E, E, D)
-    f = lam * np.einsum("mej,blejd->bmled", k_m, d)
+    # every row of K_m has one target, so lambda K_m mu is a gather of differences: the
+    # same numbers as the matrix product without its zero terms
+    tgt, pursues = pursuit_targets(k_m)
+    d = mu[:, :, tgt] - mu[:, :, None]  # (B, L, M, E, D)
+    for k in angle_dims:
+        d[..., k] = wrap_angle(d[..., k])
+    f = lam * d
     if mu1 is not None:
-        off = k_m * (1.0 - np.eye(k_m.shape[-1]))
-        f = f + np.einsum("mej,bljd->bmled", off, mu1)
-    return f
+        f += mu1[:, :, tgt] * pursues[..., None]
+    return f.transpose(0, 2, 1, 3, 4)
 
 
 def mixture(f_m: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -111,10 +115,11 @@ def mixture_gradient(
     With ``pull_target=False`` the target entity's belief receives no force from the
     pursuing entity's dynamics error (stop-gradient), only the pursuers' own term remains.
     """
-    k_v = np.einsum("bm,mej->bej", v, k_m)  # (B, E, E)
+    n = k_m.shape[-1]
+    k_v = (v @ k_m.reshape(k_m.shape[0], -1)).reshape(-1, n, n)  # (B, E, E)
     if not pull_target:
-        k_v = k_v * np.eye(k_m.shape[-1])
-    return lam * np.einsum("bej,bled->bljd", k_v, w_eps)
+        k_v = k_v * np.eye(n)
+    return lam * np.matmul(k_v.swapaxes(1, 2)[:, None], w_eps)
 
 
 def pre_grasp_offsets(

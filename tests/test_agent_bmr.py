@@ -72,6 +72,25 @@ def test_algorithm2_without_logdet_equals_full_formula_when_prior_precisions_mat
     np.testing.assert_allclose(a, b, atol=1e-12)
 
 
+def test_the_shifted_means_form_is_algorithm2_with_equal_precisions_per_unit():
+    """The agent's evidence (reduced priors that only move the mean) against the general
+    formula, with per-unit precisions that broadcast like the agent's, a zero-precision unit
+    included (it must add exactly nothing)."""
+    rng = np.random.default_rng(4)
+    mu, eta = rng.normal(size=(7, 4, 3, 1)), rng.normal(size=(7, 4, 3, 1))
+    eta_m = rng.normal(size=(7, 3, 4, 3, 1))
+    Pi = rng.uniform(0.1, 2.0, size=(4, 3, 1))
+    Pi[1, 2] = 0.0
+    P = np.maximum(1.7 * Pi, 1e-12)
+    got = bmr.log_evidence_shifted_means(mu, eta, eta_m, P, Pi)
+    ref = bmr.log_evidence(mu, eta, eta_m, P, Pi, Pi, include_logdet=False)
+    np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-12)
+    only = np.zeros((4, 3, 1))
+    only[1, 2] = 1.0  # keep the zero-precision unit's (nonzero) errors alone
+    zero = bmr.log_evidence_shifted_means(mu * only, eta * only, eta_m * only, P, Pi)
+    assert np.all(zero == 0.0)
+
+
 def test_hidden_causes_favour_the_model_with_more_evidence():
     A = np.eye(3)
     s = np.full((1, 3), 1 / 3)

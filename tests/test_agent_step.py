@@ -110,6 +110,10 @@ def test_geometry_defaults_are_the_envs():
 
 def test_normalised_angle_wrapping_is_the_worlds_in_units_of_180_degrees():
     a = np.linspace(-7.3, 7.3, 1001)
-    np.testing.assert_array_equal(wrap_angle(a), planar_wrap_angle(a, 1.0))
-    np.testing.assert_array_equal(wrap_angle(a), (a + 1.0) % 2.0 - 1.0)
+    # the same map up to the last bit (the agent's form is cheaper), in [-1, 1)
+    np.testing.assert_allclose(wrap_angle(a), planar_wrap_angle(a, 1.0), rtol=0, atol=1e-14)
+    w = wrap_angle(a)
+    assert np.all((w >= -1.0) & (w < 1.0))
     assert wrap_angle(np.array(1.0)) == -1.0
+    assert wrap_angle(np.array(-1.0)) == -1.0
+    assert wrap_angle(np.array(3.0)) == -1.0
