@@ -85,6 +85,20 @@ class AgentConfig:
     0.01 -> 0.2: with 0.01 a pathway whose target is out of reach flips between two
     postures every step (the arm chatters at full speed); measured 10 trials each, moving
     tool 1 px/step 0.8 -> 1.0, moving ball 7 px/step 0.8 -> 1.0."""
+    gn_gated_priors: bool = False
+    """Whether the Gauss-Newton curvature counts the gated static priors (grasp axis while
+    the tool is free, in-hand once it is held, grip with the weight of 'reach ball') with
+    their gates' weight (True: the exact curvature, :func:`aif_agent.priors.gated_prior_curvature`)
+    or at full weight whatever the gate (False: a fixed preconditioner; the gradients are
+    gated either way). Found this round: the fixed one had been in place unnamed. On the
+    tuning set (base seeds 100-103, 600 trials per condition; with ``pi_len`` 0) the exact
+    curvature left accuracy as it was (99.5 / 97.2 / 95.8 against 99.2 / 97.0 / 96.8 %) and raised reversed
+    grips from 11.2 / 5.1 / 10.7 to 17.2 / 4.5 / 17.1 % (moving_tool / moving_ball /
+    moving_both): the in-hand prior's curvature of 20 makes the tool pathway's posture slow
+    while the tool is free, so the planned grasp holds still while the arm goes round the
+    tool. Its cost is perception alone: with the arm moved by a script, the tool pathway's
+    hand sits up to 34 px off the origin of a tool near the base (3 px with the exact
+    curvature). Kept fixed; the ablation's row "exact prior curvature" measures it."""
     gn_max_step: float = 0.0
     """Trust region: largest joint-space step (norm over levels, units of 180 deg) of a
     pathway per iteration; 0 = none. Tried 0.03 with damping 0.02-0.05 instead of damping
@@ -105,7 +119,9 @@ class AgentConfig:
     """Proprioceptive precision (joint angles). ref 1.0."""
     pi_vis_arm: float = 1.0
     """Visual precision of the arm's link ends. ref 0.1 -> 1.0: at 0.1 the hand belief
-    drifts 40-80 px from the real hand (as in the reference implementation)."""
+    trails the moving hand (perception alone, the arm moved by a script: 10.6 px against
+    2.9 at 1, the ablation's perception table). It costs no trial on its own (base seed 7;
+    the tuning set, together with ``pi_len``: see there); it stays for the hand belief."""
     pi_vis_obj: float = 1.0
     """Visual precision of tool origin, tool tip and ball. ref 1.0."""
     pi_vis_origin: float = 5.0
@@ -119,11 +135,13 @@ class AgentConfig:
     intrinsic beliefs; the sweep solver has no stability limit on it)."""
     pi_ext_phi: float = 20.0
     """Extrinsic likelihood precision, orientation. ref 1.0 -> 20 (as positions)."""
-    pi_len: float = 0.1
+    pi_len: float = 0.0
     """Prior precision of the virtual link's length towards the nominal tool length (the
-    body's link lengths are known and not updated by the sweep solver). ref: not given.
-    4 -> 0.1: the grip point lies up to 15 px along the tool, so the tool pathway must
-    read the length off the tip observation, not the prior."""
+    body's link lengths are known and not updated by the sweep solver). The paper has none
+    (0). It was 0.1 until this round's ablation showed nothing for it: on base seed 7
+    reverting it cost no trial, and on the tuning set (base seeds 100-103, 600 trials per
+    condition) reverting it together with ``pi_vis_arm`` gave 99.3 / 97.0 / 96.3 % against
+    99.2 / 97.0 / 96.8 %; its effect on the perceived grasp point was under 1.5 px."""
     pi_x_ext: float = 1.0
     """Extrinsic dynamics precision. ref 1.0."""
     pi_x_ext_tool: float = 0.1

@@ -18,7 +18,7 @@ from .kinematics import nearest_grip, wrap_angle
 from .observations import Inputs
 from .state import ARM, BALL, N_JOINT, TOOL, Params
 
-__all__ = ["static_prior_gradient"]
+__all__ = ["gated_prior_curvature", "static_prior_gradient"]
 
 
 def static_prior_gradient(
@@ -54,3 +54,20 @@ def static_prior_gradient(
         diff[:, 0] = wrap_angle(diff[:, 0])
         grad[:, 4, BALL] += cfg.pi_grip * v5[:, 1:2] * diff
     return grad
+
+
+def gated_prior_curvature(inp: Inputs, params: Params, v5: np.ndarray | None = None) -> np.ndarray:
+    """Curvature ``(B, L, E, 2)`` of the static priors that act under a gate, with the gate's
+    weight: the grasp axis while the tool is free (``1 - touch``), the tool pathway held by
+    the arm once touch reports the grasp (``touch``), the grip with the weight of 'reach
+    ball' (``v5``; off without it). With ``AgentConfig.gn_gated_priors`` the solvers add it
+    to the other priors' curvature (``Params.curv_int``), so that a prior that is off does not
+    damp the step.
+    """
+    cfg = params.cfg
+    curv = np.zeros((inp.touch.shape[0], *params.curv_int.shape))
+    curv[:, 4, TOOL, 0] = cfg.pi_grasp_axis * (1.0 - inp.touch)
+    curv[:, :N_JOINT, TOOL, 0] = cfg.pi_in_hand * inp.touch[:, None]
+    if v5 is not None:
+        curv[:, 4, BALL] = cfg.pi_grip * v5[:, 1:2]
+    return curv

@@ -36,7 +36,7 @@ class Params:
     pi_x_int_le: np.ndarray  # (L, E, 1) intrinsic dynamics precision per level and entity
     pi_x_ext: np.ndarray  # (L,) extrinsic dynamics precision per level
     pi_x_ext_le: np.ndarray  # (L, E) extrinsic dynamics precision per level and entity
-    curv_int: np.ndarray  # (L, E, 2) curvature of proprioceptive and static priors
+    curv_int: np.ndarray  # (L, E, 2) curvature of proprioception and static priors (AgentConfig.gn_gated_priors)
     pi_data0: np.ndarray  # (1, L, E, 3) data precisions of the 0th-order chain
     prior0: np.ndarray  # (L, E, 2) prior curvature of the 0th order (sweep solver)
     pi_ext_safe: np.ndarray  # (L, E, 3) extrinsic precisions, no zeros
@@ -113,9 +113,12 @@ def make_params(cfg: AgentConfig) -> Params:
     curv_int[:N_JOINT, ARM, 0] += cfg.pi_prop
     curv_int[:N_JOINT, 1:, 0] += cfg.pi_body
     curv_int[..., 1] += cfg.pi_len
-    curv_int[4, TOOL, 0] += cfg.pi_grasp_axis
-    curv_int[4, BALL] += cfg.pi_grip
-    curv_int[:N_JOINT, TOOL, 0] += cfg.pi_in_hand
+    if not cfg.gn_gated_priors:
+        # the fixed preconditioner: the gated priors' curvature at full weight (with
+        # gn_gated_priors the solvers add aif_agent.priors.gated_prior_curvature per step)
+        curv_int[4, TOOL, 0] += cfg.pi_grasp_axis
+        curv_int[4, BALL] += cfg.pi_grip
+        curv_int[:N_JOINT, TOOL, 0] += cfg.pi_in_hand
     curv_ext = np.zeros((N_LEVEL, N_ENTITY, 3))
     curv_ext[..., :2] += pi_vis[..., None]
     curv_int += 1e-6

@@ -380,13 +380,13 @@ def joint_gauss_newton_step(
 
     Solves ``(Jp^T Pi Jp + diag(prior) + damping I) step = grad`` per batch element and
     entity: Jp from :func:`pathway_jacobian`, ``pi_rows`` ``(B or 1, E, L * 3)`` the data
-    precision of each row, ``grad`` ``(B, L, E, 2)`` and ``prior_diag`` ``(L, E, 2)`` or
-    broadcastable. Returns ``(B, L, E, 2)`` with zero for the body's link lengths.
+    precision of each row, ``grad`` ``(B, L, E, 2)`` and ``prior_diag`` ``(B or 1, L, E, 2)``
+    or broadcastable. Returns ``(B, L, E, 2)`` with zero for the body's link lengths.
     """
     b, n_lvl, n_ent = grad.shape[:3]
     g = np.concatenate((grad[..., 0].transpose(0, 2, 1), grad[:, -1:, :, 1].transpose(0, 2, 1)),
                        axis=-1)  # (B, E, L + 1)
-    prior = np.broadcast_to(prior_diag, (1, n_lvl, n_ent, 2))
+    prior = np.broadcast_to(prior_diag, np.broadcast_shapes(np.shape(prior_diag), (1, n_lvl, n_ent, 2)))
     diag = np.concatenate((prior[..., 0].transpose(0, 2, 1),
                            prior[:, -1:, :, 1].transpose(0, 2, 1)), axis=-1) + damping
     H = np.matmul((Jp * pi_rows[..., None]).swapaxes(-1, -2), Jp)

@@ -14,13 +14,17 @@ reused, an interrupted one continues), ``--jobs`` at a time under ``nice``.
 The report (``results/ablation/table.md``, ``ablation.json``, ``ablation.png``): accuracy
 per condition and speed band (0-2, 3-5, 6-8 px/step) with 95 % Wilson intervals, the share
 of reversed grips (|grip angle| > 90 deg at the grasp) and of trials whose discrete
-posterior ends at "at ball / grasped". ``--fresh DIR`` instead pools ``DIR/<agent>-seed<S>``
+posterior ends at "at ball / grasped", and perception alone (:func:`perception_errors`: the
+arm moved by a scripted policy on the ablation seed's first static layouts, the hand belief
+and the tool pathway's grasp point against the truth; seconds per row, computed with the
+report). ``--fresh DIR`` instead pools ``DIR/<agent>-seed<S>``
 run directories per agent and writes ``DIR/table.md`` and ``DIR/pooled.json``.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import re
@@ -30,6 +34,8 @@ import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
@@ -52,10 +58,9 @@ ROWS: tuple[tuple[str, str, dict[str, Any], str], ...] = (
     ("no body prior", "aif", {"pi_body": 0.0}, "pi_body 0.02 -> 0"),
     ("no grasp/grip priors", "aif", {"pi_grasp_axis": 0.0, "pi_grip": 0.0, "pi_in_hand": 0.0},
      "pi_grasp_axis, pi_grip, pi_in_hand -> 0"),
-    ("no length prior", "aif", {"pi_len": 0.0}, "pi_len 0.1 -> 0"),
-    ("no length prior, vision of the arm 0.1", "aif", {"pi_len": 0.0, "pi_vis_arm": 0.1},
-     "pi_len 0.1 -> 0 and pi_vis_arm 1.0 -> 0.1 together (each alone costs nothing here; together"
-     " they cost 4 of 90 moving_both trials on the tuning set)"),
+    ("exact prior curvature", "aif", {"gn_gated_priors": True},
+     "gn_gated_priors False -> True: the Gauss-Newton curvature counts the gated priors with"
+     " their gates' weight (the paper has no Gauss-Newton step; a detail of the sweep)"),
     ("no observed velocities", "aif", {"pi_vel_obs": 0.0}, "pi_vel_obs 4 -> 0"),
     ("no first-order chain", "aif", {"pi_ext1": 0.0}, "pi_ext1 2 -> 0"),
     ("no target feed-forward", "aif", {"intention_ff": False}, "intention_ff True -> False"),
@@ -76,6 +81,55 @@ ROWS: tuple[tuple[str, str, dict[str, Any], str], ...] = (
      "action_gain 1 -> 0.3 per 0.3 time units, the action integrated (a += a_dot) instead of set"),
 )
 """(row name, agent, AgentConfig overrides, what is reverted)."""
+
+
+PERCEPTION_LAYOUTS = 6
+"""Static layouts (trials 0-5 of the ablation seed) of the perception columns."""
+PERCEPTION_STEPS = 200
+"""Steps of the scripted arm; errors are averaged over the second half."""
+
+
+def _scripted_action(t: int) -> np.ndarray:
+    """Slow sinusoids, a different phase per joint: the arm sweeps its workspace."""
+    return (0.5 * np.sin(0.03 * t + np.arange(4.0))).astype(np.float32)
+
+
+def perception_errors(agent: str, options: Mapping[str, Any]) -> dict[str, float]:
+    """Perception alone, one row's configuration: the agent only perceives while a scripted
+    policy moves the arm, on :data:`PERCEPTION_LAYOUTS` static layouts of base seed
+    :data:`SEED`. Returns, in px over the last half of :data:`PERCEPTION_STEPS` steps, the
+    mean distance of the arm's hand belief from the true hand (``hand``) and the mean and
+    largest distance of the tool pathway's hand (the grasp point the arm is sent to) from
+    the tool's origin (``grasp_point``, ``grasp_point_max``, per layout)."""
+    from aif_agent import AgentConfig, AIFAgent
+    from aif_agent.intentions import TOOL_E
+    from aif_agent.presets import PAPER
+    from toolreach_env import ToolReachEnv
+    from toolreach_env.benchmark.policy import stack_observations
+    from toolreach_env.benchmark.protocol import ProtocolConfig, make_trial
+
+    cfg = dataclasses.replace(PAPER if agent == "aif-paper" else AgentConfig(), **options)
+    protocol = ProtocolConfig(conditions=("static",), seed=SEED)
+    specs = [make_trial(protocol, "static", k) for k in range(PERCEPTION_LAYOUTS)]
+    envs = [ToolReachEnv(condition="static") for _ in specs]
+    obs = stack_observations([e.reset(seed=s.seed, options=s.reset_options())[0]
+                              for e, s in zip(envs, specs, strict=True)])
+    policy = AIFAgent(cfg, batch_size=len(envs))
+    policy.reset(obs)
+    hand, grasp = [], []
+    for t in range(PERCEPTION_STEPS):
+        obs = stack_observations([e.step(_scripted_action(t))[0] for e in envs])
+        policy.perceive(obs)
+        if t >= PERCEPTION_STEPS // 2:
+            tr = policy.trace()
+            hand.append(np.linalg.norm(tr["hand_px"] - obs["link_positions"][:, 3], axis=1))
+            tool_hand = tr["mu_ext"][:, 3, TOOL_E, :2] * cfg.arm_length
+            grasp.append(np.linalg.norm(tool_hand - obs["tool"][:, 0], axis=1))
+    for e in envs:
+        e.close()
+    per_layout = np.mean(grasp, axis=0)
+    return {"hand": float(np.mean(hand)), "grasp_point": float(per_layout.mean()),
+            "grasp_point_max": float(per_layout.max())}
 
 
 def slug(name: str) -> str:
@@ -153,8 +207,10 @@ def _pct(cell: Mapping[str, Any] | None, ci: bool = True) -> str:
 
 
 def markdown(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], title: str,
-             notes: Mapping[str, str] | None = None) -> str:
-    """Accuracy table (% and 95 % Wilson interval) and a grips / end-state table."""
+             notes: Mapping[str, str] | None = None,
+             perception: Mapping[str, Mapping[str, float]] | None = None) -> str:
+    """Accuracy table (% and 95 % Wilson interval), a grips / end-state table and, with
+    ``perception`` (:func:`perception_errors` per row), a perception table."""
     groups = ("all", *(b for b, _, _ in SPEED_BANDS))
     head = "| row | " + " | ".join(f"{c} {g}" for c in conditions for g in groups) + " |"
     lines = [title, "", "## Accuracy, % [95 % interval]", "", head,
@@ -172,6 +228,13 @@ def markdown(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], t
             cell = stats.get(c, {})
             cells += [_pct(cell.get("reversed_grip")), _pct(cell.get("ends_at_ball"))]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    if perception:
+        lines += ["", f"## Perception alone (px; the arm moved by a scripted policy, {PERCEPTION_LAYOUTS}"
+                  f" static layouts of base seed {SEED}, steps {PERCEPTION_STEPS // 2}-{PERCEPTION_STEPS})",
+                  "", "| row | hand belief - true hand | grasp point - tool origin, mean | same, worst"
+                  " layout |", "|---|---:|---:|---:|"]
+        lines += [f"| {name} | {e['hand']:.1f} | {e['grasp_point']:.1f} | {e['grasp_point_max']:.1f} |"
+                  for name, e in perception.items()]
     if notes:
         lines += ["", "## Rows", ""] + [f"- **{k}**: {v}" for k, v in notes.items()]
     return "\n".join(lines) + "\n"
@@ -227,12 +290,14 @@ def write_atomic(path: Path, text: str) -> None:
 def ablation_report(out: Path) -> None:
     rows: dict[str, Any] = {}
     notes: dict[str, str] = {}
+    perception: dict[str, dict[str, float]] = {}
     for name, agent, options, what in ROWS:
         run_dir = out / "runs" / slug(name)
         if not finished(run_dir):
             print(f"skip {name}: {run_dir} has no summary yet")
             continue
         rows[name] = row_stats(load_records(run_dir / "trials.jsonl"))
+        perception[name] = perception_errors(agent, options)
         opts = ", ".join(f"{k}={v}" for k, v in options.items()) or "-"
         notes[name] = f"{what} (agent `{agent}`, options: {opts})"
     conditions = list(DEFAULT_CONDITIONS)
@@ -243,8 +308,9 @@ def ablation_report(out: Path) -> None:
              " nothing else. Each row reverts one departure of the default (or one group) to the"
              " paper's value; every row faces the same trials. Regenerate with"
              f" `python scripts/ablation.py --trials {sizes[0] if sizes else 150}`.")
-    write_atomic(out / "table.md", markdown(rows, conditions, title, notes))
-    write_atomic(out / "ablation.json", json.dumps({"seed": SEED, "rows": rows}, indent=1))
+    write_atomic(out / "table.md", markdown(rows, conditions, title, notes, perception))
+    write_atomic(out / "ablation.json", json.dumps({"seed": SEED, "rows": rows, "perception": perception},
+                                                   indent=1))
     if rows:
         plot(rows, conditions, out / "ablation.png")
     print((out / "table.md").read_text())

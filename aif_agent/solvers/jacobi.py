@@ -21,7 +21,7 @@ from .. import units
 from ..dynamics import backward_error_ext, backward_error_int, level_dynamics
 from ..kinematics import wrap_angle
 from ..observations import Inputs
-from ..priors import static_prior_gradient
+from ..priors import gated_prior_curvature, static_prior_gradient
 from ..state import AgentState, Params
 from .base import Inference, Solver
 
@@ -75,6 +75,8 @@ def euler_iteration(
         c_int, c_ext = units.curvature_bounds(mu_int, err, params.pi_ext)
         lam2 = 2.0 * max(cfg.lambda_int, cfg.lambda_ext) ** 2
         D_int = c_int + params.curv_int + lam2 * params.pi_x_int_le
+        if cfg.gn_gated_priors:
+            D_int = D_int + gated_prior_curvature(inp, params, v5)
         D_ext = c_ext + params.curv_ext + lam2 * ext_dynamics_precision(params)
         # (+ 1e-9: the masked arm entity of level 5 has no curvature at all)
         D_int1 = params.pi_x_int_le + cfg.pi_ext1 * c_int / np.maximum(

@@ -21,7 +21,7 @@ from .. import units
 from ..dynamics import backward_error_int, level_dynamics
 from ..kinematics import wrap_angle
 from ..observations import Inputs
-from ..priors import static_prior_gradient
+from ..priors import gated_prior_curvature, static_prior_gradient
 from ..state import ARM, N_ENTITY, N_JOINT, AgentState, Params
 from .base import Inference, Solver
 
@@ -116,6 +116,9 @@ def solve(
     g_dyn = backward_error_int(params.pi_x_int_le * (mu1 - dyn.eta_int1), v4, v5, cfg)
 
     # ---- 0th order iterations ---------------------------------------------------------
+    prior0 = params.prior0
+    if cfg.gn_gated_priors:
+        prior0 = prior0 + gated_prior_curvature(inp, params, v5)
     eps_prop = None
     for k in range(n_iter):
         if k > 0:
@@ -123,8 +126,7 @@ def solve(
             Jp = units.pathway_jacobian(chain)
         grad, eps_prop = intrinsic_prior_gradient(mu_int, inp, params, v5)
         grad += units.intrinsic_messages(chain, w) + g_dyn
-        step0 = units.joint_gauss_newton_step(Jp, params.rows0, grad * m, params.prior0,
-                                              cfg.gn_damping)
+        step0 = units.joint_gauss_newton_step(Jp, params.rows0, grad * m, prior0, cfg.gn_damping)
         if cfg.gn_max_step > 0:
             # trust region: bound each pathway's joint-space step (per iteration)
             norm = np.sqrt((step0[..., 0] ** 2).sum(axis=1, keepdims=True))  # (B, 1, E)
