@@ -91,14 +91,16 @@ class AgentConfig:
     their gates' weight (True: the exact curvature, :func:`aif_agent.priors.gated_prior_curvature`)
     or at full weight whatever the gate (False: a fixed preconditioner; the gradients are
     gated either way). Found this round: the fixed one had been in place unnamed. On the
-    tuning set (base seeds 100-103, 600 trials per condition; with ``pi_len`` 0) the exact
-    curvature left accuracy as it was (99.5 / 97.2 / 95.8 against 99.2 / 97.0 / 96.8 %) and raised reversed
-    grips from 11.2 / 5.1 / 10.7 to 17.2 / 4.5 / 17.1 % (moving_tool / moving_ball /
-    moving_both): the in-hand prior's curvature of 20 makes the tool pathway's posture slow
-    while the tool is free, so the planned grasp holds still while the arm goes round the
-    tool. Its cost is perception alone: with the arm moved by a script, the tool pathway's
-    hand sits up to 34 px off the origin of a tool near the base (3 px with the exact
-    curvature). Kept fixed; the ablation's row "exact prior curvature" measures it."""
+    tuning set (base seeds 100-103, 600 trials per condition) the exact curvature left
+    accuracy about as it was (99.5 / 97.2 / 95.8 against 99.2 / 96.8 / 96.5 %) and raised
+    reversed grips from 11.1 / 5.4 / 10.2 to 17.2 / 4.5 / 17.1 % (moving_tool / moving_ball
+    / moving_both), and on the ablation seed it cost 6 moving_both trials: the in-hand
+    prior's curvature of 20 keeps the tool pathway's posture slow while the tool is free,
+    so the planned grasp holds still while the arm goes round the tool. Its cost is
+    perception alone: with the arm moved by a script, the tool pathway's hand sits up to 37
+    px off the origin of a tool near the base (the ablation's six perception layouts; 3 px
+    with the exact curvature). Kept fixed; the ablation's row "exact prior curvature"
+    measures it."""
     gn_max_step: float = 0.0
     """Trust region: largest joint-space step (norm over levels, units of 180 deg) of a
     pathway per iteration; 0 = none. Tried 0.03 with damping 0.02-0.05 instead of damping
@@ -141,7 +143,8 @@ class AgentConfig:
     (0). It was 0.1 until this round's ablation showed nothing for it: on base seed 7
     reverting it cost no trial, and on the tuning set (base seeds 100-103, 600 trials per
     condition) reverting it together with ``pi_vis_arm`` gave 99.3 / 97.0 / 96.3 % against
-    99.2 / 97.0 / 96.8 %; its effect on the perceived grasp point was under 1.5 px."""
+    99.2 / 97.0 / 96.8 %; its effect on the perceived grasp point was under 1.5 px on the
+    ablation's perception layouts."""
     pi_x_ext: float = 1.0
     """Extrinsic dynamics precision. ref 1.0."""
     pi_x_ext_tool: float = 0.1

@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -31,7 +32,11 @@ from toolreach_env.benchmark.runner import RunConfig, run, run_trials
 pytestmark = pytest.mark.xdist_group("ray")
 REPO = Path(__file__).resolve().parents[1]
 SMALL = ProtocolConfig(conditions=("static", "moving_both"), n_trials=4, n_steps=150)
-ENV = {**os.environ, "SDL_VIDEODRIVER": "dummy", "PYTHONPATH": str(Path(__file__).parent)}
+# Ray >= 2.61 starts a head with token authentication: the head and every client of this
+# module share one token (earlier Ray ignores the variable)
+RAY_TOKEN = secrets.token_hex(32)
+ENV = {**os.environ, "SDL_VIDEODRIVER": "dummy", "PYTHONPATH": str(Path(__file__).parent),
+       "RAY_AUTH_TOKEN": RAY_TOKEN}
 
 
 def _free_port() -> int:
@@ -63,9 +68,15 @@ def head():
         proc.wait()
         pytest.fail("ray start --head failed:\n" + "".join(lines))
     threading.Thread(target=proc.stdout.read, daemon=True).start()  # keep its pipe drained
+    before = os.environ.get("RAY_AUTH_TOKEN")
+    os.environ["RAY_AUTH_TOKEN"] = RAY_TOKEN  # for the clients in this process
     try:
         yield f"127.0.0.1:{port}"
     finally:
+        if before is None:
+            os.environ.pop("RAY_AUTH_TOKEN", None)
+        else:
+            os.environ["RAY_AUTH_TOKEN"] = before
         # `ray start --block` may exit on SIGTERM before its gcs_server and raylet do: signal the
         # whole group it leads, by its pid, and kill what is left after a grace period
         os.killpg(proc.pid, signal.SIGTERM)
