@@ -70,3 +70,15 @@ def test_ablation_rows_have_unique_directories():
     assert len(slugs) == len(set(slugs))
     with pytest.raises(SystemExit):
         ab.main(["--jobs", "0"])
+
+
+def test_the_report_shows_each_rows_perception_errors():
+    ab = _module()
+    stats = ab.row_stats([_record("moving_ball", 0, True, 0.0, "at ball / grasped")])
+    text = ab.markdown({"default": stats, "vision of the arm 0.1": stats}, ["moving_ball"], "T",
+                       perception={"default": {"hand": 2.94, "grasp_point": 1.26, "grasp_point_max": 3.1},
+                                   "vision of the arm 0.1": {"hand": 10.6, "grasp_point": 1.26,
+                                                             "grasp_point_max": 3.1}})
+    assert "## Perception alone" in text
+    assert "| default | 2.9 | 1.3 | 3.1 |" in text
+    assert "| vision of the arm 0.1 | 10.6 | 1.3 | 3.1 |" in text
