@@ -32,8 +32,17 @@ from .solvers import SOLVERS, Inference
 from .state import ARM, N_ENTITY, N_JOINT, N_LEVEL, AgentState, Params, make_params, stay_causes
 from .units import Errors
 
-__all__ = ["AIFAgent", "StepRecord", "accumulate_evidence", "discrete_step", "infer", "init_state",
-           "motor_command", "perceive", "step"]
+__all__ = [
+    "AIFAgent",
+    "StepRecord",
+    "accumulate_evidence",
+    "discrete_step",
+    "infer",
+    "init_state",
+    "motor_command",
+    "perceive",
+    "step",
+]
 
 
 class StepRecord(NamedTuple):
@@ -66,7 +75,12 @@ class StepRecord(NamedTuple):
 
 
 def infer(
-    state: AgentState, inp: Inputs, params: Params, v4: np.ndarray, v5: np.ndarray, n_iter: int,
+    state: AgentState,
+    inp: Inputs,
+    params: Params,
+    v4: np.ndarray,
+    v5: np.ndarray,
+    n_iter: int,
 ) -> tuple[AgentState, Inference]:
     """Update the units with the solver ``params.cfg.ext_solver`` (:data:`aif_agent.solvers.SOLVERS`)."""
     return SOLVERS[params.cfg.ext_solver].solve(state, inp, params, v4, v5, n_iter)
@@ -130,14 +144,19 @@ def accumulate_evidence(state: AgentState, params: Params, dyn: Dynamics) -> Age
     # every reduced prior only moves the mean: Pi_m = Pi (Algorithm 2 with equal precisions)
     ev = bmr.log_evidence_shifted_means
     d4 = ev(state.mu_ext1[:, 3], dyn.eta_ext1[:, 3], dyn.f4_ext[:, :, 0], P_e[3], pi_e[3])
-    d5 = ev(state.mu_ext1[:, 4, 1:], dyn.eta_ext1[:, 4, 1:], dyn.f5_ext[:, :, 0, 1:], P_e[4, 1:],
-            pi_e[4, 1:])
+    d5 = ev(state.mu_ext1[:, 4, 1:], dyn.eta_ext1[:, 4, 1:], dyn.f5_ext[:, :, 0, 1:], P_e[4, 1:], pi_e[4, 1:])
     if dyn.f4_int is not None:
-        d4 = d4 + ev(state.mu_int1[:, :N_JOINT, :, :1], dyn.eta_int1[:, :N_JOINT, :, :1],
-                     dyn.f4_int, P_i[:N_JOINT], pi_i[:N_JOINT])
+        d4 = d4 + ev(
+            state.mu_int1[:, :N_JOINT, :, :1],
+            dyn.eta_int1[:, :N_JOINT, :, :1],
+            dyn.f4_int,
+            P_i[:N_JOINT],
+            pi_i[:N_JOINT],
+        )
         d5 = d5 + ev(state.mu_int1[:, 4:5], dyn.eta_int1[:, 4:5], dyn.f5_int, P_i[4:5], pi_i[4:5])
-    return state._replace(log_ev4=state.log_ev4 + cfg.step_time * d4,
-                          log_ev5=state.log_ev5 + cfg.step_time * d5)
+    return state._replace(
+        log_ev4=state.log_ev4 + cfg.step_time * d4, log_ev5=state.log_ev5 + cfg.step_time * d5
+    )
 
 
 def discrete_step(state: AgentState, inp: Inputs, params: Params) -> AgentState:
@@ -153,12 +172,16 @@ def discrete_step(state: AgentState, inp: Inputs, params: Params) -> AgentState:
     cfg, model = params.cfg, params.model
     v4 = bmr.hidden_causes(model.A4, state.D, state.log_ev4, cfg.gain_prior, cfg.gain_evidence)
     v5 = bmr.hidden_causes(model.A5, state.D, state.log_ev5, cfg.gain_prior, cfg.gain_evidence)
-    s, G, q_pi, D = discrete.update(state.D, v4, v5, inp.touch, model, cfg.w_bmc,
-                                    cfg.gamma_policy)
+    s, G, q_pi, D = discrete.update(state.D, v4, v5, inp.touch, model, cfg.w_bmc, cfg.gamma_policy)
     return state._replace(
-        s=s, G=G, q_pi=q_pi, D=D,
-        v4=discrete.batched_matvec(model.A4, D), v5=discrete.batched_matvec(model.A5, D),
-        log_ev4=np.zeros_like(state.log_ev4), log_ev5=np.zeros_like(state.log_ev5),
+        s=s,
+        G=G,
+        q_pi=q_pi,
+        D=D,
+        v4=discrete.batched_matvec(model.A4, D),
+        v5=discrete.batched_matvec(model.A5, D),
+        log_ev4=np.zeros_like(state.log_ev4),
+        log_ev5=np.zeros_like(state.log_ev5),
     )
 
 
@@ -173,8 +196,10 @@ def motor_command(state: AgentState, inp: Inputs, cfg: AgentConfig) -> tuple[np.
     ``max_joint_speed`` clipped to [-1, 1].
     """
     eps_p = wrap_angle(inp.y_prop - state.mu_int[:, :N_JOINT, ARM, 0])
-    cmd = -cfg.action_gain * cfg.pi_prop * eps_p + cfg.action_ff * cfg.step_time * (
-        state.mu_int1[:, :N_JOINT, ARM, 0])
+    cmd = (
+        -cfg.action_gain * cfg.pi_prop * eps_p
+        + cfg.action_ff * cfg.step_time * (state.mu_int1[:, :N_JOINT, ARM, 0])
+    )
     action = cmd * ANGLE_SCALE / cfg.max_joint_speed
     if cfg.action_integrate and state.a is not None:
         action = action + state.a
@@ -217,7 +242,11 @@ class AIFAgent:
 
     def __init__(self, config: AgentConfig | None = None, batch_size: int = 1) -> None:
         self.config = config or AgentConfig()
-        if isinstance(batch_size, bool | np.bool_) or not isinstance(batch_size, int | np.integer) or batch_size < 1:
+        if (
+            isinstance(batch_size, bool | np.bool_)
+            or not isinstance(batch_size, int | np.integer)
+            or batch_size < 1
+        ):
             raise ValueError(f"batch_size={batch_size!r} is invalid: expected an integer >= 1")
         self.batch_size = int(batch_size)
         self.params = make_params(self.config)
@@ -255,8 +284,11 @@ class AIFAgent:
         if self.state is None:
             return {}
         st = self.state
-        out = {name: np.array(value) for name, value in zip(st._fields, st, strict=True)
-               if isinstance(value, np.ndarray)}
+        out = {
+            name: np.array(value)
+            for name, value in zip(st._fields, st, strict=True)
+            if isinstance(value, np.ndarray)
+        }
         out["hand_px"] = st.mu_ext[:, 3, ARM, :2] * self.config.arm_length
         rec = self.record
         if rec is not None:

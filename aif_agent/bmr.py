@@ -61,7 +61,11 @@ def log_evidence(
 
 
 def log_evidence_shifted_means(
-    mu: np.ndarray, eta: np.ndarray, eta_m: np.ndarray, P: np.ndarray, Pi: np.ndarray,
+    mu: np.ndarray,
+    eta: np.ndarray,
+    eta_m: np.ndarray,
+    P: np.ndarray,
+    Pi: np.ndarray,
 ) -> np.ndarray:
     """:func:`log_evidence` for reduced priors that only move the mean (``Pi_m = Pi``).
 

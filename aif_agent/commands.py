@@ -37,15 +37,21 @@ def add_trace(commands: Any) -> None:
     )
     trace.add_argument("--condition", required=True, help=f"one of {', '.join(CONDITIONS)}")
     trace.add_argument("--trial", type=non_negative_int, default=0, help="trial index (default 0)")
-    trace.add_argument("--trials", type=positive_int, help="trials per condition (default: the run's, or 150)")
+    trace.add_argument(
+        "--trials", type=positive_int, help="trials per condition (default: the run's, or 150)"
+    )
     trace.add_argument("--steps", type=positive_int, help="env steps (default: the run's, or 3000)")
     trace.add_argument("--seed", type=non_negative_int, help="base seed (default: the run's, or 0)")
-    add_key_values(trace, "--env", "env keyword argument (JSON value; default: the run's), repeatable", none_when_unset=True)
+    add_key_values(
+        trace,
+        "--env",
+        "env keyword argument (JSON value; default: the run's), repeatable",
+        none_when_unset=True,
+    )
     add_key_values(trace, "--agent-option", "AgentConfig override (JSON value), repeatable")
     trace.add_argument("--out", type=Path, required=True, help="run directory to write traces/ into")
     trace.add_argument("--no-progress", action="store_true", help="no progress bar")
     trace.set_defaults(handler=_trace)
-
 
 
 def add_figures(commands: Any) -> None:
@@ -67,7 +73,6 @@ def add_figures(commands: Any) -> None:
     figures.add_argument("--trial", type=non_negative_int, help="trial of the trace to plot")
     figures.add_argument("--out", type=Path, help="output directory (default RUN_DIR/figures)")
     figures.set_defaults(handler=_figures)
-
 
 
 def _trace(args: argparse.Namespace) -> int:
@@ -108,7 +113,9 @@ def _figures(args: argparse.Namespace) -> int:
     from aif_agent.figures import FigureError, make_figures
 
     try:
-        paths = make_figures(args.run_dir, args.only, condition=args.condition, trial=args.trial, out=args.out)
+        paths = make_figures(
+            args.run_dir, args.only, condition=args.condition, trial=args.trial, out=args.out
+        )
     except FigureError as exc:
         raise RunError(str(exc)) from None
     except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile) as exc:  # a damaged trace file

@@ -23,15 +23,27 @@ EXT_SOLVERS: tuple[str, ...] = ("sweep", "jacobi")
 
 MAX_HORIZON = 6
 """Largest policy length: 3^6 = 729 policies (3^20 would not fit in memory)."""
-_KINDS = MappingProxyType({"float": "a finite number", "int": "an integer", "bool": "true or false", "str": "a string",
-                           "tuple[float, ...]": "a list of finite numbers"})
+_KINDS = MappingProxyType(
+    {
+        "float": "a finite number",
+        "int": "an integer",
+        "bool": "true or false",
+        "str": "a string",
+        "tuple[float, ...]": "a list of finite numbers",
+    }
+)
 
 
 def _check_type(name: str, value: Any, kind: str) -> None:
     """Raise ``ValueError`` naming the field unless ``value`` is of the field's declared kind."""
+
     def number(v: Any) -> bool:
-        return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool | np.bool_) \
+        return (
+            isinstance(v, int | float | np.integer | np.floating)
+            and not isinstance(v, bool | np.bool_)
             and bool(np.isfinite(v))
+        )
+
     ok = {
         "float": lambda v: number(v),
         "int": lambda v: isinstance(v, int | np.integer) and not isinstance(v, bool | np.bool_),

@@ -43,7 +43,11 @@ class Dynamics(NamedTuple):
 
 
 def level_dynamics(
-    mu_int: np.ndarray, mu_int1: np.ndarray, mu_ext: np.ndarray, v4: np.ndarray, v5: np.ndarray,
+    mu_int: np.ndarray,
+    mu_int1: np.ndarray,
+    mu_ext: np.ndarray,
+    v4: np.ndarray,
+    v5: np.ndarray,
     cfg: AgentConfig,
 ) -> Dynamics:
     """Potential dynamics of every level group (:func:`aif_agent.intentions.potential_dynamics`)
@@ -54,18 +58,28 @@ def level_dynamics(
     """
     ff = cfg.intention_ff
     f4_ext = intentions.potential_dynamics(
-        mu_ext[:, 3:4], intentions.K_LEVEL4, cfg.lambda_ext, (2,),
+        mu_ext[:, 3:4],
+        intentions.K_LEVEL4,
+        cfg.lambda_ext,
+        (2,),
     )  # (B, 3, 1, E, 3)
     f5_ext = intentions.potential_dynamics(
-        mu_ext[:, 4:5], intentions.K_LEVEL5_EXT, cfg.lambda_ext, (2,),
+        mu_ext[:, 4:5],
+        intentions.K_LEVEL5_EXT,
+        cfg.lambda_ext,
+        (2,),
     )  # (B, 2, 1, E, 3)
     pre = None
     if cfg.pre_grasp_distance > 0:
         # the reach-tool intention's pre-grasp state: behind the tool on its axis (arm entity)
         unit = cfg.arm_length
         pre = intentions.pre_grasp_offsets(
-            mu_ext, cfg.pre_grasp_distance / unit, cfg.pre_grasp_angle / 180.0,
-            cfg.link_lengths[3] / unit, cfg.grasp_axis_reach * sum(cfg.link_lengths[:3]) / unit)
+            mu_ext,
+            cfg.pre_grasp_distance / unit,
+            cfg.pre_grasp_angle / 180.0,
+            cfg.link_lengths[3] / unit,
+            cfg.grasp_axis_reach * sum(cfg.link_lengths[:3]) / unit,
+        )
         f4_ext[:, intentions.TOOL, 0, intentions.ARM] += cfg.lambda_ext * pre[0]
     eta_ext1 = np.zeros_like(mu_ext)
     eta_ext1[:, 3:4] = intentions.mixture(f4_ext, v4)
@@ -75,13 +89,19 @@ def level_dynamics(
     if cfg.intrinsic_intentions:
         k4, k5 = intentions.INTRINSIC_TARGETS[cfg.intention_targets]
         f4_int = intentions.potential_dynamics(
-            mu_int[:, :4, :, :1], k4, cfg.lambda_int, (0,),
+            mu_int[:, :4, :, :1],
+            k4,
+            cfg.lambda_int,
+            (0,),
             mu_int1[:, :4, :, :1] if ff else None,
         )  # (B, 3, 4, E, 1)
         if pre is not None:
             f4_int[:, intentions.TOOL, :, intentions.ARM, 0] += cfg.lambda_int * pre[1]
         f5_int = intentions.potential_dynamics(
-            mu_int[:, 4:5], k5, cfg.lambda_int, (0,),
+            mu_int[:, 4:5],
+            k5,
+            cfg.lambda_int,
+            (0,),
             mu_int1[:, 4:5] if ff else None,
         )  # (B, 2, 1, E, 2)
         eta_int1[:, :4, :, :1] = intentions.mixture(f4_int, v4)
@@ -98,9 +118,11 @@ def backward_error_ext(w_x_ext: np.ndarray, v4: np.ndarray, v5: np.ndarray, cfg:
     """
     g = np.zeros_like(w_x_ext)
     g[:, 3:4] = intentions.mixture_gradient(
-        w_x_ext[:, 3:4], intentions.K_LEVEL4, v4, cfg.lambda_ext, cfg.pull_target)
+        w_x_ext[:, 3:4], intentions.K_LEVEL4, v4, cfg.lambda_ext, cfg.pull_target
+    )
     g[:, 4:5] = intentions.mixture_gradient(
-        w_x_ext[:, 4:5], intentions.K_LEVEL5_EXT, v5, cfg.lambda_ext, cfg.pull_target)
+        w_x_ext[:, 4:5], intentions.K_LEVEL5_EXT, v5, cfg.lambda_ext, cfg.pull_target
+    )
     return g
 
 
@@ -115,7 +137,7 @@ def backward_error_int(w_x_int: np.ndarray, v4: np.ndarray, v5: np.ndarray, cfg:
     if cfg.intrinsic_intentions:
         k4, k5 = intentions.INTRINSIC_TARGETS[cfg.intention_targets]
         g[:, :N_JOINT, :, :1] = intentions.mixture_gradient(
-            w_x_int[:, :N_JOINT, :, :1], k4, v4, cfg.lambda_int, cfg.pull_target)
-        g[:, 4:5] = intentions.mixture_gradient(
-            w_x_int[:, 4:5], k5, v5, cfg.lambda_int, cfg.pull_target)
+            w_x_int[:, :N_JOINT, :, :1], k4, v4, cfg.lambda_int, cfg.pull_target
+        )
+        g[:, 4:5] = intentions.mixture_gradient(w_x_int[:, 4:5], k5, v5, cfg.lambda_int, cfg.pull_target)
     return g

@@ -37,8 +37,7 @@ from .discrete import POSITION_NAMES, STATE_NAMES
 from .policy import belief_overlay
 from .recorder import TraceRecorder, load_trace
 
-__all__ = ["FIGURES", "FigureError", "figure_builders", "make_figures", "record_trial_trace",
-           "trace_path"]
+__all__ = ["FIGURES", "FigureError", "figure_builders", "make_figures", "record_trial_trace", "trace_path"]
 
 FIGURES: dict[str, str] = {
     "a": "frames",
@@ -91,7 +90,10 @@ def record_trial_trace(
     """Run the aif agent on the benchmark trial ``ref`` and write its trace to ``out``
     (``.npz``, :class:`TraceRecorder`)."""
     playback = play_trial(
-        POLICY_FACTORY, ref, agent_options=agent_options, progress=progress,
+        POLICY_FACTORY,
+        ref,
+        agent_options=agent_options,
+        progress=progress,
         desc=f"trace aif {ref.condition} #{ref.trial}",
     )
     first = next(playback)
@@ -100,9 +102,16 @@ def record_trial_trace(
     for step in itertools.chain([first], playback):
         recorder.record([{**step.env.scene_state(), **step.info}])
     info = step.info
-    return recorder.save(out, condition=ref.condition, trial=ref.trial, speed=spec.speed, seed=ref.seed,
-                         n_trials=ref.n_trials, grasp_step=int(info["grasp_step"]),
-                         env_kwargs=dict(ref.env_kwargs))
+    return recorder.save(
+        out,
+        condition=ref.condition,
+        trial=ref.trial,
+        speed=spec.speed,
+        seed=ref.seed,
+        n_trials=ref.n_trials,
+        grasp_step=int(info["grasp_step"]),
+        env_kwargs=dict(ref.env_kwargs),
+    )
 
 
 # ------------------------------------------------------------------------------------------
@@ -139,8 +148,15 @@ def _mark_phases(ax: Any, tr: dict[str, np.ndarray], scale: float = 1.0) -> None
     for step, label in ((g, "grasp"), (s, "tip at ball")):
         if step >= 0:
             ax.axvline(step / scale, color="0.4", lw=0.8, ls=":")
-            ax.text(step / scale, 1.0, f" {label}", transform=ax.get_xaxis_transform(), fontsize=7,
-                    va="top", color="0.3")
+            ax.text(
+                step / scale,
+                1.0,
+                f" {label}",
+                transform=ax.get_xaxis_transform(),
+                fontsize=7,
+                va="top",
+                color="0.3",
+            )
 
 
 def _title(meta: dict[str, Any]) -> str:
@@ -165,7 +181,7 @@ def figure_frames(tr: dict[str, np.ndarray], meta: dict[str, Any], n_frames: int
     cols = 3
     rows = -(-len(steps) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.75 * rows + 0.5), squeeze=False)
-    for ax in axes.flat[len(steps):]:
+    for ax in axes.flat[len(steps) :]:
         ax.remove()
     for ax, k in zip(axes.flat, steps, strict=False):
         renderer.reset()
@@ -182,9 +198,21 @@ def figure_frames(tr: dict[str, np.ndarray], meta: dict[str, Any], n_frames: int
         ax.set_title(f"step {k + 1}: {STATE_NAMES[int(np.argmax(tr['s'][k]))]}", fontsize=10)
     from matplotlib.lines import Line2D
 
-    handles = [Line2D([], [], color=np.array(c) / 255, lw=4, alpha=0.6, label=lab) for lab, _, c in over["arms"]]
-    handles.append(Line2D([], [], color=np.array(over["markers"][0][2]) / 255, marker="o", ls="",
-                          mfc="none", ms=9, label="hand belief (arm pathway)"))
+    handles = [
+        Line2D([], [], color=np.array(c) / 255, lw=4, alpha=0.6, label=lab) for lab, _, c in over["arms"]
+    ]
+    handles.append(
+        Line2D(
+            [],
+            [],
+            color=np.array(over["markers"][0][2]) / 255,
+            marker="o",
+            ls="",
+            mfc="none",
+            ms=9,
+            label="hand belief (arm pathway)",
+        )
+    )
     handles.append(Line2D([], [], color=(40 / 255, 70 / 255, 140 / 255), lw=4, label="real arm"))
     fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=9, frameon=False)
     fig.suptitle(_title(meta) + ": frames with the agent's potential configurations", fontsize=11)
@@ -206,8 +234,10 @@ def figure_evidence(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
     d_ho = d_ho / max(d_ho.max(), 1e-9)
     d_tb = d_tb / max(d_tb.max(), 1e-9)
     fig, axes = plt.subplots(3, 1, figsize=(10, 8.2), sharex=True)
-    for ax, key, names, label in ((axes[0], "log_ev4", CAUSES4, "level 4 (hand)"),
-                                  (axes[1], "log_ev5", CAUSES5, "level 5 (virtual)")):
+    for ax, key, names, label in (
+        (axes[0], "log_ev4", CAUSES4, "level 4 (hand)"),
+        (axes[1], "log_ev5", CAUSES5, "level 5 (virtual)"),
+    ):
         p = softmax(gain * tr[key][ends].astype(float))
         for i, name in enumerate(names):
             ax.plot(tau, p[:, i], lw=1.6, label=f"$l$ {name}", color=CAUSE_COLORS[name])
@@ -227,8 +257,9 @@ def figure_evidence(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
         ax.grid(alpha=0.3)
         _mark_phases(ax, tr, n_tau)
         _legend(ax)
-    axes[0].set_title(_title(meta) + f"\nevidence = softmax({gain:g} $l$) accumulated over each $\\tau$",
-                      fontsize=10)
+    axes[0].set_title(
+        _title(meta) + f"\nevidence = softmax({gain:g} $l$) accumulated over each $\\tau$", fontsize=10
+    )
     fig.tight_layout()
     return fig
 
@@ -250,8 +281,9 @@ def figure_dynamics(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
     for ax, key, level, names in ((axes[1], "f4_ext", 3, CAUSES4), (axes[2], "f5_ext", 4, CAUSES5)):
         f = np.linalg.norm(tr[key][:end, :, :, :2], axis=(-1, -2)) * scale  # (T, cause)
         for i, name in enumerate(names):
-            ax.plot(t, f[:, i], lw=1.4, color=CAUSE_COLORS[name],
-                    label=f"$||f^{{({level + 1})}}_{{e}}||$ {name}")
+            ax.plot(
+                t, f[:, i], lw=1.4, color=CAUSE_COLORS[name], label=f"$||f^{{({level + 1})}}_{{e}}||$ {name}"
+            )
         est = np.linalg.norm(tr["mu_ext1"][:end, level, :, :2], axis=(-1, -2)) * scale
         ax.plot(t, est, lw=1.4, color="k", label=f"$||\\mu'^{{({level + 1})}}_e||$ estimated")
         ax.set_ylabel(f"level {level + 1} dynamics\n(px/step, norm over entities)")
@@ -278,21 +310,36 @@ def figure_updates(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
         for row, entity in enumerate(ENTITIES):
             ax = axes[row, col]
             if level == 4 and row == 0:
-                ax.text(0.5, 0.5, "no arm entity at the virtual level", ha="center", va="center",
-                        transform=ax.transAxes, color="0.4")
+                ax.text(
+                    0.5,
+                    0.5,
+                    "no arm entity at the virtual level",
+                    ha="center",
+                    va="center",
+                    transform=ax.transAxes,
+                    color="0.4",
+                )
                 ax.set_yticks([])
             else:
                 norms = np.linalg.norm(upd[:, :, level, row], axis=-1)  # (T, term)
                 for k, label in enumerate(COMPONENT_LABELS):
                     # the previous-level error is drawn dashed on top: with the Gauss-Newton
                     # sweep it equals -(next level + visual) and would hide behind them
-                    ax.plot(t, norms[:, k], lw=1.5 if k == 1 else 1.2, color=f"C{k}", label=label,
-                            ls="--" if k == 1 else "-", zorder=3 if k == 1 else 2)
+                    ax.plot(
+                        t,
+                        norms[:, k],
+                        lw=1.5 if k == 1 else 1.2,
+                        color=f"C{k}",
+                        label=label,
+                        ls="--" if k == 1 else "-",
+                        zorder=3 if k == 1 else 2,
+                    )
                 peak = np.percentile(norms, 99.5)
                 ax.set_ylim(0, 1.15 * max(peak, 1e-6))
                 _mark_phases(ax, tr)
-            ax.set_title(f"level {level + 1} ({'hand' if level == 3 else 'virtual'}), {entity} belief",
-                         fontsize=10)
+            ax.set_title(
+                f"level {level + 1} ({'hand' if level == 3 else 'virtual'}), {entity} belief", fontsize=10
+            )
             ax.grid(alpha=0.3)
             if col == 0:
                 ax.set_ylabel("norm of term (a.u.)")
@@ -301,8 +348,14 @@ def figure_updates(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=5, fontsize=8, frameon=False)
     solver = meta["config"]["ext_solver"]
-    note = ("\nsweep solver: extrinsic beliefs at their fixed point, so previous-level error"
-            " = -(next-level + visual)") if solver == "sweep" else ""
+    note = (
+        (
+            "\nsweep solver: extrinsic beliefs at their fixed point, so previous-level error"
+            " = -(next-level + visual)"
+        )
+        if solver == "sweep"
+        else ""
+    )
     fig.suptitle(_title(meta) + f": terms of the extrinsic update ({solver} solver){note}", fontsize=10)
     fig.tight_layout(rect=(0, 0.04, 1, 0.96))
     return fig
@@ -347,9 +400,12 @@ def _select_trace(run_dir: Path, condition: str | None, trial: int | None) -> Pa
             f"{run_dir} has no traces ({TRACE_DIR}/*.npz), needed by figures a-d: record one with"
             f" `toolreach trace --condition moving_both --trial 0 --out {run_dir}`"
         )
-    chosen = [p for p in traces
-              if (condition is None or p.stem.rsplit("-", 1)[0] == condition)
-              and (trial is None or int(p.stem.rsplit("-", 1)[1]) == trial)]
+    chosen = [
+        p
+        for p in traces
+        if (condition is None or p.stem.rsplit("-", 1)[0] == condition)
+        and (trial is None or int(p.stem.rsplit("-", 1)[1]) == trial)
+    ]
     if not chosen:
         want = f"{condition or '*'}-{'*' if trial is None else f'{trial:03d}'}"
         raise FigureError(f"no trace {want} in {run_dir / TRACE_DIR} (recorded: {recorded})")
@@ -381,8 +437,9 @@ def make_figures(
         if not wanted:
             _select_trace(run_dir, condition, trial)  # raises the missing-traces error
     if "e" in wanted and not has_run:
-        raise FigureError(f"{run_dir} is not a run directory of `toolreach evaluate` (no config.json),"
-                          " needed by figure e")
+        raise FigureError(
+            f"{run_dir} is not a run directory of `toolreach evaluate` (no config.json), needed by figure e"
+        )
     out_dir = Path(out) if out is not None else run_dir / "figures"
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []

@@ -123,8 +123,13 @@ def mixture_gradient(
 
 
 def pre_grasp_offsets(
-    mu_ext: np.ndarray, distance: float, angle: float, last_link: float, reach: float,
-    damping: float = 1e-3, orbit_step: float = 1.0 / 3.0,
+    mu_ext: np.ndarray,
+    distance: float,
+    angle: float,
+    last_link: float,
+    reach: float,
+    damping: float = 1e-3,
+    orbit_step: float = 1.0 / 3.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The pre-grasp intentional state of 'reach tool': where the arm's hand should be
     before it closes on the tool's origin, as offsets from the tool pathway's configuration.
@@ -149,7 +154,9 @@ def pre_grasp_offsets(
     """
     tool = mu_ext[:, :, TOOL_E]  # (B, L, 3)
     hand = tool[:, 3, :2]
-    grip_phi = tool[:, 4, 2] - nearest_grip(hand, tool[:, 4, 2], last_link, reach)  # hand orientation to grasp with
+    grip_phi = tool[:, 4, 2] - nearest_grip(
+        hand, tool[:, 4, 2], last_link, reach
+    )  # hand orientation to grasp with
     mis = np.abs(wrap_angle(mu_ext[:, 3, ARM, 2] - grip_phi))
     rel = mu_ext[:, 3, ARM, :2] - hand
     beta = np.arctan2(rel[:, 1], rel[:, 0]) / np.pi

@@ -52,15 +52,19 @@ class Inputs(NamedTuple):
 
 def _get(obs: dict, key: str, batch_size: int) -> np.ndarray:
     if key not in obs:
-        raise ValueError(f"observation is missing key {key!r} (expected shape "
-                         f"(batch, {', '.join(map(str, OBS_SHAPES[key]))}))")
+        raise ValueError(
+            f"observation is missing key {key!r} (expected shape "
+            f"(batch, {', '.join(map(str, OBS_SHAPES[key]))}))"
+        )
     arr = np.asarray(obs[key], dtype=np.float64)
     shape = OBS_SHAPES[key]
     if arr.shape == shape and batch_size == 1:
         arr = arr[None]
     if arr.shape != (batch_size,) + shape:
-        raise ValueError(f"observation {key!r} has shape {arr.shape}, expected "
-                         f"{(batch_size,) + shape} (batch_size={batch_size})")
+        raise ValueError(
+            f"observation {key!r} has shape {arr.shape}, expected "
+            f"{(batch_size,) + shape} (batch_size={batch_size})"
+        )
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"observation {key!r} contains NaN or inf")
     return arr

@@ -25,8 +25,9 @@ from .presets import PAPER
 __all__ = ["AIFPolicy", "belief_overlay", "config_from_env_kwargs", "make_paper_policy", "make_policy"]
 
 
-def config_from_env_kwargs(env_kwargs: dict | None, base: AgentConfig | None = None,
-                           **overrides: Any) -> AgentConfig:
+def config_from_env_kwargs(
+    env_kwargs: dict | None, base: AgentConfig | None = None, **overrides: Any
+) -> AgentConfig:
     """An :class:`AgentConfig` (``base``, default the tuned one) whose geometry matches the
     env's constructor kwargs, with ``overrides``.
 
@@ -74,8 +75,10 @@ class AIFPolicy:
         if st is None:
             return []
         best = np.argmax(st.s, axis=1)
-        return [{"discrete_state": discrete.state_name(int(k)), "p": round(float(st.s[i, k]), 4)}
-                for i, k in enumerate(best)]
+        return [
+            {"discrete_state": discrete.state_name(int(k)), "p": round(float(st.s[i, k]), 4)}
+            for i, k in enumerate(best)
+        ]
 
     def overlay(self, index: int) -> dict[str, Any]:
         """What ``toolreach video`` draws over trial ``index`` of the batch (read only).

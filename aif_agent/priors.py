@@ -22,7 +22,10 @@ __all__ = ["gated_prior_curvature", "static_prior_gradient"]
 
 
 def static_prior_gradient(
-    mu_int: np.ndarray, inp: Inputs, params: Params, v5: np.ndarray | None = None,
+    mu_int: np.ndarray,
+    inp: Inputs,
+    params: Params,
+    v5: np.ndarray | None = None,
 ) -> np.ndarray:
     """Gradient ``-d/dmu_int`` of the static priors' free energy, ``(B, L, E, 2)``.
 
@@ -40,14 +43,21 @@ def static_prior_gradient(
         # as the arm's reach allows (the wrist point behind the origin within reach)
         origin, tip = inp.y_vis[:, 3, TOOL], inp.y_vis[:, 4, TOOL]
         axis = tip - origin
-        grip = nearest_grip(origin, np.arctan2(axis[:, 1], axis[:, 0]) / np.pi, params.eta_len[3, ARM],
-                            cfg.grasp_axis_reach * params.eta_len[:3, ARM].sum())
-        grad[:, 4, TOOL, 0] += cfg.pi_grasp_axis * (1.0 - inp.touch) * wrap_angle(grip - mu_int[:, 4, TOOL, 0])
+        grip = nearest_grip(
+            origin,
+            np.arctan2(axis[:, 1], axis[:, 0]) / np.pi,
+            params.eta_len[3, ARM],
+            cfg.grasp_axis_reach * params.eta_len[:3, ARM].sum(),
+        )
+        grad[:, 4, TOOL, 0] += (
+            cfg.pi_grasp_axis * (1.0 - inp.touch) * wrap_angle(grip - mu_int[:, 4, TOOL, 0])
+        )
     if cfg.pi_in_hand > 0:
         # once touch reports the grasp, the tool pathway's body is the arm itself
         theta = mu_int[:, :N_JOINT, :, 0]
-        grad[:, :N_JOINT, TOOL, 0] += cfg.pi_in_hand * inp.touch[:, None] * wrap_angle(
-            theta[..., ARM] - theta[..., TOOL])
+        grad[:, :N_JOINT, TOOL, 0] += (
+            cfg.pi_in_hand * inp.touch[:, None] * wrap_angle(theta[..., ARM] - theta[..., TOOL])
+        )
     if cfg.pi_grip > 0 and v5 is not None:
         # reaching the ball, the ball configuration holds the tool as the tool pathway does
         diff = mu_int[:, 4, TOOL] - mu_int[:, 4, BALL]

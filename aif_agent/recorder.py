@@ -78,25 +78,45 @@ def extrinsic_components(state: AgentState, record: StepRecord, params: Params) 
     w_x = SOLVERS[cfg.ext_solver].ext_dynamics_precision(params) * record.eps_x_ext
     g = backward_error_ext(w_x, state.v4, state.v5, cfg)
     g *= params.ent_mask[None, :, :, None]
-    return units.extrinsic_update_components(state.mu_int, state.mu_ext1, record.errors, params.pi_ext,
-                                             params.pi_vis, g)
+    return units.extrinsic_update_components(
+        state.mu_int, state.mu_ext1, record.errors, params.pi_ext, params.pi_vis, g
+    )
 
 
 def _agent_shapes(n_policies: int) -> dict[str, tuple[int, ...]]:
     le2, le3 = (N_LEVEL, N_ENTITY, 2), (N_LEVEL, N_ENTITY, 3)
     return {
-        "mu_int": le2, "mu_int1": le2, "mu_ext": le3, "mu_ext1": le3,
-        "eps_ext": le3, "eps_vis": le2, "eps_prop": (N_JOINT,), "eps_x_ext": le3, "eps_x_int": le2,
-        "log_ev4": (3,), "log_ev5": (2,), "v4": (3,), "v5": (2,), "s": (discrete.N_STATES,),
-        "q_pi": (n_policies,), "p_action": (3,), "action": (N_JOINT,),
-        "f4_ext": (3, N_ENTITY, 3), "f5_ext": (2, N_ENTITY, 3), "eta_ext1": le3,
+        "mu_int": le2,
+        "mu_int1": le2,
+        "mu_ext": le3,
+        "mu_ext1": le3,
+        "eps_ext": le3,
+        "eps_vis": le2,
+        "eps_prop": (N_JOINT,),
+        "eps_x_ext": le3,
+        "eps_x_int": le2,
+        "log_ev4": (3,),
+        "log_ev5": (2,),
+        "v4": (3,),
+        "v5": (2,),
+        "s": (discrete.N_STATES,),
+        "q_pi": (n_policies,),
+        "p_action": (3,),
+        "action": (N_JOINT,),
+        "f4_ext": (3, N_ENTITY, 3),
+        "f5_ext": (2, N_ENTITY, 3),
+        "eta_ext1": le3,
         "update": (len(units.UPDATE_COMPONENTS),) + le3,
     }
 
 
 ENV_SHAPES: dict[str, tuple[int, ...]] = {
-    "joints": (N_JOINT + 1, 2), "tool": (2, 2), "ball": (2,),
-    "grasped": (), "hand_to_origin": (), "tip_to_ball": (),
+    "joints": (N_JOINT + 1, 2),
+    "tool": (2, 2),
+    "ball": (2,),
+    "grasped": (),
+    "hand_to_origin": (),
+    "tip_to_ball": (),
 }
 
 
@@ -163,11 +183,15 @@ class TraceRecorder:
         path.parent.mkdir(parents=True, exist_ok=True)
         cfg = self.agent.config
         info = {
-            "rows": self.rows.tolist(), "n_steps": self.t, "n_tau": cfg.n_tau,
-            "arm_length": cfg.arm_length, "state_names": list(STATE_NAMES),
+            "rows": self.rows.tolist(),
+            "n_steps": self.t,
+            "n_tau": cfg.n_tau,
+            "arm_length": cfg.arm_length,
+            "state_names": list(STATE_NAMES),
             "update_components": list(units.UPDATE_COMPONENTS),
             "entities": {"arm": ARM, "tool": TOOL, "ball": BALL},
-            "config": asdict(cfg), **meta,
+            "config": asdict(cfg),
+            **meta,
         }
         arrays = {k: v[:, : self.t] for k, v in self.data.items()}
         tmp = path.with_name(path.stem + ".part.npz")

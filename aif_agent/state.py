@@ -16,8 +16,18 @@ import numpy as np
 from . import discrete
 from .config import AgentConfig
 
-__all__ = ["ARM", "BALL", "N_ENTITY", "N_JOINT", "N_LEVEL", "TOOL", "AgentState", "Params", "make_params",
-           "stay_causes"]
+__all__ = [
+    "ARM",
+    "BALL",
+    "N_ENTITY",
+    "N_JOINT",
+    "N_LEVEL",
+    "TOOL",
+    "AgentState",
+    "Params",
+    "make_params",
+    "stay_causes",
+]
 
 N_LEVEL, N_ENTITY, N_JOINT = 5, 3, 4
 ARM, TOOL, BALL = 0, 1, 2
@@ -36,7 +46,9 @@ class Params:
     pi_x_int_le: np.ndarray  # (L, E, 1) intrinsic dynamics precision per level and entity
     pi_x_ext: np.ndarray  # (L,) extrinsic dynamics precision per level
     pi_x_ext_le: np.ndarray  # (L, E) extrinsic dynamics precision per level and entity
-    curv_int: np.ndarray  # (L, E, 2) curvature of proprioception and static priors (AgentConfig.gn_gated_priors)
+    curv_int: (
+        np.ndarray
+    )  # (L, E, 2) curvature of proprioception and static priors (AgentConfig.gn_gated_priors)
     pi_data0: np.ndarray  # (1, L, E, 3) data precisions of the 0th-order chain
     prior0: np.ndarray  # (L, E, 2) prior curvature of the 0th order (sweep solver)
     pi_ext_safe: np.ndarray  # (L, E, 3) extrinsic precisions, no zeros
@@ -93,9 +105,14 @@ def make_params(cfg: AgentConfig) -> Params:
     eta_len[4] = cfg.tool_length / cfg.arm_length
     base = np.zeros((1, 1, N_ENTITY, 3))
     model = discrete.build_model(
-        a_precision=cfg.a_precision, touch_precision=cfg.touch_precision,
-        b_success=cfg.b_success, c_ball=cfg.pref_ball, c_tool=cfg.pref_tool,
-        horizon=cfg.horizon, d0_other=cfg.d0_other)
+        a_precision=cfg.a_precision,
+        touch_precision=cfg.touch_precision,
+        b_success=cfg.b_success,
+        c_ball=cfg.pref_ball,
+        c_tool=cfg.pref_tool,
+        horizon=cfg.horizon,
+        d0_other=cfg.d0_other,
+    )
     pi_x_int = np.array([cfg.pi_x_int, cfg.pi_x_pot, cfg.pi_x_pot])
     pi_x_int_le = np.broadcast_to(pi_x_int[None, :, None], (N_LEVEL, N_ENTITY, 1)).copy()
     pi_x_int_le[4, BALL] = cfg.pi_x_grip
@@ -125,13 +142,29 @@ def make_params(cfg: AgentConfig) -> Params:
     curv_ext += 1e-6
     pi_data0 = np.zeros((1, N_LEVEL, N_ENTITY, 3))
     pi_data0[..., :2] = pi_vis[None, ..., None]
-    prior0 = curv_int + 2.0 * cfg.lambda_int ** 2 * pi_x_int_le
+    prior0 = curv_int + 2.0 * cfg.lambda_int**2 * pi_x_int_le
     pi_ext_safe = np.maximum(pi_ext, 1e-12)
-    return Params(cfg, ent_mask, vis_mask, pi_vis, pi_ext, pi_x_int, pi_x_int_le, pi_x_ext, pi_x_ext_le,
-                  curv_int, pi_data0, prior0, pi_ext_safe,
-                  pi_data0.transpose(0, 2, 1, 3).reshape(1, N_ENTITY, -1),
-                  np.broadcast_to(pi_x_int_le, (N_LEVEL, N_ENTITY, 2)).copy(), curv_ext,
-                  eta_len, base, model)
+    return Params(
+        cfg,
+        ent_mask,
+        vis_mask,
+        pi_vis,
+        pi_ext,
+        pi_x_int,
+        pi_x_int_le,
+        pi_x_ext,
+        pi_x_ext_le,
+        curv_int,
+        pi_data0,
+        prior0,
+        pi_ext_safe,
+        pi_data0.transpose(0, 2, 1, 3).reshape(1, N_ENTITY, -1),
+        np.broadcast_to(pi_x_int_le, (N_LEVEL, N_ENTITY, 2)).copy(),
+        curv_ext,
+        eta_len,
+        base,
+        model,
+    )
 
 
 def stay_causes(batch_size: int) -> tuple[np.ndarray, np.ndarray]:

@@ -146,17 +146,17 @@ def first_order_errors(
     length = mu_int[..., 1]
     rate = ANGLE_SCALE * length * (mu_int1[..., 0] + par1[..., 2])
     pred1 = np.stack(
-        (par1[..., 0] + mu_int1[..., 1] * err.c - rate * err.s,
-         par1[..., 1] + mu_int1[..., 1] * err.s + rate * err.c,
-         par1[..., 2] + mu_int1[..., 0]),
+        (
+            par1[..., 0] + mu_int1[..., 1] * err.c - rate * err.s,
+            par1[..., 1] + mu_int1[..., 1] * err.s + rate * err.c,
+            par1[..., 2] + mu_int1[..., 0],
+        ),
         axis=-1,
     )
     return mu_ext1 - pred1
 
 
-def first_order_update(
-    mu_int: np.ndarray, err: Errors, w_ext1: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def first_order_update(mu_int: np.ndarray, err: Errors, w_ext1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Gradients of the first-order extrinsic likelihood on the first temporal orders.
 
     ``dmu_int1 += dg_e'/dmu_int1^T Pi eps1 = (dT/dx_i)^T Pi eps1``,
@@ -173,13 +173,10 @@ def _factor_row_sums(length: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.nda
     """Row sums of |J| of one extrinsic factor ``x_i - T(x_int, x_parent)`` over all the
     variables it touches (``x_i``, ``x_int``, ``x_parent``): ``(..., 3)``."""
     rs, rc = np.abs(ANGLE_SCALE * length * s), np.abs(ANGLE_SCALE * length * c)
-    return np.stack((2.0 + 2.0 * rs + np.abs(c), 2.0 + 2.0 * rc + np.abs(s),
-                     np.full_like(c, 3.0)), axis=-1)
+    return np.stack((2.0 + 2.0 * rs + np.abs(c), 2.0 + 2.0 * rc + np.abs(s), np.full_like(c, 3.0)), axis=-1)
 
 
-def curvature_bounds(
-    mu_int: np.ndarray, err: Errors, pi_ext: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def curvature_bounds(mu_int: np.ndarray, err: Errors, pi_ext: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Gershgorin bounds of the Gauss-Newton curvature of the extrinsic likelihoods.
 
     For every intrinsic and extrinsic variable ``v`` returns
@@ -194,12 +191,18 @@ def curvature_bounds(
     length, c, s = mu_int[..., 1], err.c, err.s
     S = pi_ext * _factor_row_sums(length, c, s)  # Pi_k * row sums, (B, L, E, 3)
     rs, rc = np.abs(ANGLE_SCALE * length * s), np.abs(ANGLE_SCALE * length * c)
-    d_int = np.stack((rs * S[..., 0] + rc * S[..., 1] + S[..., 2],
-                      np.abs(c) * S[..., 0] + np.abs(s) * S[..., 1]), axis=-1)
+    d_int = np.stack(
+        (rs * S[..., 0] + rc * S[..., 1] + S[..., 2], np.abs(c) * S[..., 0] + np.abs(s) * S[..., 1]), axis=-1
+    )
     d_ext = S.copy()
-    child = np.stack((S[:, 1:, :, 0], S[:, 1:, :, 1],
-                      rs[:, 1:] * S[:, 1:, :, 0] + rc[:, 1:] * S[:, 1:, :, 1] + S[:, 1:, :, 2]),
-                     axis=-1)
+    child = np.stack(
+        (
+            S[:, 1:, :, 0],
+            S[:, 1:, :, 1],
+            rs[:, 1:] * S[:, 1:, :, 0] + rc[:, 1:] * S[:, 1:, :, 1] + S[:, 1:, :, 2],
+        ),
+        axis=-1,
+    )
     d_ext[:, :-1] += child
     return d_int, d_ext
 
@@ -233,8 +236,7 @@ def chain_predictions(mu_int: np.ndarray) -> Chain:
     a = ANGLE_SCALE * phi
     c, s = np.cos(a), np.sin(a)
     length = mu_int[..., 1]
-    pred = np.stack((np.cumsum(length * c, axis=1), np.cumsum(length * s, axis=1), phi),
-                    axis=-1)
+    pred = np.stack((np.cumsum(length * c, axis=1), np.cumsum(length * s, axis=1), phi), axis=-1)
     return Chain(pred, c, s, length)
 
 
@@ -314,8 +316,12 @@ def chain_jacobian(chain: Chain) -> np.ndarray:
 
 
 def gauss_newton_step(
-    J: np.ndarray, pi_data: np.ndarray, grad: np.ndarray, prior_diag: np.ndarray,
-    damping: float, gn_vars: np.ndarray | None = None,
+    J: np.ndarray,
+    pi_data: np.ndarray,
+    grad: np.ndarray,
+    prior_diag: np.ndarray,
+    damping: float,
+    gn_vars: np.ndarray | None = None,
 ) -> np.ndarray:
     """Damped Gauss-Newton preconditioning of an intrinsic gradient (per pathway).
 
@@ -334,8 +340,7 @@ def gauss_newton_step(
     sel = np.ones(n, bool) if gn_vars is None else np.asarray(gn_vars, bool).reshape(-1)
     # (B, E, i*c, n): rows are data components, columns intrinsic variables
     Jf = J.reshape(b, n_lvl, n_ent, 3, n).transpose(0, 2, 1, 3, 4).reshape(b, n_ent, -1, n)
-    pw = np.broadcast_to(pi_data, (b, n_lvl, n_ent, 3)).transpose(0, 2, 1, 3).reshape(
-        b, n_ent, -1, 1)
+    pw = np.broadcast_to(pi_data, (b, n_lvl, n_ent, 3)).transpose(0, 2, 1, 3).reshape(b, n_ent, -1, 1)
     JW = Jf * pw
     diag = np.broadcast_to(prior_diag, grad.shape).transpose(0, 2, 1, 3).reshape(b, n_ent, n)
     g = grad.transpose(0, 2, 1, 3).reshape(b, n_ent, n)
@@ -373,7 +378,10 @@ def pathway_jacobian(chain: Chain) -> np.ndarray:
 
 
 def joint_gauss_newton_step(
-    Jp: np.ndarray, pi_rows: np.ndarray, grad: np.ndarray, prior_diag: np.ndarray,
+    Jp: np.ndarray,
+    pi_rows: np.ndarray,
+    grad: np.ndarray,
+    prior_diag: np.ndarray,
     damping: float,
 ) -> np.ndarray:
     """Damped Gauss-Newton step on the joint angles and the virtual length.
@@ -384,11 +392,14 @@ def joint_gauss_newton_step(
     or broadcastable. Returns ``(B, L, E, 2)`` with zero for the body's link lengths.
     """
     b, n_lvl, n_ent = grad.shape[:3]
-    g = np.concatenate((grad[..., 0].transpose(0, 2, 1), grad[:, -1:, :, 1].transpose(0, 2, 1)),
-                       axis=-1)  # (B, E, L + 1)
+    g = np.concatenate(
+        (grad[..., 0].transpose(0, 2, 1), grad[:, -1:, :, 1].transpose(0, 2, 1)), axis=-1
+    )  # (B, E, L + 1)
     prior = np.broadcast_to(prior_diag, np.broadcast_shapes(np.shape(prior_diag), (1, n_lvl, n_ent, 2)))
-    diag = np.concatenate((prior[..., 0].transpose(0, 2, 1),
-                           prior[:, -1:, :, 1].transpose(0, 2, 1)), axis=-1) + damping
+    diag = (
+        np.concatenate((prior[..., 0].transpose(0, 2, 1), prior[:, -1:, :, 1].transpose(0, 2, 1)), axis=-1)
+        + damping
+    )
     H = np.matmul((Jp * pi_rows[..., None]).swapaxes(-1, -2), Jp)
     k = n_lvl + 1
     H[..., np.arange(k), np.arange(k)] += diag

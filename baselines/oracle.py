@@ -104,7 +104,10 @@ class OraclePolicy:
     obs_mode = "dict"
 
     def __init__(
-        self, batch_size: int, max_joint_speed: float = DEFAULT_GEOMETRY.max_joint_speed, config: OracleConfig | None = None
+        self,
+        batch_size: int,
+        max_joint_speed: float = DEFAULT_GEOMETRY.max_joint_speed,
+        config: OracleConfig | None = None,
     ) -> None:
         self.batch_size = batch_size
         self.max_joint_speed = float(max_joint_speed)
@@ -158,4 +161,6 @@ class OraclePolicy:
 def make_policy(batch_size: int, env_kwargs: Mapping[str, Any], **options: Any) -> OraclePolicy:
     """Registry factory of the ``oracle`` agent; ``options`` override :class:`OracleConfig`."""
     config = OracleConfig(**options)
-    return OraclePolicy(batch_size, float(env_kwargs.get("max_joint_speed", DEFAULT_GEOMETRY.max_joint_speed)), config)
+    return OraclePolicy(
+        batch_size, float(env_kwargs.get("max_joint_speed", DEFAULT_GEOMETRY.max_joint_speed)), config
+    )

@@ -51,34 +51,71 @@ SEED = 7
 ROWS: tuple[tuple[str, str, dict[str, Any], str], ...] = (
     ("default", "aif", {}, "the tuned default (every row below reverts one of its departures)"),
     ("paper preset", "aif-paper", {}, "Algorithms 1-6 as written, reference parameters"),
-    ("solver: jacobi", "aif", {"ext_solver": "jacobi"},
-     "Euler steps of every unit (preconditioned), same priors, instead of the Gauss-Newton sweep"),
-    ("no pre-grasp", "aif", {"pre_grasp_distance": 0.0},
-     "pre_grasp_distance 40 -> 0: the hand goes straight at the tool's origin"),
+    (
+        "solver: jacobi",
+        "aif",
+        {"ext_solver": "jacobi"},
+        "Euler steps of every unit (preconditioned), same priors, instead of the Gauss-Newton sweep",
+    ),
+    (
+        "no pre-grasp",
+        "aif",
+        {"pre_grasp_distance": 0.0},
+        "pre_grasp_distance 40 -> 0: the hand goes straight at the tool's origin",
+    ),
     ("no body prior", "aif", {"pi_body": 0.0}, "pi_body 0.02 -> 0"),
-    ("no grasp/grip priors", "aif", {"pi_grasp_axis": 0.0, "pi_grip": 0.0, "pi_in_hand": 0.0},
-     "pi_grasp_axis, pi_grip, pi_in_hand -> 0"),
-    ("exact prior curvature", "aif", {"gn_gated_priors": True},
-     "gn_gated_priors False -> True: the Gauss-Newton curvature counts the gated priors with"
-     " their gates' weight (the paper has no Gauss-Newton step; a detail of the sweep)"),
+    (
+        "no grasp/grip priors",
+        "aif",
+        {"pi_grasp_axis": 0.0, "pi_grip": 0.0, "pi_in_hand": 0.0},
+        "pi_grasp_axis, pi_grip, pi_in_hand -> 0",
+    ),
+    (
+        "exact prior curvature",
+        "aif",
+        {"gn_gated_priors": True},
+        "gn_gated_priors False -> True: the Gauss-Newton curvature counts the gated priors with"
+        " their gates' weight (the paper has no Gauss-Newton step; a detail of the sweep)",
+    ),
     ("no observed velocities", "aif", {"pi_vel_obs": 0.0}, "pi_vel_obs 4 -> 0"),
     ("no first-order chain", "aif", {"pi_ext1": 0.0}, "pi_ext1 2 -> 0"),
     ("no target feed-forward", "aif", {"intention_ff": False}, "intention_ff True -> False"),
-    ("dynamics precisions 1", "aif",
-     {"pi_x_ext_tool": 1.0, "pi_x_free": 1.0, "pi_x_target": 1.0, "pi_x_int": 1.0,
-      "pi_x_pot": 1.0, "pi_x_grip": 1.0},
-     "every dynamics precision 1 (tool pathway, levels 1-3, targets, arm joints, potential joints)"),
-    ("extrinsic precisions 0.5/1", "aif", {"pi_ext_pos": 0.5, "pi_ext_phi": 1.0},
-     "pi_ext_pos 20 -> 0.5, pi_ext_phi 20 -> 1"),
+    (
+        "dynamics precisions 1",
+        "aif",
+        {
+            "pi_x_ext_tool": 1.0,
+            "pi_x_free": 1.0,
+            "pi_x_target": 1.0,
+            "pi_x_int": 1.0,
+            "pi_x_pot": 1.0,
+            "pi_x_grip": 1.0,
+        },
+        "every dynamics precision 1 (tool pathway, levels 1-3, targets, arm joints, potential joints)",
+    ),
+    (
+        "extrinsic precisions 0.5/1",
+        "aif",
+        {"pi_ext_pos": 0.5, "pi_ext_phi": 1.0},
+        "pi_ext_pos 20 -> 0.5, pi_ext_phi 20 -> 1",
+    ),
     ("vision of the arm 0.1", "aif", {"pi_vis_arm": 0.1}, "pi_vis_arm 1.0 -> 0.1"),
     ("vision of the origin 1", "aif", {"pi_vis_origin": 1.0}, "pi_vis_origin 5 -> 1"),
     ("lambda_ext 0.24", "aif", {"lambda_ext": 0.24}, "lambda_ext 0.1 -> 0.8 per 0.3 time units"),
     ("intentions pull targets", "aif", {"pull_target": True}, "pull_target False -> True"),
-    ("discrete gains", "aif", {"a_precision": 0.95, "gamma_policy": 1.0},
-     "a_precision 0.999 -> 0.95, gamma_policy 4 -> 1"),
+    (
+        "discrete gains",
+        "aif",
+        {"a_precision": 0.95, "gamma_policy": 1.0},
+        "a_precision 0.999 -> 0.95, gamma_policy 4 -> 1",
+    ),
     ("no action feed-forward", "aif", {"action_ff": 0.0}, "action_ff 1 -> 0"),
-    ("paper action update", "aif", {"action_gain": 0.3, "action_integrate": True},
-     "action_gain 1 -> 0.3 per 0.3 time units, the action integrated (a += a_dot) instead of set"),
+    (
+        "paper action update",
+        "aif",
+        {"action_gain": 0.3, "action_integrate": True},
+        "action_gain 1 -> 0.3 per 0.3 time units, the action integrated (a += a_dot) instead of set",
+    ),
 )
 """(row name, agent, AgentConfig overrides, what is reverted)."""
 
@@ -112,8 +149,9 @@ def perception_errors(agent: str, options: Mapping[str, Any]) -> dict[str, float
     protocol = ProtocolConfig(conditions=("static",), seed=SEED)
     specs = [make_trial(protocol, "static", k) for k in range(PERCEPTION_LAYOUTS)]
     envs = [ToolReachEnv(condition="static") for _ in specs]
-    obs = stack_observations([e.reset(seed=s.seed, options=s.reset_options())[0]
-                              for e, s in zip(envs, specs, strict=True)])
+    obs = stack_observations(
+        [e.reset(seed=s.seed, options=s.reset_options())[0] for e, s in zip(envs, specs, strict=True)]
+    )
     policy = AIFAgent(cfg, batch_size=len(envs))
     policy.reset(obs)
     hand, grasp = [], []
@@ -128,8 +166,11 @@ def perception_errors(agent: str, options: Mapping[str, Any]) -> dict[str, float
     for e in envs:
         e.close()
     per_layout = np.mean(grasp, axis=0)
-    return {"hand": float(np.mean(hand)), "grasp_point": float(per_layout.mean()),
-            "grasp_point_max": float(per_layout.max())}
+    return {
+        "hand": float(np.mean(hand)),
+        "grasp_point": float(per_layout.mean()),
+        "grasp_point_max": float(per_layout.max()),
+    }
 
 
 def slug(name: str) -> str:
@@ -140,8 +181,24 @@ def slug(name: str) -> str:
 def command(agent: str, options: Mapping[str, Any], seed: int, out: Path, trials: int) -> list[str]:
     """The ``toolreach evaluate`` command of one run (one worker, resumable)."""
     exe = str(Path(sys.executable).with_name("toolreach"))
-    cmd = ["nice", "-n", "10", exe, "evaluate", "--agent", agent, "--seed", str(seed),
-           "--trials", str(trials), "--out", str(out), "--workers", "1", "--no-progress"]
+    cmd = [
+        "nice",
+        "-n",
+        "10",
+        exe,
+        "evaluate",
+        "--agent",
+        agent,
+        "--seed",
+        str(seed),
+        "--trials",
+        str(trials),
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+        "--no-progress",
+    ]
     if out.exists():
         cmd.append("--resume")
     for key, value in options.items():
@@ -190,8 +247,11 @@ def row_stats(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
                 cell[band] = _share([bool(r["success"]) for r in group])
         grips = [abs(r["grip_angle"]) > 90.0 for r in recs if r.get("grip_angle") is not None]
         cell["reversed_grip"] = _share(grips)
-        ends = [r["agent_summary"]["discrete_state"] == "at ball / grasped"
-                for r in recs if r.get("success") and r.get("agent_summary")]
+        ends = [
+            r["agent_summary"]["discrete_state"] == "at ball / grasped"
+            for r in recs
+            if r.get("success") and r.get("agent_summary")
+        ]
         cell["ends_at_ball"] = _share(ends) if ends else None
         out[cond] = cell
     return out
@@ -206,22 +266,36 @@ def _pct(cell: Mapping[str, Any] | None, ci: bool = True) -> str:
     return text
 
 
-def markdown(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], title: str,
-             notes: Mapping[str, str] | None = None,
-             perception: Mapping[str, Mapping[str, float]] | None = None) -> str:
+def markdown(
+    rows: Mapping[str, Mapping[str, Any]],
+    conditions: Sequence[str],
+    title: str,
+    notes: Mapping[str, str] | None = None,
+    perception: Mapping[str, Mapping[str, float]] | None = None,
+) -> str:
     """Accuracy table (% and 95 % Wilson interval), a grips / end-state table and, with
     ``perception`` (:func:`perception_errors` per row), a perception table."""
     groups = ("all", *(b for b, _, _ in SPEED_BANDS))
     head = "| row | " + " | ".join(f"{c} {g}" for c in conditions for g in groups) + " |"
-    lines = [title, "", "## Accuracy, % [95 % interval]", "", head,
-             "|---|" + "---:|" * (len(conditions) * len(groups))]
+    lines = [
+        title,
+        "",
+        "## Accuracy, % [95 % interval]",
+        "",
+        head,
+        "|---|" + "---:|" * (len(conditions) * len(groups)),
+    ]
     for name, stats in rows.items():
         cells = [_pct(stats.get(c, {}).get(g)) for c in conditions for g in groups]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    lines += ["", "## Reversed grips (% of grasps) and discrete end state (% of successful trials"
-              " ending at 'at ball / grasped')", "",
-              "| row | " + " | ".join(f"{c} reversed | {c} ends at ball" for c in conditions) + " |",
-              "|---|" + "---:|" * (2 * len(conditions))]
+    lines += [
+        "",
+        "## Reversed grips (% of grasps) and discrete end state (% of successful trials"
+        " ending at 'at ball / grasped')",
+        "",
+        "| row | " + " | ".join(f"{c} reversed | {c} ends at ball" for c in conditions) + " |",
+        "|---|" + "---:|" * (2 * len(conditions)),
+    ]
     for name, stats in rows.items():
         cells = []
         for c in conditions:
@@ -229,12 +303,18 @@ def markdown(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], t
             cells += [_pct(cell.get("reversed_grip")), _pct(cell.get("ends_at_ball"))]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     if perception:
-        lines += ["", f"## Perception alone (px; the arm moved by a scripted policy, {PERCEPTION_LAYOUTS}"
-                  f" static layouts of base seed {SEED}, steps {PERCEPTION_STEPS // 2}-{PERCEPTION_STEPS})",
-                  "", "| row | hand belief - true hand | grasp point - tool origin, mean | same, worst"
-                  " layout |", "|---|---:|---:|---:|"]
-        lines += [f"| {name} | {e['hand']:.1f} | {e['grasp_point']:.1f} | {e['grasp_point_max']:.1f} |"
-                  for name, e in perception.items()]
+        lines += [
+            "",
+            f"## Perception alone (px; the arm moved by a scripted policy, {PERCEPTION_LAYOUTS}"
+            f" static layouts of base seed {SEED}, steps {PERCEPTION_STEPS // 2}-{PERCEPTION_STEPS})",
+            "",
+            "| row | hand belief - true hand | grasp point - tool origin, mean | same, worst layout |",
+            "|---|---:|---:|---:|",
+        ]
+        lines += [
+            f"| {name} | {e['hand']:.1f} | {e['grasp_point']:.1f} | {e['grasp_point_max']:.1f} |"
+            for name, e in perception.items()
+        ]
     if notes:
         lines += ["", "## Rows", ""] + [f"- **{k}**: {v}" for k, v in notes.items()]
     return "\n".join(lines) + "\n"
@@ -248,8 +328,9 @@ def plot(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], path:
     import matplotlib.pyplot as plt
 
     names = list(rows)
-    fig, axes = plt.subplots(1, len(conditions), figsize=(4.2 * len(conditions), 0.32 * len(names) + 1.5),
-                             sharey=True)
+    fig, axes = plt.subplots(
+        1, len(conditions), figsize=(4.2 * len(conditions), 0.32 * len(names) + 1.5), sharey=True
+    )
     for ax, cond in zip(axes, conditions, strict=True):
         vals, lows, highs = [], [], []
         for n in names:
@@ -260,8 +341,9 @@ def plot(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], path:
             lows.append(max(0.0, 100 * (v - cell["ci"][0])) if cell else 0)
             highs.append(max(0.0, 100 * (cell["ci"][1] - v)) if cell else 0)
         y = range(len(names))
-        colors = ["tab:blue" if "default" in n else "tab:red" if n == "paper preset" else "tab:gray"
-                  for n in names]
+        colors = [
+            "tab:blue" if "default" in n else "tab:red" if n == "paper preset" else "tab:gray" for n in names
+        ]
         ax.barh(y, vals, xerr=[lows, highs], color=colors, capsize=2)
         ax.axvline(vals[names.index("default")], color="tab:blue", lw=0.8, ls="--")
         ax.set_title(cond)
@@ -301,16 +383,23 @@ def ablation_report(out: Path) -> None:
         opts = ", ".join(f"{k}={v}" for k, v in options.items()) or "-"
         notes[name] = f"{what} (agent `{agent}`, options: {opts})"
     conditions = list(DEFAULT_CONDITIONS)
-    sizes = sorted({json.loads((out / "runs" / slug(n) / "config.json").read_text())["protocol"]["n_trials"]
-                    for n in rows})
-    title = (f"# Ablation of the AIF agent\n\nProtocol: 3 conditions x {'/'.join(map(str, sizes))} trials"
-             f" x 3000 steps (trial k at speed k mod 9 px/step) on base seed {SEED}, used for"
-             " nothing else. Each row reverts one departure of the default (or one group) to the"
-             " paper's value; every row faces the same trials. Regenerate with"
-             f" `python scripts/ablation.py --trials {sizes[0] if sizes else 150}`.")
+    sizes = sorted(
+        {
+            json.loads((out / "runs" / slug(n) / "config.json").read_text())["protocol"]["n_trials"]
+            for n in rows
+        }
+    )
+    title = (
+        f"# Ablation of the AIF agent\n\nProtocol: 3 conditions x {'/'.join(map(str, sizes))} trials"
+        f" x 3000 steps (trial k at speed k mod 9 px/step) on base seed {SEED}, used for"
+        " nothing else. Each row reverts one departure of the default (or one group) to the"
+        " paper's value; every row faces the same trials. Regenerate with"
+        f" `python scripts/ablation.py --trials {sizes[0] if sizes else 150}`."
+    )
     write_atomic(out / "table.md", markdown(rows, conditions, title, notes, perception))
-    write_atomic(out / "ablation.json", json.dumps({"seed": SEED, "rows": rows, "perception": perception},
-                                                   indent=1))
+    write_atomic(
+        out / "ablation.json", json.dumps({"seed": SEED, "rows": rows, "perception": perception}, indent=1)
+    )
     if rows:
         plot(rows, conditions, out / "ablation.png")
     print((out / "table.md").read_text())
@@ -333,16 +422,22 @@ def fresh_report(base: Path) -> None:
             for run_dir in dirs:
                 pooled.setdefault(agent, []).extend(load_records(run_dir / "trials.jsonl"))
     rows = {f"{a} (seeds {', '.join(map(str, sorted(seeds[a])))})": row_stats(r) for a, r in pooled.items()}
-    conditions = [c for c in ("static", *DEFAULT_CONDITIONS)
-                  if any(c in stats for stats in rows.values())]
-    title = ("# Fresh-seed results, pooled\n\nFull protocol per base seed; trials pooled over the"
-             " seeds. No choice of the agent was made on these seeds (tuning: base seed 100+)."
-             " Regenerate with `python scripts/ablation.py --fresh " + str(base) + "`.")
+    conditions = [c for c in ("static", *DEFAULT_CONDITIONS) if any(c in stats for stats in rows.values())]
+    title = (
+        "# Fresh-seed results, pooled\n\nFull protocol per base seed; trials pooled over the"
+        " seeds. No choice of the agent was made on these seeds (tuning: base seed 100+)."
+        " Regenerate with `python scripts/ablation.py --fresh " + str(base) + "`."
+    )
     text = markdown(rows, conditions, title)
     by_agent = {a: row_stats(r) for a, r in pooled.items()}
     if "aif" in by_agent and "oracle" in by_agent:
-        text += "\n## AIF / oracle accuracy ratio\n\n| condition | " + " | ".join(
-            ("all", *(b for b, _, _ in SPEED_BANDS))) + " |\n|---|" + "---:|" * 4 + "\n"
+        text += (
+            "\n## AIF / oracle accuracy ratio\n\n| condition | "
+            + " | ".join(("all", *(b for b, _, _ in SPEED_BANDS)))
+            + " |\n|---|"
+            + "---:|" * 4
+            + "\n"
+        )
         for c in conditions:
             cells = []
             for g in ("all", *(b for b, _, _ in SPEED_BANDS)):
@@ -359,12 +454,20 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "ablation")
     ap.add_argument("--jobs", type=int, default=2, help="runs at a time (default 2)")
     ap.add_argument("--no-run", action="store_true", help="only write the report")
-    ap.add_argument("--trials", type=int, default=150,
-                    help="trials per condition (default 150, the full protocol; the committed"
-                         " ablation used 45 = 5 per speed level, for compute)")
+    ap.add_argument(
+        "--trials",
+        type=int,
+        default=150,
+        help="trials per condition (default 150, the full protocol; the committed"
+        " ablation used 45 = 5 per speed level, for compute)",
+    )
     ap.add_argument("--only", nargs="*", default=None, help="row names to run (default all)")
-    ap.add_argument("--fresh", type=Path, default=None,
-                    help="pool the run dirs DIR/<agent>-seed<S>/ into DIR/table.md instead")
+    ap.add_argument(
+        "--fresh",
+        type=Path,
+        default=None,
+        help="pool the run dirs DIR/<agent>-seed<S>/ into DIR/table.md instead",
+    )
     args = ap.parse_args(argv)
     if args.jobs < 1:
         ap.error(f"--jobs must be >= 1, got {args.jobs}")
@@ -380,9 +483,14 @@ def main(argv: Sequence[str] | None = None) -> None:
         unknown = set(args.only or ()) - names
         if unknown:
             ap.error(f"--only: unknown row(s) {sorted(unknown)}; expected some of {sorted(names)}")
-        jobs = [(command(agent, options, SEED, args.out / "runs" / slug(name), args.trials),
-                 args.out / "runs" / slug(name))
-                for name, agent, options, _ in ROWS if args.only is None or name in args.only]
+        jobs = [
+            (
+                command(agent, options, SEED, args.out / "runs" / slug(name), args.trials),
+                args.out / "runs" / slug(name),
+            )
+            for name, agent, options, _ in ROWS
+            if args.only is None or name in args.only
+        ]
         run_all(jobs, args.jobs)
     ablation_report(args.out)
 

@@ -40,7 +40,9 @@ def bench(batch: int, steps: int, warmup: int = 20) -> dict:
     protocol = ProtocolConfig(conditions=("moving_both",), n_trials=9 * batch, n_steps=steps, seed=100)
     specs = [make_trial(protocol, "moving_both", 4 + 9 * k) for k in range(batch)]
     envs = [ToolReachEnv(condition="moving_both") for _ in range(batch)]
-    obs = stack_observations([env.reset(seed=s.seed, options=s.reset_options())[0] for env, s in zip(envs, specs, strict=True)])
+    obs = stack_observations(
+        [env.reset(seed=s.seed, options=s.reset_options())[0] for env, s in zip(envs, specs, strict=True)]
+    )
     policy = make_policy(batch, {})
     policy.reset(obs)
     for _ in range(warmup):
@@ -71,19 +73,23 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--json", default="results/bench_agent.json")
     args = ap.parse_args(argv)
     rows = [bench(b, args.steps) for b in args.batches]
-    head = (f"{'batch':>6} | {'agent ms/step':>22} | {'agent us/trial-step':>22} | "
-            f"{'agent+env ms/step':>22}")
+    head = f"{'batch':>6} | {'agent ms/step':>22} | {'agent us/trial-step':>22} | {'agent+env ms/step':>22}"
     print(head + "\n" + "-" * len(head))
-    print(f"{'':>6} | {'wall':>10} {'cpu':>11} | {'wall':>10} {'cpu':>11} | "
-          f"{'wall':>10} {'cpu':>11}")
+    print(f"{'':>6} | {'wall':>10} {'cpu':>11} | {'wall':>10} {'cpu':>11} | {'wall':>10} {'cpu':>11}")
     for r in rows:
-        print(f"{r['batch']:>6} | {r['agent_ms_per_step_wall']:>10.3f} "
-              f"{r['agent_ms_per_step_cpu']:>11.3f} | {r['agent_us_per_trial_step_wall']:>10.1f} "
-              f"{r['agent_us_per_trial_step_cpu']:>11.1f} | "
-              f"{r['agent_env_ms_per_step_wall']:>10.3f} {r['agent_env_ms_per_step_cpu']:>11.3f}")
-    out = {"config": {k: v for k, v in AgentConfig().__dict__.items()},
-           "python": platform.python_version(), "numpy": np.__version__,
-           "machine": platform.machine(), "results": rows}
+        print(
+            f"{r['batch']:>6} | {r['agent_ms_per_step_wall']:>10.3f} "
+            f"{r['agent_ms_per_step_cpu']:>11.3f} | {r['agent_us_per_trial_step_wall']:>10.1f} "
+            f"{r['agent_us_per_trial_step_cpu']:>11.1f} | "
+            f"{r['agent_env_ms_per_step_wall']:>10.3f} {r['agent_env_ms_per_step_cpu']:>11.3f}"
+        )
+    out = {
+        "config": {k: v for k, v in AgentConfig().__dict__.items()},
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "machine": platform.machine(),
+        "results": rows,
+    }
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(out, indent=1, default=str))

@@ -101,7 +101,9 @@ def bench_drift(steps: int = 3000) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--steps", type=int, default=20000, help="env steps per measurement")
     parser.add_argument("--out", type=Path, default=Path("results/bench_env.json"))
     parser.add_argument("--drift", action="store_true", help="measure joint drift per frame_skip instead")

@@ -78,7 +78,9 @@ def protocol_run(protocol: ProtocolConfig, backend: str, cpus: int) -> tuple[flo
     A whole process, so that everything a user waits for counts (imports, Ray's start and
     its shutdown, which ends in a thread after the run returns).
     """
-    backend_args = ["--workers", str(cpus)] if backend == "local" else ["--backend", "ray", "--ray-cpus", str(cpus)]
+    backend_args = (
+        ["--workers", str(cpus)] if backend == "local" else ["--backend", "ray", "--ray-cpus", str(cpus)]
+    )
     args = [sys.executable, "-m", "toolreach_env.cli", "evaluate", "--agent", "oracle", "--no-progress",
             "--conditions", *protocol.conditions, "--trials", str(protocol.n_trials), "--steps", str(protocol.n_steps),
             "--seed", str(protocol.seed), *backend_args]  # fmt: skip
@@ -98,7 +100,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cpus", type=int, default=2, help="local workers = Ray CPUs (default 2)")
     parser.add_argument("--pairs", type=int, default=2, help="local/ray pairs of full runs (default 2)")
     parser.add_argument("--round-trips", type=int, default=200)
-    parser.add_argument("--fixed-pairs", type=int, default=3, help="local/ray pairs of 1-step runs (default 3)")
+    parser.add_argument(
+        "--fixed-pairs", type=int, default=3, help="local/ray pairs of 1-step runs (default 3)"
+    )
     parser.add_argument("--fixed-only", action="store_true", help="skip the full protocol runs")
     parser.add_argument("--out", type=Path, default=Path("results/bench_ray.json"))
     args = parser.parse_args(argv)
@@ -138,7 +142,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"| shutdown | {costs['shutdown_s']:.2f} s |")
     for backend, mean in fixed_mean.items():
         runs = ", ".join(f"{v:.1f}" for v in fixed[backend])
-        print(f"| fixed cost of a run, {backend} (2 trials x 1 step per condition; {runs} s) | {mean:.2f} s |")
+        print(
+            f"| fixed cost of a run, {backend} (2 trials x 1 step per condition; {runs} s) | {mean:.2f} s |"
+        )
     if len(fixed_mean) == 2:
         print(f"| fixed cost, ray - local | {fixed_mean['ray'] - fixed_mean['local']:+.2f} s |")
     if not pairs:

@@ -134,10 +134,14 @@ def main(argv: list[str] | None = None) -> int:
         f" = {trial_steps:,} trial-steps; {os.cpu_count()} cores; load average"
         f" {load_before[0]:.1f} -> {load_after[0]:.1f}"
     )
-    print(f"| in one process, batches of {args.batch}, alternating | CPU (s) | trial-steps per CPU-s | overhead vs bare |")
+    print(
+        f"| in one process, batches of {args.batch}, alternating | CPU (s) | trial-steps per CPU-s | overhead vs bare |"
+    )
     print("|---|---:|---:|---:|")
     for name, seconds in cpu.items():
-        print(f"| {name} | {seconds:.1f} | {trial_steps / seconds:,.0f} | {100 * (seconds / cpu['bare'] - 1):+.1f} % |")
+        print(
+            f"| {name} | {seconds:.1f} | {trial_steps / seconds:,.0f} | {100 * (seconds / cpu['bare'] - 1):+.1f} % |"
+        )
     print(
         f"full protocol, `toolreach evaluate --agent oracle --workers {args.workers}`:"
         f" {full['wall_s']:.1f} s wall, {full['cpu_s']:.1f} s CPU"

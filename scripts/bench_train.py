@@ -122,7 +122,11 @@ def _single_rate(steps: int) -> float:
 
 
 def bench_stepping(n_envs: int, steps: int, rounds: int) -> dict:
-    rows: dict[str, list[float]] = {"bare pymunk (same scenes)": [], "batched env, vector obs": [], "single env.step, vector obs": []}
+    rows: dict[str, list[float]] = {
+        "bare pymunk (same scenes)": [],
+        "batched env, vector obs": [],
+        "single env.step, vector obs": [],
+    }
     for _ in range(rounds):
         rows["bare pymunk (same scenes)"].append(_bare_rate(n_envs, steps))
         rows["batched env, vector obs"].append(_env_rate(n_envs, steps))
@@ -160,7 +164,12 @@ def main() -> None:
     result = {
         "training": training,
         "stepping": stepping,
-        "settings": {"ppo_steps": args.steps, "rounds": args.rounds, "env_steps": args.env_steps, "n_scenes": 32},
+        "settings": {
+            "ppo_steps": args.steps,
+            "rounds": args.rounds,
+            "env_steps": args.env_steps,
+            "n_scenes": 32,
+        },
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_avg": os.getloadavg()},
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -127,7 +127,9 @@ def _cell(stats: Mapping[str, Any], metric: str) -> str:
     return f"{value:.0f}" if metric == "time" else f"{value:.1f}"
 
 
-def markdown_table(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], protocol: ProtocolConfig) -> str:
+def markdown_table(
+    rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], protocol: ProtocolConfig
+) -> str:
     """One table per metric: agents as rows, condition x speed band as columns."""
     groups = GROUPS
     titles = {
@@ -183,12 +185,20 @@ def plot_learning_curves(model_dirs: Sequence[Path], path: Path) -> bool:
         color = f"C{index}"
         if evals:
             steps = [e["steps"] for e in evals]
-            axes[0].plot(steps, [100 * e["success"] for e in evals], color=color, marker="o", label=f"{directory.name} (all conditions)")
+            axes[0].plot(
+                steps,
+                [100 * e["success"] for e in evals],
+                color=color,
+                marker="o",
+                label=f"{directory.name} (all conditions)",
+            )
             for style, condition in zip(("--", ":", "-."), DEFAULT_CONDITIONS, strict=True):
                 key = f"success_{condition}"
                 if key in evals[0]:
                     label = condition if index == 0 else None
-                    axes[0].plot(steps, [100 * e[key] for e in evals], color=color, ls=style, alpha=0.6, label=label)
+                    axes[0].plot(
+                        steps, [100 * e[key] for e in evals], color=color, ls=style, alpha=0.6, label=label
+                    )
         points = [(c["steps"], c["ep_return_mean"]) for c in curve if c.get("ep_return_mean") is not None]
         if points:
             axes[1].plot(*zip(*points, strict=True), color=color, label=directory.name)
@@ -224,7 +234,9 @@ def sample_efficiency(
     result: dict[str, Any] = {"lines": dict(lines), "algos": {}}
     fig, ax = plt.subplots(figsize=(7, 4.2))
     for index, (algo, dirs) in enumerate(algo_dirs.items()):
-        evaluated = [(d, [(e["steps"], 100 * e["success"]) for e in _read_jsonl(d / "eval.jsonl")]) for d in dirs]
+        evaluated = [
+            (d, [(e["steps"], 100 * e["success"]) for e in _read_jsonl(d / "eval.jsonl")]) for d in dirs
+        ]
         evaluated = [(d, r) for d, r in evaluated if r]
         runs = [r for _, r in evaluated]
         if not runs:
@@ -238,7 +250,14 @@ def sample_efficiency(
         for r in runs:
             xs, ys = np.array(r, dtype=float).T
             ax.plot(xs, ys, color=color, lw=0.7, alpha=0.5)
-        ax.plot(grid, mean, color=color, marker="o", ms=3, label=f"{algo} (mean of {len(runs)} seeds; thin: each seed)")
+        ax.plot(
+            grid,
+            mean,
+            color=color,
+            marker="o",
+            ms=3,
+            label=f"{algo} (mean of {len(runs)} seeds; thin: each seed)",
+        )
         ax.fill_between(grid, values.min(axis=0), values.max(axis=0), color=color, alpha=0.2)
         crossing = None
         if "aif" in lines:
@@ -255,8 +274,13 @@ def sample_efficiency(
             "best_mean_at": int(grid[best]),
             "reaches_aif_at": crossing,
             "per_seed": [
-                {"run": str(d.name), "last_steps": int(r[-1][0]), "last": float(r[-1][1]),
-                 "best": float(max(v for _, v in r)), "best_at": int(max(r, key=lambda e: e[1])[0])}
+                {
+                    "run": str(d.name),
+                    "last_steps": int(r[-1][0]),
+                    "last": float(r[-1][1]),
+                    "best": float(max(v for _, v in r)),
+                    "best_at": int(max(r, key=lambda e: e[1])[0]),
+                }
                 for d, r in evaluated
             ],
         }
@@ -288,7 +312,12 @@ def _runs_dir(out: Path, protocol: ProtocolConfig) -> Path:
 
 
 def _run_agent(
-    name: str, agent: str, options: Mapping[str, Any], protocol: ProtocolConfig, out: Path, args: argparse.Namespace
+    name: str,
+    agent: str,
+    options: Mapping[str, Any],
+    protocol: ProtocolConfig,
+    out: Path,
+    args: argparse.Namespace,
 ) -> list[dict[str, Any]] | None:
     run_dir = _runs_dir(out, protocol) / name
     if args.no_run:
@@ -314,18 +343,32 @@ def _run_agent(
         print(f"compare_agents: {name}: stale run ({exc}); rerunning", file=sys.stderr)
         shutil.rmtree(run_dir)
         result = run(config, run_dir, resume=True)
-    print(f"compare_agents: {name}: {result.new_trials} new trials, {result.wall_time:.0f} s", file=sys.stderr)
+    print(
+        f"compare_agents: {name}: {result.new_trials} new trials, {result.wall_time:.0f} s", file=sys.stderr
+    )
     return list(result.records)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--agents", nargs="+", default=["aif", "aif-paper", "ppo", "sac", "oracle", "random"])
-    parser.add_argument("--ppo-models", nargs="*", type=Path, default=None,
-                        help="PPO model files (default: models/ppo/seed*/model.zip)")
-    parser.add_argument("--sac-models", nargs="*", type=Path, default=None,
-                        help="SAC model files (default: models/sac/seed*/model.zip)")
-    parser.add_argument("--curves-only", action="store_true", help="only the learning-curve figures (no runs)")
+    parser.add_argument(
+        "--ppo-models",
+        nargs="*",
+        type=Path,
+        default=None,
+        help="PPO model files (default: models/ppo/seed*/model.zip)",
+    )
+    parser.add_argument(
+        "--sac-models",
+        nargs="*",
+        type=Path,
+        default=None,
+        help="SAC model files (default: models/sac/seed*/model.zip)",
+    )
+    parser.add_argument(
+        "--curves-only", action="store_true", help="only the learning-curve figures (no runs)"
+    )
     parser.add_argument("--trials", type=int, default=150, help="trials per condition (default 150)")
     parser.add_argument("--steps", type=int, default=3000, help="env steps per trial (default 3000)")
     parser.add_argument("--seed", type=int, default=0, help="base seed of the trials (default 0)")
@@ -359,7 +402,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     given = {"ppo": args.ppo_models, "sac": args.sac_models}
     rl_models = {
-        algo: given[algo] if given[algo] is not None else sorted((ROOT / "models" / algo).glob("seed*/model.zip"))
+        algo: given[algo]
+        if given[algo] is not None
+        else sorted((ROOT / "models" / algo).glob("seed*/model.zip"))
         for algo in given
     }
     rl_dirs = {
@@ -377,7 +422,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         plot_learning_curves(rl_dirs["ppo"], out / "learning_curves.png")
         numbers = sample_efficiency(rl_dirs, lines, out / "sample_efficiency.png")
         (out / "sample_efficiency.json").write_text(json.dumps(numbers, indent=1) + "\n")
-        print(json.dumps({a: {k: v for k, v in n.items() if k not in ("steps", "mean", "min", "max")} for a, n in numbers["algos"].items()}))
+        print(
+            json.dumps(
+                {
+                    a: {k: v for k, v in n.items() if k not in ("steps", "mean", "min", "max")}
+                    for a, n in numbers["algos"].items()
+                }
+            )
+        )
         return 0
     rows: dict[str, Any] = {}
     notes: list[str] = []
@@ -397,7 +449,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                     per_seed[name] = summarize(records)
                     seeds.append(per_seed[name])
             if not seeds:
-                notes.append(f"{agent}: no trained model found under models/{agent}/seed*/ (train one: docs/rl.md)")
+                notes.append(
+                    f"{agent}: no trained model found under models/{agent}/seed*/ (train one: docs/rl.md)"
+                )
                 continue
             label = f"{agent} ({len(seeds)} seeds)"
             rows[label] = seed_spread(seeds, conditions)
@@ -426,7 +480,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name, summary in per_seed.items():
         rows[f"  {name}"] = _single(summary, conditions)
     curves = plot_learning_curves(rl_dirs["ppo"], out / "learning_curves.png")
-    lines = {name: _mean_accuracy(summaries[name], conditions) for name in ("aif", "oracle") if name in summaries}
+    lines = {
+        name: _mean_accuracy(summaries[name], conditions) for name in ("aif", "oracle") if name in summaries
+    }
     numbers = sample_efficiency(rl_dirs, lines, out / "sample_efficiency.png")
     (out / "sample_efficiency.json").write_text(json.dumps(numbers, indent=1) + "\n")
     if not rows:
@@ -437,11 +493,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         table += "\nNotes:\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
     (out / "table.md").write_text(table)
     (out / "comparison.json").write_text(
-        json.dumps({"protocol": protocol.to_dict(), "rows": rows, "notes": notes}, indent=1, default=_json_default) + "\n"
+        json.dumps(
+            {"protocol": protocol.to_dict(), "rows": rows, "notes": notes}, indent=1, default=_json_default
+        )
+        + "\n"
     )
     plot_scores(summaries, out / "scores.png")
     print(table)
-    print(f"written: {out}/table.md, comparison.json, scores.png" + (", learning_curves.png" if curves else ""))
+    print(
+        f"written: {out}/table.md, comparison.json, scores.png" + (", learning_curves.png" if curves else "")
+    )
     return 0
 
 

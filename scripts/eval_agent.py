@@ -82,8 +82,7 @@ def run_group(policy_factory, specs, condition, n_steps, window, env_kwargs, tra
         tip[:, t] = [info["tip_to_ball"] for info in infos]
         grasped[:, t] = [info["grasped"] for info in infos]
         grip[:, t] = [info.get("grip_angle", np.nan) for info in infos]
-    summaries = (policy.policy.episode_summary() if hasattr(policy.policy, "episode_summary")
-                 else [None] * b)
+    summaries = policy.policy.episode_summary() if hasattr(policy.policy, "episode_summary") else [None] * b
     for env in envs:
         env.close()
     res = []
@@ -91,9 +90,16 @@ def run_group(policy_factory, specs, condition, n_steps, window, env_kwargs, tra
         picked = bool(grasped[i, -1])
         err = float(tip[i, -window:].mean())
         pick_step = int(np.argmax(grasped[i])) if picked else -1
-        r = {"index": s.index, "speed": s.speed, "picked": picked, "pick_step": pick_step,
-             "error": err, "success": picked and err < 100.0, "nan": policy.nan_seen,
-             "grip_angle": float(grip[i, pick_step]) if picked else None}
+        r = {
+            "index": s.index,
+            "speed": s.speed,
+            "picked": picked,
+            "pick_step": pick_step,
+            "error": err,
+            "success": picked and err < 100.0,
+            "nan": policy.nan_seen,
+            "grip_angle": float(grip[i, pick_step]) if picked else None,
+        }
         if summaries[i] is not None:
             r["discrete_state"] = summaries[i]["discrete_state"]
         if trace_hand:
@@ -109,32 +115,44 @@ def summarize(paths: list[str]) -> str:
     rows = []
     for p in paths:
         rows += json.loads(Path(p).read_text())["results"]
-    lines = ["| condition | speed | n | agent success | oracle success | ratio | target |"
-             " agent picked | median hand-belief error (px) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "| condition | speed | n | agent success | oracle success | ratio | target |"
+        " agent picked | median hand-belief error (px) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in sorted(rows, key=lambda r: (r["condition"], r["speed"])):
         a, o = r.get("agent_success"), r.get("oracle_success")
         ratio = (a / o) if (a is not None and o) else float("nan")
         target = "" if r["condition"] == "static" else ("0.9" if r["speed"] <= 4 else "0.7")
-        lines.append(f"| {r['condition']} | {r['speed']} | {r['n']} | {a:.2f} | "
-                     f"{'' if o is None else f'{o:.2f}'} | {ratio:.2f} | {target} | "
-                     f"{r.get('agent_picked', float('nan')):.2f} | "
-                     f"{r.get('hand_err_median', float('nan')):.1f} |")
+        lines.append(
+            f"| {r['condition']} | {r['speed']} | {r['n']} | {a:.2f} | "
+            f"{'' if o is None else f'{o:.2f}'} | {ratio:.2f} | {target} | "
+            f"{r.get('agent_picked', float('nan')):.2f} | "
+            f"{r.get('hand_err_median', float('nan')):.1f} |"
+        )
     return "\n".join(lines)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--summarize", nargs="+", default=None,
-                    help="print a markdown table of earlier --json outputs and exit")
+    ap.add_argument(
+        "--summarize",
+        nargs="+",
+        default=None,
+        help="print a markdown table of earlier --json outputs and exit",
+    )
     ap.add_argument("--conditions", nargs="+", default=["static"])
     ap.add_argument("--speeds", nargs="+", type=int, default=[0])
     ap.add_argument("--n", type=int, default=10, help="trials per condition and speed")
     ap.add_argument("--n-static", type=int, default=None, help="trials for static")
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--window", type=int, default=300)
-    ap.add_argument("--seed", type=int, default=100,
-                    help="base seed (default 100: the tuning set; the benchmark seeds 0-9 are for reporting)")
+    ap.add_argument(
+        "--seed",
+        type=int,
+        default=100,
+        help="base seed (default 100: the tuning set; the benchmark seeds 0-9 are for reporting)",
+    )
     ap.add_argument("--oracle", action="store_true", help="also run baselines.oracle")
     ap.add_argument("--no-agent", action="store_true")
     ap.add_argument("--opt", nargs="*", default=[], help="AgentConfig overrides key=value")
@@ -147,8 +165,7 @@ def main(argv=None):
     options = {k: parse_value(v) for k, v in (o.split("=", 1) for o in args.opt)}
     env_kwargs = {k: parse_value(v) for k, v in (o.split("=", 1) for o in args.env_opt)}
     proto = ProtocolConfig.create(env_kwargs=env_kwargs, n_steps=args.steps, seed=args.seed)
-    out = {"options": options, "env_kwargs": env_kwargs, "n": args.n, "steps": args.steps,
-           "results": []}
+    out = {"options": options, "env_kwargs": env_kwargs, "n": args.n, "steps": args.steps, "results": []}
     for cond in args.conditions:
         speeds = [0] if cond == "static" else args.speeds
         for speed in speeds:
@@ -160,8 +177,15 @@ def main(argv=None):
             row = {"condition": cond, "speed": speed, "n": len(specs)}
             if not args.no_agent:
                 t0 = time.perf_counter()
-                res = run_group(lambda b: make_policy(b, env_kwargs, **options), specs, cond,
-                                args.steps, args.window, env_kwargs, trace_hand=True)
+                res = run_group(
+                    lambda b: make_policy(b, env_kwargs, **options),
+                    specs,
+                    cond,
+                    args.steps,
+                    args.window,
+                    env_kwargs,
+                    trace_hand=True,
+                )
                 row["agent_time_s"] = time.perf_counter() - t0
                 row["agent_success"] = float(np.mean([r["success"] for r in res]))
                 row["agent_picked"] = float(np.mean([r["picked"] for r in res]))
@@ -176,14 +200,18 @@ def main(argv=None):
             if args.oracle:
                 from baselines.oracle import make_policy as oracle_policy
 
-                res_o = run_group(lambda b: oracle_policy(b, env_kwargs), specs, cond,
-                                  args.steps, args.window, env_kwargs)
+                res_o = run_group(
+                    lambda b: oracle_policy(b, env_kwargs), specs, cond, args.steps, args.window, env_kwargs
+                )
                 row["oracle_success"] = float(np.mean([r["success"] for r in res_o]))
                 row["oracle_picked"] = float(np.mean([r["picked"] for r in res_o]))
                 row["oracle_trials"] = res_o
             out["results"].append(row)
-            summary = {k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()
-                       if not k.endswith("trials")}
+            summary = {
+                k: (round(v, 3) if isinstance(v, float) else v)
+                for k, v in row.items()
+                if not k.endswith("trials")
+            }
             print(json.dumps(summary), flush=True)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

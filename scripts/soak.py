@@ -57,8 +57,17 @@ def soak(total_steps: int, seed: int, smallest_arena: float | None = None) -> di
     reach = sum(DEFAULT_GEOMETRY.link_lengths) + DEFAULT_GEOMETRY.tool_length
     smallest = 2 * reach if smallest_arena is None else smallest_arena
     stats = {
-        c: {"steps": 0, "episodes": 0, "grasps": 0, "max_speed": 0.0, "max_vision_noise": 0.0,
-            "nan": 0, "outside_arena": 0, "outside_space": 0, "min_wall_gap": math.inf}
+        c: {
+            "steps": 0,
+            "episodes": 0,
+            "grasps": 0,
+            "max_speed": 0.0,
+            "max_vision_noise": 0.0,
+            "nan": 0,
+            "outside_arena": 0,
+            "outside_space": 0,
+            "min_wall_gap": math.inf,
+        }
         for c in CONDITIONS
     }
     done, episode = 0, 0
@@ -71,8 +80,13 @@ def soak(total_steps: int, seed: int, smallest_arena: float | None = None) -> di
         vision, proprio = float(rng.uniform(0, 5)), float(rng.uniform(0, 0.05))
         arena = float(rng.uniform(smallest, 2000.0))
         env = ToolReachEnv(
-            condition, tool_speed=tool_speed, ball_speed=ball_speed, vision_noise_std=vision,
-            proprio_noise_std=proprio, arena_size=arena, start_angles="random",
+            condition,
+            tool_speed=tool_speed,
+            ball_speed=ball_speed,
+            vision_noise_std=vision,
+            proprio_noise_std=proprio,
+            arena_size=arena,
+            start_angles="random",
             obs_mode="vector" if episode % 5 == 0 else "dict",
         )
         half, radius = arena / 2, DEFAULT_GEOMETRY.ball_radius
@@ -93,8 +107,12 @@ def soak(total_steps: int, seed: int, smallest_arena: float | None = None) -> di
             gap = min(half - float(np.abs(points).max()), half - radius - float(np.abs(scene["ball"]).max()))
             s["min_wall_gap"] = min(s["min_wall_gap"], gap)
             s["outside_arena"] += gap < -TOLERANCE
-            s["nan"] += not (_finite(obs) and math.isfinite(reward)
-                             and math.isfinite(info["tip_to_ball"]) and math.isfinite(info["hand_to_origin"]))
+            s["nan"] += not (
+                _finite(obs)
+                and math.isfinite(reward)
+                and math.isfinite(info["tip_to_ball"])
+                and math.isfinite(info["hand_to_origin"])
+            )
             s["outside_space"] += not env.observation_space.contains(obs)
             grasped = grasped or info["grasped"]
         s["grasps"] += grasped
@@ -110,26 +128,36 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="seed of everything drawn (default 0)")
     parser.add_argument("--json", type=Path, help="also write the table as JSON here")
     parser.add_argument(
-        "--smallest-arena", type=float, help="px (default: twice the reach; smaller ones only on code that accepts them)"
+        "--smallest-arena",
+        type=float,
+        help="px (default: twice the reach; smaller ones only on code that accepts them)",
     )
     args = parser.parse_args(argv)
     start = time.perf_counter()
     stats = soak(args.steps, args.seed, args.smallest_arena)
     wall = time.perf_counter() - start
-    print("| condition | steps | episodes | grasped | max speed (px/step) | max vision noise (px) | NaN/inf |"
-          " outside arena | outside observation_space | closest to a wall (px) |")
+    print(
+        "| condition | steps | episodes | grasped | max speed (px/step) | max vision noise (px) | NaN/inf |"
+        " outside arena | outside observation_space | closest to a wall (px) |"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for condition, s in stats.items():
-        print(f"| {condition} | {s['steps']} | {s['episodes']} | {s['grasps']} | {s['max_speed']:.2f} |"
-              f" {s['max_vision_noise']:.2f} | {s['nan']} | {s['outside_arena']} | {s['outside_space']} |"
-              f" {s['min_wall_gap']:.2f} |")
+        print(
+            f"| {condition} | {s['steps']} | {s['episodes']} | {s['grasps']} | {s['max_speed']:.2f} |"
+            f" {s['max_vision_noise']:.2f} | {s['nan']} | {s['outside_arena']} | {s['outside_space']} |"
+            f" {s['min_wall_gap']:.2f} |"
+        )
     failures = sum(s["nan"] + s["outside_arena"] + s["outside_space"] for s in stats.values())
     total = sum(s["steps"] for s in stats.values())
-    print(f"\n{total} steps in {wall:.0f} s ({total / wall:,.0f} steps/s with the checks): "
-          + ("every check passed" if not failures else f"{failures} FAILED CHECKS"))
+    print(
+        f"\n{total} steps in {wall:.0f} s ({total / wall:,.0f} steps/s with the checks): "
+        + ("every check passed" if not failures else f"{failures} FAILED CHECKS")
+    )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"steps": total, "seed": args.seed, "wall_s": wall, "conditions": stats}, indent=2))
+        args.json.write_text(
+            json.dumps({"steps": total, "seed": args.seed, "wall_s": wall, "conditions": stats}, indent=2)
+        )
     return 1 if failures else 0
 
 

@@ -24,8 +24,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 
-
-def command(algo: str, seed: int, timesteps: int | None, out: Path, extra: Sequence[str], resume: bool) -> list[str]:
+def command(
+    algo: str, seed: int, timesteps: int | None, out: Path, extra: Sequence[str], resume: bool
+) -> list[str]:
     """The ``toolreach train`` command line of one seed (run through ``nice -n 10``)."""
     args = [
         "nice", "-n", "10", sys.executable, "-m", "toolreach_env.benchmark.cli", "train", "--algo", algo,
@@ -61,7 +62,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             log = (logs / f"{args.algo}-seed{seed}.log").open("ab")
             cmd = command(args.algo, seed, args.timesteps, out, args.extra, resume)
             print(f"seed {seed}: {' '.join(cmd)}", flush=True)
-            running.append((seed, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT), time.time()))
+            running.append(
+                (seed, subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT), time.time())
+            )
         time.sleep(5)
         for item in list(running):
             seed, proc, began = item

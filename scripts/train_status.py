@@ -67,7 +67,9 @@ def main() -> None:
     if not args.markdown:
         print(json.dumps(rows, indent=1))
         return
-    print("| run | env steps saved | budget | evaluations | success % (newest) | gain over last 20 % | plateau |")
+    print(
+        "| run | env steps saved | budget | evaluations | success % (newest) | gain over last 20 % | plateau |"
+    )
     print("|---|---:|---:|---:|---:|---:|---|")
     for r in rows:
         fmt = lambda v, d=1: "-" if v is None else (f"{v:,.{d}f}" if isinstance(v, float) else f"{v:,}")  # noqa: E731

@@ -129,8 +129,14 @@ def table(study: Any) -> str:
     ]
     for t in sorted(study.trials, key=lambda t: t.number):
         a = t.user_attrs
-        score = f"{t.value:.4f}" if t.value is not None else (f"{max(t.intermediate_values.values()):.4f}" if t.intermediate_values else "-")
-        settings = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in t.params.items())
+        score = (
+            f"{t.value:.4f}"
+            if t.value is not None
+            else (f"{max(t.intermediate_values.values()):.4f}" if t.intermediate_values else "-")
+        )
+        settings = ", ".join(
+            f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in t.params.items()
+        )
         rows.append(
             f"| {t.number} | {t.state.name.lower()} | {a.get('steps', '-')} | {a.get('success', float('nan')):.3f} |"
             f" {a.get('picked', float('nan')):.3f} |"
@@ -144,10 +150,19 @@ def main() -> None:
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--algo", choices=("ppo", "sac"), required=True)
-    parser.add_argument("--trials", type=int, default=8, help="Optuna trials in all (a resumed study counts its finished ones)")
+    parser.add_argument(
+        "--trials",
+        type=int,
+        default=8,
+        help="Optuna trials in all (a resumed study counts its finished ones)",
+    )
     parser.add_argument("--timesteps", type=int, default=60_000, help="env steps per trial")
-    parser.add_argument("--eval-every", type=int, default=20_000, help="env steps between evaluations (pruning points)")
-    parser.add_argument("--eval-trials", type=int, default=3, help="tuning trials per condition per evaluation")
+    parser.add_argument(
+        "--eval-every", type=int, default=20_000, help="env steps between evaluations (pruning points)"
+    )
+    parser.add_argument(
+        "--eval-trials", type=int, default=3, help="tuning trials per condition per evaluation"
+    )
     parser.add_argument("--eval-steps", type=int, default=1000, help="env steps per tuning trial")
     parser.add_argument("--db", type=Path, default=None, help="study storage (default runs/tune/<algo>.db)")
     parser.add_argument("--out", type=Path, default=Path("results/tuning"))
@@ -162,7 +177,9 @@ def main() -> None:
         sampler=optuna.samplers.TPESampler(seed=0, n_startup_trials=4),
         pruner=optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=args.eval_every),
     )
-    done = sum(t.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED) for t in study.trials)
+    done = sum(
+        t.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED) for t in study.trials
+    )
     if done < args.trials:
         study.optimize(lambda t: objective(t, args), n_trials=args.trials - done, catch=(ValueError,))
     text = table(study)
@@ -179,7 +196,10 @@ def main() -> None:
             for t in study.trials
         ],
     }
-    for name, content in ((f"{args.algo}.md", text + "\n"), (f"{args.algo}.json", json.dumps(summary, indent=2) + "\n")):
+    for name, content in (
+        (f"{args.algo}.md", text + "\n"),
+        (f"{args.algo}.json", json.dumps(summary, indent=2) + "\n"),
+    ):
         tmp = args.out / f".{name}.tmp"
         tmp.write_text(content)
         tmp.replace(args.out / name)

@@ -22,18 +22,29 @@ def _module():
 
 def _record(cond: str, speed: int, success: bool, grip: float | None, state: str, trial: int = 0) -> dict:
     # a whole trial record (run directories refuse partial ones), with the keys the report reads
-    return {"condition": cond, "trial": trial, "speed": speed, "success": success, "picked": grip is not None,
-            "time": 500 if success else None, "error": 50.0, "spec": {"seed": trial},
-            "grip_angle": grip, "agent_summary": {"discrete_state": state, "p": 1.0}}
+    return {
+        "condition": cond,
+        "trial": trial,
+        "speed": speed,
+        "success": success,
+        "picked": grip is not None,
+        "time": 500 if success else None,
+        "error": 50.0,
+        "spec": {"seed": trial},
+        "grip_angle": grip,
+        "agent_summary": {"discrete_state": state, "p": 1.0},
+    }
 
 
 def test_row_stats_count_successes_bands_reversed_grips_and_end_states():
     ab = _module()
-    recs = [_record("moving_ball", 0, True, 10.0, "at ball / grasped"),
-            _record("moving_ball", 1, True, 170.0, "at ball / grasped"),
-            _record("moving_ball", 4, False, -120.0, "at tool / grasped"),
-            _record("moving_ball", 7, True, -30.0, "at tool / grasped"),
-            _record("moving_ball", 8, False, None, "at tool / free")]
+    recs = [
+        _record("moving_ball", 0, True, 10.0, "at ball / grasped"),
+        _record("moving_ball", 1, True, 170.0, "at ball / grasped"),
+        _record("moving_ball", 4, False, -120.0, "at tool / grasped"),
+        _record("moving_ball", 7, True, -30.0, "at tool / grasped"),
+        _record("moving_ball", 8, False, None, "at tool / free"),
+    ]
     cell = ab.row_stats(recs)["moving_ball"]
     assert (cell["all"]["k"], cell["all"]["n"]) == (3, 5)
     assert cell["all"]["ci"] == list(wilson_interval(3, 5))
@@ -75,10 +86,15 @@ def test_ablation_rows_have_unique_directories():
 def test_the_report_shows_each_rows_perception_errors():
     ab = _module()
     stats = ab.row_stats([_record("moving_ball", 0, True, 0.0, "at ball / grasped")])
-    text = ab.markdown({"default": stats, "vision of the arm 0.1": stats}, ["moving_ball"], "T",
-                       perception={"default": {"hand": 2.94, "grasp_point": 1.26, "grasp_point_max": 3.1},
-                                   "vision of the arm 0.1": {"hand": 10.6, "grasp_point": 1.26,
-                                                             "grasp_point_max": 3.1}})
+    text = ab.markdown(
+        {"default": stats, "vision of the arm 0.1": stats},
+        ["moving_ball"],
+        "T",
+        perception={
+            "default": {"hand": 2.94, "grasp_point": 1.26, "grasp_point_max": 3.1},
+            "vision of the arm 0.1": {"hand": 10.6, "grasp_point": 1.26, "grasp_point_max": 3.1},
+        },
+    )
     assert "## Perception alone" in text
     assert "| default | 2.9 | 1.3 | 3.1 |" in text
     assert "| vision of the arm 0.1 | 10.6 | 1.3 | 3.1 |" in text

@@ -16,8 +16,7 @@ def _run(condition: str, indices: list[int], n_steps: int, env_kwargs: dict | No
     proto = ProtocolConfig.create(n_steps=n_steps)
     specs = [make_trial(proto, condition, i) for i in indices]
     envs = [toolreach_env.ToolReachEnv(condition=condition, **env_kwargs) for _ in specs]
-    obs_l = [e.reset(seed=s.seed, options=s.reset_options())[0]
-             for e, s in zip(envs, specs, strict=True)]
+    obs_l = [e.reset(seed=s.seed, options=s.reset_options())[0] for e, s in zip(envs, specs, strict=True)]
     keys = list(obs_l[0])
     obs = {k: np.stack([o[k] for o in obs_l]) for k in keys}
     policy = make_policy(len(specs), env_kwargs)

@@ -16,8 +16,7 @@ def _quadrature_log_evidence(mu, eta, eta_m, P, Pi, Pi_m):
     if Pi == 0 and Pi_m == 0:
         return 0.0  # flat priors: the reduced model is the full one
     grid = np.linspace(mu - 12 / np.sqrt(P), mu + 12 / np.sqrt(P), 200001)
-    log_integrand = (_log_normal(grid, mu, P) + _log_normal(grid, eta_m, Pi_m)
-                     - _log_normal(grid, eta, Pi))
+    log_integrand = _log_normal(grid, mu, P) + _log_normal(grid, eta_m, Pi_m) - _log_normal(grid, eta, Pi)
     peak = log_integrand.max()
     return peak + np.log(np.trapezoid(np.exp(log_integrand - peak), grid))
 
@@ -28,10 +27,10 @@ def test_log_evidence_matches_closed_form_integral_on_random_inputs():
         mu, eta, eta_m = rng.normal(size=3)
         Pi, Pi_m = rng.uniform(0.5, 3.0, size=2)
         P = Pi + rng.uniform(0.5, 3.0)  # posterior more precise than the prior
-        got = bmr.log_evidence(np.array([mu]), np.array([eta]), np.array([[eta_m]]),
-                               P, Pi, Pi_m)[0, 0]
-        np.testing.assert_allclose(got, _quadrature_log_evidence(mu, eta, eta_m, P, Pi, Pi_m),
-                                   rtol=1e-6, atol=1e-8)
+        got = bmr.log_evidence(np.array([mu]), np.array([eta]), np.array([[eta_m]]), P, Pi, Pi_m)[0, 0]
+        np.testing.assert_allclose(
+            got, _quadrature_log_evidence(mu, eta, eta_m, P, Pi, Pi_m), rtol=1e-6, atol=1e-8
+        )
 
 
 def test_reduced_posterior_mean_matches_integral():
@@ -40,8 +39,7 @@ def test_reduced_posterior_mean_matches_integral():
     P, Pi, Pi_m = 3.0, 1.2, 0.7
     mu_m, P_m = bmr.reduced_posterior(mu, eta, eta_m, P, Pi, Pi_m)
     grid = np.linspace(-20, 20, 400001)
-    log_q_m = (_log_normal(grid, mu, P) + _log_normal(grid, eta_m, Pi_m)
-               - _log_normal(grid, eta, Pi))
+    log_q_m = _log_normal(grid, mu, P) + _log_normal(grid, eta_m, Pi_m) - _log_normal(grid, eta, Pi)
     w = np.exp(log_q_m - log_q_m.max())
     w /= np.trapezoid(w, grid)
     mean = np.trapezoid(grid * w, grid)
@@ -58,9 +56,11 @@ def test_log_evidence_sums_independent_dimensions_and_models():
     assert got.shape == (2, 5)
     for b in range(2):
         for m in range(5):
-            ref = sum(_quadrature_log_evidence(mu[b, i, j], eta[b, i, j], eta_m[b, m, i, j],
-                                               2.0, 1.0, 1.0)
-                      for i in range(3) for j in range(4))
+            ref = sum(
+                _quadrature_log_evidence(mu[b, i, j], eta[b, i, j], eta_m[b, m, i, j], 2.0, 1.0, 1.0)
+                for i in range(3)
+                for j in range(4)
+            )
             np.testing.assert_allclose(got[b, m], ref, rtol=1e-6)
 
 
@@ -112,43 +112,97 @@ def test_agent_accumulates_evidence_in_every_unit_with_causes_using_the_dynamics
     cfg = AgentConfig()
     params = make_params(cfg)
     state = AgentState(
-        mu_int=np.zeros((1, 5, 3, 2)), mu_int1=np.zeros((1, 5, 3, 2)),
-        mu_ext=np.zeros((1, 5, 3, 3)), mu_ext1=np.zeros((1, 5, 3, 3)),
-        log_ev4=np.zeros((1, 3)), log_ev5=np.zeros((1, 2)), v4=np.zeros((1, 3)),
-        v5=np.zeros((1, 2)), s=np.zeros((1, 6)), D=np.zeros((1, 6)), G=np.zeros((1, 27)),
-        q_pi=np.zeros((1, 27)))
+        mu_int=np.zeros((1, 5, 3, 2)),
+        mu_int1=np.zeros((1, 5, 3, 2)),
+        mu_ext=np.zeros((1, 5, 3, 3)),
+        mu_ext1=np.zeros((1, 5, 3, 3)),
+        log_ev4=np.zeros((1, 3)),
+        log_ev5=np.zeros((1, 2)),
+        v4=np.zeros((1, 3)),
+        v5=np.zeros((1, 2)),
+        s=np.zeros((1, 6)),
+        D=np.zeros((1, 6)),
+        G=np.zeros((1, 27)),
+        q_pi=np.zeros((1, 27)),
+    )
     r = cfg.pi_bmr_post  # posterior precision of each unit = r * its dynamics precision
-    pi_e = {(3, 0): cfg.pi_x_ext, (3, 1): cfg.pi_x_ext_tool, (3, 2): cfg.pi_x_target,
-            (4, 1): cfg.pi_x_ext_tool, (4, 2): cfg.pi_x_target}
+    pi_e = {
+        (3, 0): cfg.pi_x_ext,
+        (3, 1): cfg.pi_x_ext_tool,
+        (3, 2): cfg.pi_x_target,
+        (4, 1): cfg.pi_x_ext_tool,
+        (4, 2): cfg.pi_x_target,
+    }
     pi_i = {(lv, e): (cfg.pi_x_int if e == 0 else cfg.pi_x_pot) for lv in range(4) for e in range(3)}
     pi_i.update({(4, 1): cfg.pi_x_pot, (4, 2): cfg.pi_x_grip})
     assert len(set(pi_e.values()) | set(pi_i.values())) > 2  # the precisions differ
     expect4, expect5 = np.zeros(3), np.zeros(2)
     for _ in range(3):
-        state = state._replace(mu_ext1=rng.normal(size=(1, 5, 3, 3)) * 0.1,
-                               mu_int1=rng.normal(size=(1, 5, 3, 2)) * 0.1)
-        dyn = Dynamics(eta_ext1=rng.normal(size=(1, 5, 3, 3)) * 0.1,
-                       f4_ext=rng.normal(size=(1, 3, 1, 3, 3)) * 0.1,
-                       f5_ext=rng.normal(size=(1, 2, 1, 3, 3)) * 0.1,
-                       eta_int1=rng.normal(size=(1, 5, 3, 2)) * 0.1,
-                       f4_int=rng.normal(size=(1, 3, 4, 3, 1)) * 0.1,
-                       f5_int=rng.normal(size=(1, 2, 1, 3, 2)) * 0.1)
+        state = state._replace(
+            mu_ext1=rng.normal(size=(1, 5, 3, 3)) * 0.1, mu_int1=rng.normal(size=(1, 5, 3, 2)) * 0.1
+        )
+        dyn = Dynamics(
+            eta_ext1=rng.normal(size=(1, 5, 3, 3)) * 0.1,
+            f4_ext=rng.normal(size=(1, 3, 1, 3, 3)) * 0.1,
+            f5_ext=rng.normal(size=(1, 2, 1, 3, 3)) * 0.1,
+            eta_int1=rng.normal(size=(1, 5, 3, 2)) * 0.1,
+            f4_int=rng.normal(size=(1, 3, 4, 3, 1)) * 0.1,
+            f5_int=rng.normal(size=(1, 2, 1, 3, 2)) * 0.1,
+        )
         state = accumulate_evidence(state, params, dyn)
         for m in range(3):
-            expect4[m] += cfg.step_time * (sum(
-                _quadrature_log_evidence(state.mu_ext1[0, 3, e, d], dyn.eta_ext1[0, 3, e, d],
-                                         dyn.f4_ext[0, m, 0, e, d], r * pi_e[3, e], pi_e[3, e], pi_e[3, e])
-                for e in range(3) for d in range(3)) + sum(
-                _quadrature_log_evidence(state.mu_int1[0, lv, e, 0], dyn.eta_int1[0, lv, e, 0],
-                                         dyn.f4_int[0, m, lv, e, 0], r * pi_i[lv, e], pi_i[lv, e], pi_i[lv, e])
-                for lv in range(4) for e in range(3)))
+            expect4[m] += cfg.step_time * (
+                sum(
+                    _quadrature_log_evidence(
+                        state.mu_ext1[0, 3, e, d],
+                        dyn.eta_ext1[0, 3, e, d],
+                        dyn.f4_ext[0, m, 0, e, d],
+                        r * pi_e[3, e],
+                        pi_e[3, e],
+                        pi_e[3, e],
+                    )
+                    for e in range(3)
+                    for d in range(3)
+                )
+                + sum(
+                    _quadrature_log_evidence(
+                        state.mu_int1[0, lv, e, 0],
+                        dyn.eta_int1[0, lv, e, 0],
+                        dyn.f4_int[0, m, lv, e, 0],
+                        r * pi_i[lv, e],
+                        pi_i[lv, e],
+                        pi_i[lv, e],
+                    )
+                    for lv in range(4)
+                    for e in range(3)
+                )
+            )
         for m in range(2):
-            expect5[m] += cfg.step_time * (sum(
-                _quadrature_log_evidence(state.mu_ext1[0, 4, e, d], dyn.eta_ext1[0, 4, e, d],
-                                         dyn.f5_ext[0, m, 0, e, d], r * pi_e[4, e], pi_e[4, e], pi_e[4, e])
-                for e in (1, 2) for d in range(3)) + sum(
-                _quadrature_log_evidence(state.mu_int1[0, 4, e, d], dyn.eta_int1[0, 4, e, d],
-                                         dyn.f5_int[0, m, 0, e, d], r * pi_i[4, e], pi_i[4, e], pi_i[4, e])
-                for e in (1, 2) for d in range(2)))
+            expect5[m] += cfg.step_time * (
+                sum(
+                    _quadrature_log_evidence(
+                        state.mu_ext1[0, 4, e, d],
+                        dyn.eta_ext1[0, 4, e, d],
+                        dyn.f5_ext[0, m, 0, e, d],
+                        r * pi_e[4, e],
+                        pi_e[4, e],
+                        pi_e[4, e],
+                    )
+                    for e in (1, 2)
+                    for d in range(3)
+                )
+                + sum(
+                    _quadrature_log_evidence(
+                        state.mu_int1[0, 4, e, d],
+                        dyn.eta_int1[0, 4, e, d],
+                        dyn.f5_int[0, m, 0, e, d],
+                        r * pi_i[4, e],
+                        pi_i[4, e],
+                        pi_i[4, e],
+                    )
+                    for e in (1, 2)
+                    for d in range(2)
+                )
+            )
     np.testing.assert_allclose(state.log_ev4[0], expect4, rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(state.log_ev5[0], expect5, rtol=1e-6, atol=1e-9)

@@ -32,7 +32,9 @@ def _config(agent: str, batch_size: int) -> RunConfig:
         if agent not in MODELS:
             pytest.skip(f"no committed model for {agent!r}")
         options = (("model", str(MODELS[agent])),)
-    return RunConfig(agent=agent, protocol=PROTOCOL, agent_options=options, batch_size=batch_size, progress=False)
+    return RunConfig(
+        agent=agent, protocol=PROTOCOL, agent_options=options, batch_size=batch_size, progress=False
+    )
 
 
 @pytest.fixture(params=sorted(registered_agents()))

@@ -56,6 +56,6 @@ def test_discrete_posterior_goes_start_tool_ball_and_ends_at_ball_grasped():
         assert final == state_index(2, 1), f"trial {i} ends at {state_name(final)}"
         # the grasped state is believed only once touch reports the grasp
         first_grasp_step = int(np.argmax(grasped[:, i]))
-        believed_grasped = (s[:, i, 1::2].sum(axis=-1) > 0.5)
+        believed_grasped = s[:, i, 1::2].sum(axis=-1) > 0.5
         n_tau = tip.shape[0] // s.shape[0]
         assert not believed_grasped[: first_grasp_step // n_tau].any()

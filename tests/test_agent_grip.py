@@ -34,7 +34,9 @@ def test_beyond_reach_the_hand_points_at_the_origin():
     assert np.isclose(grip, -0.5)  # tool along +x, hand along +y (the origin's bearing)
 
 
-def _beliefs(hand_xy: tuple[float, float], hand_phi: float, origin=(300.0, 0.0), tool_angle=0.0) -> np.ndarray:
+def _beliefs(
+    hand_xy: tuple[float, float], hand_phi: float, origin=(300.0, 0.0), tool_angle=0.0
+) -> np.ndarray:
     mu_ext = np.zeros((1, 5, 3, 3))
     # the tool pathway: a straight arm along +x reaching the origin, the virtual link along the tool
     mu_ext[0, :4, TOOL_E, 0] = np.linspace(origin[0] / 4, origin[0], 4)
@@ -55,5 +57,7 @@ def test_a_hand_on_the_tips_side_is_sent_round_the_origin_not_through_it():
 
 
 def test_a_hand_behind_the_origin_and_aligned_closes_on_it():
-    d_ext, d_theta = pre_grasp_offsets(_beliefs((260.0, 0.0), 0.0), 40.0 / 500.0, 0.25, LAST / 500.0, REACH / 500.0)
+    d_ext, d_theta = pre_grasp_offsets(
+        _beliefs((260.0, 0.0), 0.0), 40.0 / 500.0, 0.25, LAST / 500.0, REACH / 500.0
+    )
     assert np.allclose(d_ext, 0.0) and np.allclose(d_theta, 0.0)

@@ -13,8 +13,9 @@ RTOL = 1e-5
 
 def _random_beliefs(rng: np.random.Generator, shape=(4, 5, 3)):
     mu_int = np.stack((rng.uniform(-1, 1, shape), rng.uniform(0.1, 0.5, shape)), axis=-1)
-    mu_ext = np.stack((rng.uniform(-1, 1, shape), rng.uniform(-1, 1, shape),
-                       rng.uniform(-1, 1, shape)), axis=-1)
+    mu_ext = np.stack(
+        (rng.uniform(-1, 1, shape), rng.uniform(-1, 1, shape), rng.uniform(-1, 1, shape)), axis=-1
+    )
     return mu_int, mu_ext
 
 
@@ -46,10 +47,12 @@ def test_transposed_products_equal_jacobian_transpose():
     err = rng.normal(size=mu_ext.shape)
     _, c, s = K.forward_and_vjp(mu_int, mu_ext)
     ji, je = K.jacobian_int(mu_int, mu_ext), K.jacobian_ext(mu_int, mu_ext)
-    np.testing.assert_allclose(K.vjp_int(err, mu_int[..., 1], c, s),
-                               np.einsum("...kv,...k->...v", ji, err), rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(K.vjp_ext(err, mu_int[..., 1], c, s),
-                               np.einsum("...kv,...k->...v", je, err), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        K.vjp_int(err, mu_int[..., 1], c, s), np.einsum("...kv,...k->...v", ji, err), rtol=1e-12, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        K.vjp_ext(err, mu_int[..., 1], c, s), np.einsum("...kv,...k->...v", je, err), rtol=1e-12, atol=1e-12
+    )
 
 
 def test_chain_forward_makes_every_extrinsic_error_zero():
@@ -67,8 +70,9 @@ def test_chain_jacobian_matches_finite_differences():
         for v in range(2):
             e = np.zeros_like(mu_int)
             e[:, k, :, v] = h
-            num = (units.chain_predictions(mu_int + e).pred
-                   - units.chain_predictions(mu_int - e).pred) / (2 * h)
+            num = (units.chain_predictions(mu_int + e).pred - units.chain_predictions(mu_int - e).pred) / (
+                2 * h
+            )
             np.testing.assert_allclose(J[:, :, :, :, k, v], num, rtol=RTOL, atol=1e-8)
 
 
@@ -77,8 +81,10 @@ def test_chain_velocity_is_time_derivative_of_predictions():
     mu_int, _ = _random_beliefs(rng, (2, 5, 3))
     mu_int1 = rng.normal(size=mu_int.shape)
     h = 1e-6
-    num = (units.chain_predictions(mu_int + h * mu_int1).pred
-           - units.chain_predictions(mu_int - h * mu_int1).pred) / (2 * h)
+    num = (
+        units.chain_predictions(mu_int + h * mu_int1).pred
+        - units.chain_predictions(mu_int - h * mu_int1).pred
+    ) / (2 * h)
     got = units.chain_velocity(units.chain_predictions(mu_int), mu_int1)
     np.testing.assert_allclose(got, num, rtol=RTOL, atol=1e-8)
 
@@ -88,12 +94,15 @@ def test_first_order_error_uses_the_same_jacobians():
     mu_int, mu_ext = _random_beliefs(rng)
     mu_int1, mu_ext1 = rng.normal(size=mu_int.shape), rng.normal(size=mu_ext.shape)
     base = np.zeros((1, 1, 3, 3))
-    err = units.prediction_errors(mu_int, mu_ext, base, np.zeros((4, 4)),
-                                  np.zeros(mu_ext.shape[:-1] + (2,)), np.zeros((5, 3)))
+    err = units.prediction_errors(
+        mu_int, mu_ext, base, np.zeros((4, 4)), np.zeros(mu_ext.shape[:-1] + (2,)), np.zeros((5, 3))
+    )
     par1 = units.parent_extrinsic(mu_ext1, base)
     par = units.parent_extrinsic(mu_ext, base)
-    expect = mu_ext1 - (np.einsum("...kv,...v->...k", K.jacobian_int(mu_int, par), mu_int1)
-                        + np.einsum("...kv,...v->...k", K.jacobian_ext(mu_int, par), par1))
+    expect = mu_ext1 - (
+        np.einsum("...kv,...v->...k", K.jacobian_int(mu_int, par), mu_int1)
+        + np.einsum("...kv,...v->...k", K.jacobian_ext(mu_int, par), par1)
+    )
     got = units.first_order_errors(mu_int, mu_int1, mu_ext1, base, err)
     np.testing.assert_allclose(got, expect, atol=1e-12)
 
@@ -108,12 +117,16 @@ def test_backward_messages_are_the_gradient_through_the_chain():
 
     def free_energy(q):
         pred = units.chain_predictions(q).pred
-        return 0.5 * (pi_pos[..., None] * (y - pred[..., :2]) ** 2).sum() + 0.5 * (
-            pi_phi * (y_phi - pred[..., 2]) ** 2).sum()
+        return (
+            0.5 * (pi_pos[..., None] * (y - pred[..., :2]) ** 2).sum()
+            + 0.5 * (pi_phi * (y_phi - pred[..., 2]) ** 2).sum()
+        )
 
     chain = units.chain_predictions(mu_int)
-    force = np.concatenate((pi_pos[..., None] * (y - chain.pred[..., :2]),
-                            (pi_phi * (y_phi - chain.pred[..., 2]))[..., None]), axis=-1)
+    force = np.concatenate(
+        (pi_pos[..., None] * (y - chain.pred[..., :2]), (pi_phi * (y_phi - chain.pred[..., 2]))[..., None]),
+        axis=-1,
+    )
     got = units.intrinsic_messages(chain, units.backward_messages(chain, force))
     num = np.zeros_like(mu_int)
     h = 1e-6
@@ -135,11 +148,13 @@ def test_gauss_newton_step_solves_the_normal_equations():
     Jf = J.reshape(2, 5, 3, 3, 10)
     for b in range(2):
         for e in range(3):
-            H = sum(pi[0, i, e, c] * np.outer(Jf[b, i, e, c], Jf[b, i, e, c])
-                    for i in range(5) for c in range(3))
+            H = sum(
+                pi[0, i, e, c] * np.outer(Jf[b, i, e, c], Jf[b, i, e, c]) for i in range(5) for c in range(3)
+            )
             H += np.diag(prior[0, :, e].reshape(-1) + 0.01)
-            np.testing.assert_allclose(H @ step[b, :, e].reshape(-1), grad[b, :, e].reshape(-1),
-                                       rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(
+                H @ step[b, :, e].reshape(-1), grad[b, :, e].reshape(-1), rtol=1e-9, atol=1e-9
+            )
 
 
 @pytest.mark.parametrize("a", [-3.5, -1.0, -0.2, 0.0, 0.999, 1.0, 2.7])
@@ -167,8 +182,7 @@ def test_pathway_gauss_newton_equals_general_solver_on_joint_angles():
     sel[:, 0] = True
     sel[4, 1] = True
     a = units.gauss_newton_step(J, pi, grad, prior, 0.01, sel)
-    b = units.joint_gauss_newton_step(Jp, pi.transpose(0, 2, 1, 3).reshape(1, 3, 15), grad,
-                                      prior, 0.01)
+    b = units.joint_gauss_newton_step(Jp, pi.transpose(0, 2, 1, 3).reshape(1, 3, 15), grad, prior, 0.01)
     np.testing.assert_allclose(b[..., 0], a[..., 0], rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(b[:, 4, :, 1], a[:, 4, :, 1], rtol=1e-10, atol=1e-12)
     assert np.all(b[:, :4, :, 1] == 0.0)

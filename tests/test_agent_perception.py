@@ -60,8 +60,9 @@ def _hand_error(cfg: AgentConfig) -> float:
 def test_sweep_solver_tracks_a_moving_arm_better_than_plain_euler():
     """One Euler step of Algorithms 5-6 per iteration (the Jacobi solver) lags a moving arm;
     the Gauss-Newton sweep does not."""
-    jacobi = AgentConfig(ext_solver="jacobi", dt=0.1, pi_ext_pos=2.0, pi_ext_phi=2.0,
-                         precondition=False, pi_ext1=0.0)
+    jacobi = AgentConfig(
+        ext_solver="jacobi", dt=0.1, pi_ext_pos=2.0, pi_ext_phi=2.0, precondition=False, pi_ext1=0.0
+    )
     assert _hand_error(AgentConfig()) < 0.2 * _hand_error(jacobi)
 
 
@@ -73,8 +74,9 @@ def _perceive_layouts(cfg: AgentConfig, trials: list[int], steps: int = 200) -> 
     protocol = ProtocolConfig(conditions=("static",), seed=7)
     specs = [make_trial(protocol, "static", k) for k in trials]
     envs = [toolreach_env.ToolReachEnv(condition="static") for _ in specs]
-    obs = stack_observations([e.reset(seed=s.seed, options=s.reset_options())[0]
-                              for e, s in zip(envs, specs, strict=True)])
+    obs = stack_observations(
+        [e.reset(seed=s.seed, options=s.reset_options())[0] for e, s in zip(envs, specs, strict=True)]
+    )
     agent = AIFAgent(cfg, batch_size=len(envs))
     agent.reset(obs)
     for t in range(steps):
@@ -107,6 +109,10 @@ def test_with_the_exact_curvature_a_free_tools_grasp_point_is_perceived_on_its_o
 def test_with_the_exact_curvature_a_prior_whose_gate_is_closed_changes_nothing(solver):
     """The in-hand prior acts only once touch reports the grasp: before it, neither its
     gradient nor its curvature (the step's preconditioner) may touch the beliefs."""
-    runs = [_perceive_layouts(AgentConfig(ext_solver=solver, gn_gated_priors=True, pi_in_hand=p),
-                              [0, 2], steps=60)[0] for p in (20.0, 0.0)]
+    runs = [
+        _perceive_layouts(
+            AgentConfig(ext_solver=solver, gn_gated_priors=True, pi_in_hand=p), [0, 2], steps=60
+        )[0]
+        for p in (20.0, 0.0)
+    ]
     np.testing.assert_array_equal(runs[0].trace()["mu_int"], runs[1].trace()["mu_int"])

@@ -32,8 +32,11 @@ def _inputs(cfg: AgentConfig, n: int = 2, seed: int = 3):
 
 
 def _arrays(state) -> dict[str, np.ndarray]:
-    return {name: np.array(value) for name, value in zip(state._fields, state, strict=True)
-            if isinstance(value, np.ndarray)}
+    return {
+        name: np.array(value)
+        for name, value in zip(state._fields, state, strict=True)
+        if isinstance(value, np.ndarray)
+    }
 
 
 def test_every_configurable_solver_is_in_the_table_and_only_those():
@@ -92,8 +95,25 @@ def test_shell_keeps_the_state_and_record_of_the_functional_step():
     for key, value in _arrays(state).items():
         np.testing.assert_array_equal(getattr(agent.state, key), value, err_msg=key)
     tr = agent.trace()
-    assert list(tr) == ["mu_int", "mu_int1", "mu_ext", "mu_ext1", "log_ev4", "log_ev5", "v4", "v5", "s",
-                        "D", "G", "q_pi", "hand_px", "eps_ext", "eps_vis", "eps_prop", "action"]
+    assert list(tr) == [
+        "mu_int",
+        "mu_int1",
+        "mu_ext",
+        "mu_ext1",
+        "log_ev4",
+        "log_ev5",
+        "v4",
+        "v5",
+        "s",
+        "D",
+        "G",
+        "q_pi",
+        "hand_px",
+        "eps_ext",
+        "eps_vis",
+        "eps_prop",
+        "action",
+    ]
     np.testing.assert_array_equal(tr["eps_prop"], record.eps_prop)
     agent.perceive(batched)
     assert "action" not in agent.trace() and "eps_prop" in agent.trace()

@@ -98,9 +98,7 @@ def test_the_source_tree_holds_the_three_layers():
 @pytest.mark.parametrize("module", sorted(MODULES))
 def test_no_module_imports_upward(module):
     order = {"world": 0, "benchmark": 1, "agents": 2}
-    upward = sorted(
-        target for target in GRAPH[module] if order[_layer(target)] > order[_layer(module)]
-    )
+    upward = sorted(target for target in GRAPH[module] if order[_layer(target)] > order[_layer(module)])
     assert not upward, f"{module} ({_layer(module)}) imports {upward} from a layer above it"
 
 
@@ -113,9 +111,7 @@ def test_agents_do_not_import_each_other(module):
     assert not others, f"{module} imports another agent package: {others}"
 
 
-@pytest.mark.parametrize(
-    "module", sorted(m for m in MODULES if _layer(m) != "agents")
-)
+@pytest.mark.parametrize("module", sorted(m for m in MODULES if _layer(m) != "agents"))
 def test_world_and_benchmark_name_no_agent_module(module):
     named = [
         (line, text)
@@ -219,10 +215,17 @@ def test_a_package_registers_its_agent_the_way_the_built_in_ones_do(tmp_path):
     (info / "entry_points.txt").write_text("[toolreach.agents]\nstill = my_agents:make_policy\n")
     env = {"PYTHONPATH": str(tmp_path), "SDL_VIDEODRIVER": "dummy", "PATH": "/usr/bin:/bin"}
     listed = subprocess.run(
-        [sys.executable, "-m", "toolreach_env.cli", "agents"], cwd=tmp_path, env=env, capture_output=True, text=True
+        [sys.executable, "-m", "toolreach_env.cli", "agents"],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
     )
     assert listed.returncode == 0, listed.stderr
-    assert any(line.split()[:3] == ["still", "my_agents:make_policy", "available"] for line in listed.stdout.splitlines())
+    assert any(
+        line.split()[:3] == ["still", "my_agents:make_policy", "available"]
+        for line in listed.stdout.splitlines()
+    )
     evaluated = subprocess.run(
         [sys.executable, "-m", "toolreach_env.cli", "evaluate", "--agent", "still", "--conditions", "static",
          "--trials", "1", "--steps", "20", "--workers", "1", "--no-progress", "--out", str(tmp_path / "run")],

@@ -36,7 +36,9 @@ def test_oracle_grasps_moving_tools_and_tracks_moving_balls():
 
 
 def test_random_stays_near_zero():
-    rate, _ = _success_rate("random", ProtocolConfig(conditions=("static", "moving_ball"), n_trials=10, n_steps=700))
+    rate, _ = _success_rate(
+        "random", ProtocolConfig(conditions=("static", "moving_ball"), n_trials=10, n_steps=700)
+    )
     assert rate <= 0.1
 
 
@@ -57,7 +59,9 @@ def test_planar_jacobian_matches_finite_differences():
         for i in range(4):
             step = np.zeros(4)
             step[i] = 1e-6
-            numeric[:, i] = (_forward(angles + step, lengths)[-1] - _forward(angles - step, lengths)[-1]) / 2e-6
+            numeric[:, i] = (
+                _forward(angles + step, lengths)[-1] - _forward(angles - step, lengths)[-1]
+            ) / 2e-6
         np.testing.assert_allclose(jacobian, numeric, atol=1e-4)
 
 

@@ -37,8 +37,14 @@ SMALL = ["--conditions", "static", "moving_ball", "--trials", "6", "--steps", "4
 
 
 def _cli(*args: str, timeout: float = 120, stage: str | None = None, **kwargs) -> subprocess.CompletedProcess:
-    command = [sys.executable, str(TESTS / "fault_tools.py"), stage] if stage else [sys.executable, "-m", "toolreach_env.cli"]
-    return subprocess.run([*command, *args], cwd=TESTS, env=ENV, capture_output=True, text=True, timeout=timeout, **kwargs)
+    command = (
+        [sys.executable, str(TESTS / "fault_tools.py"), stage]
+        if stage
+        else [sys.executable, "-m", "toolreach_env.cli"]
+    )
+    return subprocess.run(
+        [*command, *args], cwd=TESTS, env=ENV, capture_output=True, text=True, timeout=timeout, **kwargs
+    )
 
 
 def _error_line(proc: subprocess.CompletedProcess) -> str:
@@ -58,7 +64,11 @@ def _exit_code(argv: list[str]) -> int:
 
 def _in_process_error(argv: list[str], capsys) -> str:
     assert _exit_code(argv) == 2
-    err = [line for line in capsys.readouterr().err.strip().splitlines() if not line.startswith("toolreach: note:")]
+    err = [
+        line
+        for line in capsys.readouterr().err.strip().splitlines()
+        if not line.startswith("toolreach: note:")
+    ]
     assert len(err) == 1 and err[0].startswith("toolreach: error: "), err
     return err[0]
 
@@ -71,7 +81,23 @@ def _keys(records):
 def reference(tmp_path_factory) -> Path:
     """An uninterrupted oracle run of SMALL: what every interrupted-and-resumed run must equal."""
     out = tmp_path_factory.mktemp("reference") / "run"
-    assert main(["evaluate", "--agent", "oracle", "--out", str(out), "--workers", "1", "--batch-size", "2", *SMALL]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--agent",
+                "oracle",
+                "--out",
+                str(out),
+                "--workers",
+                "1",
+                "--batch-size",
+                "2",
+                *SMALL,
+            ]
+        )
+        == 0
+    )
     return out
 
 
@@ -90,18 +116,43 @@ def _assert_same_run(out: Path, reference: Path) -> None:
 
 def test_concurrent_resumes_on_one_directory_write_every_trial_once(tmp_path):
     out = tmp_path / "run"
-    args = ["evaluate", "--agent", "fault_tools:make_slow_start_policy", "--conditions", "static", "--trials", "3"]
-    args += ["--steps", "30", "--batch-size", "3", "--workers", "1", "--no-progress", "--out", str(out), "--resume"]
+    args = [
+        "evaluate",
+        "--agent",
+        "fault_tools:make_slow_start_policy",
+        "--conditions",
+        "static",
+        "--trials",
+        "3",
+    ]
+    args += [
+        "--steps",
+        "30",
+        "--batch-size",
+        "3",
+        "--workers",
+        "1",
+        "--no-progress",
+        "--out",
+        str(out),
+        "--resume",
+    ]
     command = [sys.executable, "-m", "toolreach_env.cli", *args]
-    first = subprocess.Popen(command, cwd=TESTS, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = subprocess.Popen(
+        command, cwd=TESTS, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     time.sleep(1.0)
-    second = subprocess.Popen(command, cwd=TESTS, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    second = subprocess.Popen(
+        command, cwd=TESTS, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     results = [(p.wait(timeout=120), p.communicate()[1]) for p in (first, second)]
     lines = (out / "trials.jsonl").read_bytes().splitlines()
     assert len(lines) == 3, f"{len(lines)} lines for 3 trials"
     assert len(set(_keys(load_records(out / "trials.jsonl")))) == 3
     for code, err in results:
-        assert code == 0 or (code == 2 and "another run is using" in err and len(err.strip().splitlines()) == 1), err
+        assert code == 0 or (
+            code == 2 and "another run is using" in err and len(err.strip().splitlines()) == 1
+        ), err
 
 
 # --------------------------------------------------------------------------- defect 3
@@ -122,7 +173,9 @@ def test_compare_refuses_a_run_with_a_trial_stored_twice(tmp_path, capsys):
     lines = path.read_bytes().splitlines(keepends=True)
     path.write_bytes(b"".join(lines) + lines[3])
     capsys.readouterr()
-    message = _in_process_error(["compare", str(random_run), str(oracle_run), "--out", str(tmp_path / "cmp")], capsys)
+    message = _in_process_error(
+        ["compare", str(random_run), str(oracle_run), "--out", str(tmp_path / "cmp")], capsys
+    )
     assert "twice" in message and "lines 4 and 13" in message and "sed -i '13d'" in message
     assert not (tmp_path / "cmp.md").exists()
 
@@ -155,7 +208,9 @@ def test_compare_and_figures_refuse_a_truncated_config_in_one_line(tmp_path, cap
     config = random_run / "config.json"
     config.write_bytes(config.read_bytes()[:100])
     capsys.readouterr()
-    assert "config.json is damaged" in _in_process_error(["compare", str(random_run), str(oracle_run)], capsys)
+    assert "config.json is damaged" in _in_process_error(
+        ["compare", str(random_run), str(oracle_run)], capsys
+    )
     argv = ["figures", str(random_run), "--only", "e", "--out", str(tmp_path / "figs")]
     assert "config.json is damaged" in _in_process_error(argv, capsys)
 
@@ -189,7 +244,9 @@ def test_the_start_sampler_gives_up_instead_of_looping_forever():
         "except ValueError as exc:\n"
         "    print(exc)\n"
     )
-    done = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=ENV, capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, env=ENV, capture_output=True, text=True, timeout=60
+    )
     assert "no start position for the tool" in done.stdout, done.stderr
 
 
@@ -197,15 +254,21 @@ def test_every_accepted_geometry_lays_out_its_trials():
     """The smallest arm, a long tool and the smallest arena the env accepts still lay out quickly."""
     from toolreach_env.benchmark.protocol import ProtocolConfig, make_trials
 
-    for env in ({"link_lengths": (28, 28, 28, 28), "tool_length": 3000.0, "arena_size": 6224.0},
-                {"link_lengths": (28, 28, 28, 28), "tool_length": 1.0, "arena_size": 226.0}):
+    for env in (
+        {"link_lengths": (28, 28, 28, 28), "tool_length": 3000.0, "arena_size": 6224.0},
+        {"link_lengths": (28, 28, 28, 28), "tool_length": 1.0, "arena_size": 226.0},
+    ):
         ToolReachEnv(**env).close()
-        protocol = ProtocolConfig.create(env, conditions=("static", "moving_tool", "moving_both"), n_trials=200)
+        protocol = ProtocolConfig.create(
+            env, conditions=("static", "moving_tool", "moving_both"), n_trials=200
+        )
         assert len(make_trials(protocol)) == 600
 
 
 def test_a_billion_trials_is_refused_in_one_line_at_once():
-    message = _error_line(_cli("evaluate", "--agent", "oracle", "--trials", "1000000000", "--no-progress", timeout=30))
+    message = _error_line(
+        _cli("evaluate", "--agent", "oracle", "--trials", "1000000000", "--no-progress", timeout=30)
+    )
     assert "--trials" in message and "100000" in message
 
 
@@ -214,7 +277,19 @@ def test_a_billion_trials_is_refused_in_one_line_at_once():
 
 def test_a_start_that_fails_before_any_trial_does_not_block_the_corrected_rerun(tmp_path, capsys):
     out = tmp_path / "run"
-    base = ["evaluate", "--agent", "aif", "--conditions", "static", "--trials", "1", "--steps", "5", "--workers", "1"]
+    base = [
+        "evaluate",
+        "--agent",
+        "aif",
+        "--conditions",
+        "static",
+        "--trials",
+        "1",
+        "--steps",
+        "5",
+        "--workers",
+        "1",
+    ]
     base += ["--no-progress", "--out", str(out)]
     assert "gain_evidence" in _in_process_error([*base, "--agent-option", "gain_evidence=abc"], capsys)
     assert not (out / "config.json").exists()
@@ -235,11 +310,29 @@ def test_an_empty_config_left_by_a_full_disk_does_not_block_a_directory_without_
 
 @pytest.mark.parametrize(
     ("option", "name"),
-    [("gain_evidence=abc", "gain_evidence"), ("gain_evidence=NaN", "NaN"), ("n_iter=1.5", "n_iter"),
-     ("horizon=2.5", "horizon"), ("intention_ff=1", "intention_ff"), ("no_such_field=1", "no_such_field")],
+    [
+        ("gain_evidence=abc", "gain_evidence"),
+        ("gain_evidence=NaN", "NaN"),
+        ("n_iter=1.5", "n_iter"),
+        ("horizon=2.5", "horizon"),
+        ("intention_ff=1", "intention_ff"),
+        ("no_such_field=1", "no_such_field"),
+    ],
 )
 def test_ill_typed_agent_options_give_one_error_line(option, name, tmp_path, capsys):
-    argv = ["evaluate", "--agent", "aif", "--conditions", "static", "--trials", "1", "--steps", "5", "--workers", "1"]
+    argv = [
+        "evaluate",
+        "--agent",
+        "aif",
+        "--conditions",
+        "static",
+        "--trials",
+        "1",
+        "--steps",
+        "5",
+        "--workers",
+        "1",
+    ]
     argv += ["--no-progress", "--out", str(tmp_path / "run"), "--agent-option", option]
     assert name in _in_process_error(argv, capsys)
     assert not (tmp_path / "run").exists()
@@ -254,21 +347,61 @@ def test_ill_typed_agent_options_give_one_error_line(option, name, tmp_path, cap
     ],
 )
 def test_extreme_arguments_give_one_error_line(argv, name, tmp_path):
-    base = ["evaluate", "--agent", "oracle", "--trials", "1", "--steps", "5", "--workers", "1", "--no-progress"]
+    base = [
+        "evaluate",
+        "--agent",
+        "oracle",
+        "--trials",
+        "1",
+        "--steps",
+        "5",
+        "--workers",
+        "1",
+        "--no-progress",
+    ]
     assert name in _error_line(_cli(*base, "--out", str(tmp_path / "run"), *argv, timeout=60))
 
 
 def test_trace_onto_a_file_and_a_corrupt_trace_give_one_error_line(tmp_path, capsys):
     target = tmp_path / "a_file"
     target.write_text("x")
-    argv = ["trace", "--condition", "static", "--steps", "5", "--trials", "1", "--no-progress", "--out", str(target)]
+    argv = [
+        "trace",
+        "--condition",
+        "static",
+        "--steps",
+        "5",
+        "--trials",
+        "1",
+        "--no-progress",
+        "--out",
+        str(target),
+    ]
     assert "is a file" in _in_process_error(argv, capsys)
     run_dir = tmp_path / "run"
-    assert main(["trace", "--condition", "static", "--steps", "20", "--trials", "1", "--no-progress", "--out", str(run_dir)]) == 0
+    assert (
+        main(
+            [
+                "trace",
+                "--condition",
+                "static",
+                "--steps",
+                "20",
+                "--trials",
+                "1",
+                "--no-progress",
+                "--out",
+                str(run_dir),
+            ]
+        )
+        == 0
+    )
     (trace,) = (run_dir / "traces").glob("*.npz")
     trace.write_bytes(trace.read_bytes()[:200])
     capsys.readouterr()
-    assert "cannot be read" in _in_process_error(["figures", str(run_dir), "--only", "b", "--out", str(tmp_path / "f")], capsys)
+    assert "cannot be read" in _in_process_error(
+        ["figures", str(run_dir), "--only", "b", "--out", str(tmp_path / "f")], capsys
+    )
 
 
 def _children(pid: int) -> list[int]:
@@ -295,8 +428,12 @@ def test_a_killed_worker_stops_the_run_in_one_line_and_resume_completes_it(tmp_p
     args = ["evaluate", "--agent", "oracle", "--out", str(out), "--workers", "2", "--batch-size", "2"]
     args += [a if a != "40" else "400" for a in SMALL]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "toolreach_env.cli", *args], cwd=TESTS, env=ENV, stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True,
+        [sys.executable, "-m", "toolreach_env.cli", *args],
+        cwd=TESTS,
+        env=ENV,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     deadline = time.monotonic() + 60
     workers: list[int] = []
@@ -326,7 +463,19 @@ def test_a_horizon_of_20_is_refused_before_any_memory_is_spent(tmp_path):
     def cap_memory() -> None:
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
-    args = ["evaluate", "--agent", "aif", "--conditions", "static", "--trials", "1", "--steps", "5", "--workers", "1"]
+    args = [
+        "evaluate",
+        "--agent",
+        "aif",
+        "--conditions",
+        "static",
+        "--trials",
+        "1",
+        "--steps",
+        "5",
+        "--workers",
+        "1",
+    ]
     args += ["--no-progress", "--out", str(tmp_path / "run"), "--agent-option", "horizon=20"]
     message = _error_line(_cli(*args, timeout=120, preexec_fn=cap_memory))
     assert "horizon=20" in message and "[1, 6]" in message
@@ -378,7 +527,9 @@ def test_loose_env_arguments_are_refused_naming_the_argument(kwargs, name):
         ToolReachEnv(**kwargs)
 
 
-@pytest.mark.parametrize("key", ["tool_angle", "tool_direction", "ball_direction", "tool_pos", "start_angles"])
+@pytest.mark.parametrize(
+    "key", ["tool_angle", "tool_direction", "ball_direction", "tool_pos", "start_angles"]
+)
 def test_ill_typed_reset_options_are_refused_naming_the_option(key):
     env = ToolReachEnv("moving_both")
     with pytest.raises(ValueError, match=rf"options\['{key}'\]='x' is invalid"):
@@ -397,7 +548,17 @@ def test_a_ppo_option_of_the_wrong_type_is_refused_naming_it(tmp_path, capsys):
     model = tmp_path / "model.zip"
     model.write_bytes(b"not read: the option is checked first")
     argv = ["evaluate", "--agent", "ppo", "--model", str(model), "--agent-option", "deterministic=abc"]
-    argv += ["--trials", "1", "--steps", "5", "--workers", "1", "--no-progress", "--out", str(tmp_path / "run")]
+    argv += [
+        "--trials",
+        "1",
+        "--steps",
+        "5",
+        "--workers",
+        "1",
+        "--no-progress",
+        "--out",
+        str(tmp_path / "run"),
+    ]
     message = _in_process_error(argv, capsys)
     assert "deterministic='abc'" in message and "true or false" in message
 
@@ -428,8 +589,11 @@ def test_sigterm_while_resuming_keeps_every_trial(tmp_path, reference):
     args = ["evaluate", "--agent", "oracle", "--out", str(out), "--workers", "1", "--batch-size", "2", *SMALL]
     assert _cli(*args, stage="mid-run").returncode == -signal.SIGKILL
     proc = subprocess.Popen(
-        [sys.executable, "-m", "toolreach_env.cli", *args, "--resume"], cwd=TESTS, env=ENV,
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        [sys.executable, "-m", "toolreach_env.cli", *args, "--resume"],
+        cwd=TESTS,
+        env=ENV,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
     )
     path = out / "trials.jsonl"
     deadline = time.monotonic() + 60
@@ -452,8 +616,12 @@ def test_a_second_run_into_a_directory_in_use_is_refused_and_writes_nothing(tmp_
     held = ["evaluate", "--agent", "fault_tools:make_held_policy", "--agent-option", f"hold={hold}"]
     held += ["--out", str(out), "--workers", "1", "--batch-size", "2", *SMALL]
     first = subprocess.Popen(
-        [sys.executable, "-m", "toolreach_env.cli", *held], cwd=TESTS, env=ENV, stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE, text=True,
+        [sys.executable, "-m", "toolreach_env.cli", *held],
+        cwd=TESTS,
+        env=ENV,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
     )
     started = Path(f"{hold}.started")
     deadline = time.monotonic() + 60
@@ -511,7 +679,9 @@ def test_a_damaged_config_beside_results_is_refused_with_the_way_out(tmp_path, c
     (out / "config.json").write_text('{"protocol": ')
     capsys.readouterr()
     message = _in_process_error([*argv, "--resume"], capsys)
-    assert "config.json is damaged" in message and "12 trial results" in message and "another --out" in message
+    assert (
+        "config.json is damaged" in message and "12 trial results" in message and "another --out" in message
+    )
 
 
 # --------------------------------------------------------------------------- full and read-only disks
@@ -523,7 +693,9 @@ def _tmpfs(path: Path, size: str):
     path.mkdir()
     if os.geteuid() != 0:
         pytest.skip("mounting a tmpfs needs root")
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True)
+    mounted = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)], capture_output=True
+    )
     if mounted.returncode != 0:
         pytest.skip(f"cannot mount a tmpfs here: {mounted.stderr.decode().strip()}")
     try:
@@ -535,7 +707,18 @@ def _tmpfs(path: Path, size: str):
 def test_a_full_disk_stops_the_run_in_one_line_keeps_whole_records_and_resume_completes(tmp_path, reference):
     with _tmpfs(tmp_path / "disk", "12k") as disk:
         out = disk / "run"
-        args = ["evaluate", "--agent", "oracle", "--out", str(out), "--workers", "1", "--batch-size", "2", *SMALL]
+        args = [
+            "evaluate",
+            "--agent",
+            "oracle",
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--batch-size",
+            "2",
+            *SMALL,
+        ]
         message = _error_line(_cli(*args))
         assert "No space left on device" in message and "--resume" in message
         written = load_records(out / "trials.jsonl")
@@ -551,7 +734,18 @@ def test_a_full_disk_stops_the_run_in_one_line_keeps_whole_records_and_resume_co
 def test_a_full_disk_while_writing_the_summary_keeps_every_trial(tmp_path, reference):
     with _tmpfs(tmp_path / "disk", "40k") as disk:
         out = disk / "run"
-        args = ["evaluate", "--agent", "oracle", "--out", str(out), "--workers", "1", "--batch-size", "2", *SMALL]
+        args = [
+            "evaluate",
+            "--agent",
+            "oracle",
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--batch-size",
+            "2",
+            *SMALL,
+        ]
         message = _error_line(_cli(*args))  # the records fit, the plot does not
         assert "No space left on device" in message and "every trial result is kept" in message
         assert len(load_records(out / "trials.jsonl")) == 12
@@ -567,7 +761,9 @@ def test_a_read_only_disk_gives_one_error_line_and_leaves_results_untouched(tmp_
         partial = disk / "partial"
         assert _cli(*args, "--out", str(partial)).returncode == 0
         (partial / "summary.json").unlink()  # as a run stopped after 7 trials leaves it
-        (partial / "trials.jsonl").write_bytes(b"".join((partial / "trials.jsonl").read_bytes().splitlines(True)[:7]))
+        (partial / "trials.jsonl").write_bytes(
+            b"".join((partial / "trials.jsonl").read_bytes().splitlines(True)[:7])
+        )
         before = (partial / "trials.jsonl").read_bytes()
         subprocess.run(["mount", "-o", "remount,ro", str(disk)], check=True)
         assert "Read-only file system" in _error_line(_cli(*args, "--out", str(partial), "--resume"))

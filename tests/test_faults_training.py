@@ -61,9 +61,7 @@ sys.exit(main(sys.argv[3:]))
 
 
 def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, *args], cwd=cwd, capture_output=True, text=True, timeout=300
-    )
+    return subprocess.run([sys.executable, *args], cwd=cwd, capture_output=True, text=True, timeout=300)
 
 
 def _train_argv(out: Path, budget: int = BUDGET) -> list[str]:
@@ -126,5 +124,8 @@ def test_sigterm_saves_the_state_in_one_line_and_resume_continues_from_it(tmp_pa
     stopped = saving.final_model_intact(out)
     assert stopped is not None and stopped < 1_000_000  # model.zip holds the interrupted state
     budget = stopped + 128
-    assert cli.main(["train", "--timesteps", str(budget), "--out", str(out), "--resume", "--no-progress", *TINY]) == 0
+    assert (
+        cli.main(["train", "--timesteps", str(budget), "--out", str(out), "--resume", "--no-progress", *TINY])
+        == 0
+    )
     assert saving.final_model_intact(out) >= budget

@@ -25,7 +25,9 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("run")
     args = ["--trials", "2", "--steps", str(STEPS), "--workers", "1", "--no-progress"]
     assert main(["evaluate", "--agent", "aif", "--out", str(out), *args]) == 0
-    assert main(["trace", "--condition", "moving_both", "--trial", "1", "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(["trace", "--condition", "moving_both", "--trial", "1", "--out", str(out), "--no-progress"]) == 0
+    )
     return out
 
 
@@ -36,8 +38,11 @@ def test_trace_has_every_step_and_the_run_protocol(run_dir: Path) -> None:
     assert meta["condition"] == "moving_both" and meta["trial"] == 1 and meta["speed"] == 1.0
     np.testing.assert_allclose(arrays["s"][0].sum(axis=-1), 1.0, atol=1e-5)
     np.testing.assert_allclose(arrays["p_action"][0].sum(axis=-1), 1.0, atol=1e-5)
-    record = next(json.loads(line) for line in (run_dir / "trials.jsonl").read_text().splitlines()
-                  if '"moving_both"' in line and '"trial": 1,' in line)
+    record = next(
+        json.loads(line)
+        for line in (run_dir / "trials.jsonl").read_text().splitlines()
+        if '"moving_both"' in line and '"trial": 1,' in line
+    )
     # the traced trial replays the run's trial: same grasp step
     assert (record["pick_step"] or -1) == meta["grasp_step"]
 
@@ -72,12 +77,16 @@ def test_figures_have_the_paper_panels(run_dir: Path) -> None:
         (["figures", "{run}", "--only", "a,z"], "unknown figure 'z'"),
         (["figures", "{run}", "--only", "b", "--trial", "7"], "no trace *-007"),
         (["figures", "{empty}", "--only", "e"], "not a run directory"),
-        (["trace", "--condition", "moving_both", "--trial", "2", "--trials", "2", "--out", "{empty}"],
-         "trial=2 is out of range: expected an index in [0, 1]"),
+        (
+            ["trace", "--condition", "moving_both", "--trial", "2", "--trials", "2", "--out", "{empty}"],
+            "trial=2 is out of range: expected an index in [0, 1]",
+        ),
         (["trace", "--condition", "flying", "--out", "{empty}"], "condition='flying' is invalid"),
     ],
 )
-def test_bad_input_is_one_clear_error(run_dir: Path, tmp_path: Path, capsys, argv: list[str], message: str) -> None:
+def test_bad_input_is_one_clear_error(
+    run_dir: Path, tmp_path: Path, capsys, argv: list[str], message: str
+) -> None:
     argv = [a.replace("{run}", str(run_dir)).replace("{empty}", str(tmp_path)) for a in argv]
     assert main(argv + (["--no-progress"] if argv[0] == "trace" else [])) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -86,8 +95,22 @@ def test_bad_input_is_one_clear_error(run_dir: Path, tmp_path: Path, capsys, arg
 
 def test_video_with_belief_overlays_is_playable(tmp_path: Path) -> None:
     out = tmp_path / "aif.mp4"
-    argv = ["video", "--agent", "aif", "--condition", "moving_both", "--trial", "4", "--steps", "30",
-            "--every", "3", "--out", str(out), "--no-progress"]
+    argv = [
+        "video",
+        "--agent",
+        "aif",
+        "--condition",
+        "moving_both",
+        "--trial",
+        "4",
+        "--steps",
+        "30",
+        "--every",
+        "3",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     assert main(argv) == 0
     frames = [f for f in imageio.get_reader(out)]
     assert len(frames) == 11  # steps 0, 3, ..., 27 and the last one
@@ -161,10 +184,12 @@ def test_update_components_sum_to_the_extrinsic_update() -> None:
     mu_int[..., 1] = np.abs(mu_int[..., 1]) + 0.1
     mu_ext = rng.normal(0, 0.5, (b, 5, 3, 3))
     mu_ext1 = rng.normal(0, 0.1, (b, 5, 3, 3))
-    err = prediction_errors(mu_int, mu_ext, params.base, rng.normal(size=(b, 4)),
-                            rng.normal(size=(b, 5, 3, 2)), params.vis_mask)
+    err = prediction_errors(
+        mu_int, mu_ext, params.base, rng.normal(size=(b, 4)), rng.normal(size=(b, 5, 3, 2)), params.vis_mask
+    )
     dyn = rng.normal(0, 0.1, (b, 5, 3, 3))
     parts = extrinsic_update_components(mu_int, mu_ext1, err, params.pi_ext, params.pi_vis, dyn)
-    total, _ = extrinsic_update(mu_int, mu_ext1, err, params.pi_ext * err.eps_ext, params.pi_vis,
-                                np.zeros_like(dyn), dyn)
+    total, _ = extrinsic_update(
+        mu_int, mu_ext1, err, params.pi_ext * err.eps_ext, params.pi_vis, np.zeros_like(dyn), dyn
+    )
     np.testing.assert_allclose(parts.sum(axis=1), total, atol=1e-12)

@@ -25,7 +25,9 @@ WITHOUT_RL = "import sys; sys.modules['torch'] = None; sys.modules['stable_basel
 def _cli_without_rl(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     code = WITHOUT_RL + f"from toolreach_env.benchmark.cli import main; sys.exit(main({args!r}))"
     env = {**os.environ, "SDL_VIDEODRIVER": "dummy"}
-    return subprocess.run([sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-c", code], cwd=cwd, env=env, capture_output=True, text=True, timeout=120
+    )
 
 
 def test_version_is_the_installed_distributions(capsys):
@@ -51,7 +53,7 @@ def test_licence_is_an_spdx_expression_with_its_file():
 def test_rl_extra_takes_a_torch_range_not_a_pin():
     (torch,) = [r for r in PYPROJECT["project"]["optional-dependencies"]["rl"] if r.startswith("torch")]
     assert "==" not in torch and ">=" in torch
-    assert 'torch==' in (ROOT / "Makefile").read_text()  # the exact build: the Makefile's step only
+    assert "torch==" in (ROOT / "Makefile").read_text()  # the exact build: the Makefile's step only
 
 
 def test_is_success_is_in_every_info():
@@ -70,7 +72,9 @@ def test_is_success_turns_true_with_the_tip_on_the_ball():
     _, info = env.reset(seed=0)
     hand = env.unwrapped.scene_state()["joints"][-1]
     # tool origin on the hand, pointing along +x; the ball just past the tip
-    obs, info = env.reset(seed=0, options={"tool_pos": hand, "tool_angle": 0.0, "ball_pos": hand + [150.0, 0.0]})
+    obs, info = env.reset(
+        seed=0, options={"tool_pos": hand, "tool_angle": 0.0, "ball_pos": hand + [150.0, 0.0]}
+    )
     _, _, _, _, info = env.step(np.zeros(4, np.float32))
     assert info["grasped"] and info["tip_to_ball"] < 100.0
     assert info["is_success"] is True

@@ -13,7 +13,9 @@ from toolreach_env.benchmark.paired import compare_runs, mcnemar_exact, paired_b
 scipy_stats = pytest.importorskip("scipy.stats")
 
 
-@pytest.mark.parametrize("first_only, second_only", [(0, 0), (1, 6), (6, 1), (3, 3), (0, 9), (12, 30), (64, 0)])
+@pytest.mark.parametrize(
+    "first_only, second_only", [(0, 0), (1, 6), (6, 1), (3, 3), (0, 9), (12, 30), (64, 0)]
+)
 def test_mcnemar_exact_equals_scipys_two_sided_binomial_test(first_only, second_only):
     n = first_only + second_only
     expected = 1.0 if n == 0 else scipy_stats.binomtest(first_only, n, 0.5).pvalue
@@ -74,7 +76,14 @@ def _constructed_runs():
 def test_compare_runs_pairs_trials_and_counts_outcomes():
     first, second = _constructed_runs()
     (c,) = compare_runs(first, second)
-    assert (c.condition, c.n, c.both, c.first_only, c.second_only, c.neither) == ("moving_ball", 15, 5, 7, 1, 2)
+    assert (c.condition, c.n, c.both, c.first_only, c.second_only, c.neither) == (
+        "moving_ball",
+        15,
+        5,
+        7,
+        1,
+        2,
+    )
     assert c.mcnemar_p == pytest.approx(scipy_stats.binomtest(1, 8, 0.5).pvalue)
     assert (c.time.n, c.time.mean) == (5, -50.0)  # time only where both succeed
     assert (c.error.n, c.error.mean) == (15, -20.0)

@@ -411,7 +411,9 @@ def test_resume_continues_a_run_that_holds_only_its_final_model(tmp_path: Path) 
 # ------------------------------------------------------------------------------ issue 13: training state
 
 
-def test_a_half_saved_final_model_is_never_used_resume_republishes_the_newest_checkpoint(tmp_path: Path) -> None:
+def test_a_half_saved_final_model_is_never_used_resume_republishes_the_newest_checkpoint(
+    tmp_path: Path,
+) -> None:
     run = tmp_path / "run"
     _train(run, 256)
     # an interrupted final save: new statistics beside another save's model
@@ -447,10 +449,24 @@ def test_a_second_training_in_the_same_directory_is_refused_while_the_first_hold
     assert _snapshot(run) == before
 
 
-def test_swapped_normalisation_statistics_are_a_different_evaluation_configuration(tmp_path: Path, capsys) -> None:
+def test_swapped_normalisation_statistics_are_a_different_evaluation_configuration(
+    tmp_path: Path, capsys
+) -> None:
     a, b = _train(tmp_path / "a", 64).model_path, _train(tmp_path / "b", 128, seed=4).model_path
     out = tmp_path / "eval"
-    argv = ["evaluate", "--agent", "ppo", "--model", str(a), "--trials", "1", "--steps", "20", "--out", str(out)]
+    argv = [
+        "evaluate",
+        "--agent",
+        "ppo",
+        "--model",
+        str(a),
+        "--trials",
+        "1",
+        "--steps",
+        "20",
+        "--out",
+        str(out),
+    ]
     assert _exit_code([*argv, "--no-progress", "--workers", "1"]) == 0
     state = json.loads((a.parent / "train_state.json").read_text())
     shutil.copyfile(policy.stats_path(b), policy.stats_path(a))
@@ -489,7 +505,10 @@ def test_sac_trains_resumes_with_its_replay_buffer_and_evaluates_like_ppo(tmp_pa
     assert json.loads((run / "train_state.json").read_text())["num_timesteps"] == 256
     buffers = sorted((run / "checkpoints").glob("model_replay_buffer_*_steps.pkl"))
     assert [b.name for b in buffers] == ["model_replay_buffer_256_steps.pkl"]  # the newest checkpoint only
-    assert cli.main(["train", "--algo", "sac", "--timesteps", "384", "--out", str(run), "--resume", *SAC_TINY]) == 0
+    assert (
+        cli.main(["train", "--algo", "sac", "--timesteps", "384", "--out", str(run), "--resume", *SAC_TINY])
+        == 0
+    )
     state = json.loads((run / "train_state.json").read_text())
     assert state["num_timesteps"] == 384 and state["sessions"][-1]["session_steps"] == 128
     out = tmp_path / "eval"

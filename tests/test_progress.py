@@ -74,9 +74,26 @@ def test_video_in_a_log_has_no_carriage_returns(tmp_path):
     """`toolreach video` with stderr to a file: plain lines, no bar."""
     out = tmp_path / "v.gif"
     done = subprocess.run(
-        [sys.executable, "-m", "toolreach_env.cli", "video", "--agent", "oracle", "--condition", "static",
-         "--steps", "30", "--every", "10", "--out", str(out)],
-        capture_output=True, text=True, timeout=120, env={"SDL_VIDEODRIVER": "dummy", **__import__("os").environ},
+        [
+            sys.executable,
+            "-m",
+            "toolreach_env.cli",
+            "video",
+            "--agent",
+            "oracle",
+            "--condition",
+            "static",
+            "--steps",
+            "30",
+            "--every",
+            "10",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={"SDL_VIDEODRIVER": "dummy", **__import__("os").environ},
     )
     assert done.returncode == 0, done.stderr
     assert "\r" not in done.stderr

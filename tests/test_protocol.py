@@ -172,7 +172,9 @@ def test_wilson_interval_matches_published_values():
     assert wilson_interval(150, 150) == pytest.approx((0.9750, 1.0), abs=1e-4)
 
 
-@pytest.mark.parametrize(("df", "value"), [(1, 12.706), (2, 4.303), (5, 2.571), (16, 2.120), (30, 2.042), (120, 1.980)])
+@pytest.mark.parametrize(
+    ("df", "value"), [(1, 12.706), (2, 4.303), (5, 2.571), (16, 2.120), (30, 2.042), (120, 1.980)]
+)
 def test_t_quantile_matches_the_t_table(df, value):
     assert t_quantile(0.975, df) == pytest.approx(value, abs=1e-3)
 

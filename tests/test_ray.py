@@ -35,8 +35,12 @@ SMALL = ProtocolConfig(conditions=("static", "moving_both"), n_trials=4, n_steps
 # Ray >= 2.61 starts a head with token authentication: the head and every client of this
 # module share one token (earlier Ray ignores the variable)
 RAY_TOKEN = secrets.token_hex(32)
-ENV = {**os.environ, "SDL_VIDEODRIVER": "dummy", "PYTHONPATH": str(Path(__file__).parent),
-       "RAY_AUTH_TOKEN": RAY_TOKEN}
+ENV = {
+    **os.environ,
+    "SDL_VIDEODRIVER": "dummy",
+    "PYTHONPATH": str(Path(__file__).parent),
+    "RAY_AUTH_TOKEN": RAY_TOKEN,
+}
 
 
 def _free_port() -> int:
@@ -180,7 +184,11 @@ def test_evaluate_with_address_ships_the_model_files_and_the_working_directory_p
     shipped = args + ["--agent-option", "expect_shipped=true", "--agent-option", f"pid_dir={markers}"]
     on_ray = subprocess.run(
         _cli(*shipped, "--backend", "ray", "--address", head, "--out", str(tmp_path / "ray")),
-        cwd=folder, env=env, capture_output=True, text=True, timeout=180,
+        cwd=folder,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=180,
     )
     assert on_ray.returncode == 0, on_ray.stderr
     assert "| static | 3 |" in on_ray.stdout
@@ -189,7 +197,11 @@ def test_evaluate_with_address_ships_the_model_files_and_the_working_directory_p
     resets = [path.name.split("-")[0] for path in markers.iterdir()]
     assert resets.count("driver") == 1 and resets.count("shipped") >= 2, resets
     local = subprocess.run(
-        _cli(*args, "--workers", "1", "--out", str(tmp_path / "local")), cwd=folder, env=env, capture_output=True, text=True
+        _cli(*args, "--workers", "1", "--out", str(tmp_path / "local")),
+        cwd=folder,
+        env=env,
+        capture_output=True,
+        text=True,
     )
     assert local.returncode == 0, local.stderr
     ray_records = load_records(tmp_path / "ray" / "trials.jsonl")
@@ -204,7 +216,9 @@ def test_killing_the_driver_then_resume_loses_and_duplicates_nothing(head, tmp_p
             "--no-progress"]  # fmt: skip
     out = tmp_path / "killed"
     ray_args = [*args, "--backend", "ray", "--address", head, "--out", str(out)]
-    proc = subprocess.Popen(_cli(*ray_args), cwd=REPO, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        _cli(*ray_args), cwd=REPO, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     path = out / "trials.jsonl"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and (not path.exists() or len(path.read_bytes().splitlines()) < 2):
@@ -214,7 +228,9 @@ def test_killing_the_driver_then_resume_loses_and_duplicates_nothing(head, tmp_p
     written = load_records(path)
     assert 2 <= len(written) < 10, "the driver should have been killed mid-run"
     assert not (out / "summary.json").exists()
-    resumed = subprocess.run(_cli(*ray_args, "--resume"), cwd=REPO, env=ENV, capture_output=True, text=True, timeout=180)
+    resumed = subprocess.run(
+        _cli(*ray_args, "--resume"), cwd=REPO, env=ENV, capture_output=True, text=True, timeout=180
+    )
     assert resumed.returncode == 0, resumed.stderr
     records = load_records(path)
     assert len(records) == 10 and len(_by_key(records)) == 10
@@ -259,15 +275,23 @@ def test_a_node_running_other_code_fails_loudly(head, tmp_path):
     fingerprint = config.fingerprint()
     fingerprint["code"]["agent"] = "0" * 64  # as if the driver ran another version of the agent
     stream = run_ray(config, fingerprint, lambda cpus: _batches(make_trials(SMALL), None, cpus))
-    with pytest.raises(CodeMismatchError, match=r"runs other code than the driver \(agent code: driver 000000000000"):
+    with pytest.raises(
+        CodeMismatchError, match=r"runs other code than the driver \(agent code: driver 000000000000"
+    ):
         list(stream)
 
 
 @pytest.mark.parametrize(
     "args, what",
     [
-        (["evaluate", "--agent", "random", "--trials", "1", "--steps", "5", "--backend", "ray"], "--backend ray"),
-        (["sweep", "--agent", "oracle", "--grid", "gain=0.5,0.7", "--trials", "1", "--steps", "5"], "toolreach sweep"),
+        (
+            ["evaluate", "--agent", "random", "--trials", "1", "--steps", "5", "--backend", "ray"],
+            "--backend ray",
+        ),
+        (
+            ["sweep", "--agent", "oracle", "--grid", "gain=0.5,0.7", "--trials", "1", "--steps", "5"],
+            "toolreach sweep",
+        ),
     ],
     ids=["evaluate", "sweep"],
 )
@@ -290,7 +314,9 @@ def test_a_two_point_grid_sweep_writes_run_directories_reruns_the_best_and_reuse
     from toolreach_env.benchmark.sweep import SweepSpec, run_sweep
 
     protocol = ProtocolConfig(conditions=("static", "moving_ball"), n_trials=2, n_steps=200, seed=100)
-    spec = SweepSpec(agent="oracle", protocol=protocol, grid=(("gain", (0.05, 0.7)),), objective="error_mean", confirm=1)
+    spec = SweepSpec(
+        agent="oracle", protocol=protocol, grid=(("gain", (0.05, 0.7)),), objective="error_mean", confirm=1
+    )
     args = ["sweep", "--agent", "oracle", "--grid", "gain=0.05,0.7", "--objective", "error_mean", "--confirm", "1",
             "--conditions", "static", "moving_ball", "--trials", "2", "--steps", "200", "--address", head,
             "--out", "sweep"]  # fmt: skip
@@ -307,7 +333,9 @@ def test_a_two_point_grid_sweep_writes_run_directories_reruns_the_best_and_reuse
     assert [p["params"] for p in result.points] == [{"gain": 0.7}, {"gain": 0.05}]  # lower error first
     for point in result.points:
         config, summary = load_run(point["run"])  # an ordinary run directory
-        assert config["agent_options"]["gain"] == point["params"]["gain"] and config["protocol"]["seed"] == 100
+        assert (
+            config["agent_options"]["gain"] == point["params"]["gain"] and config["protocol"]["seed"] == 100
+        )
         records = run_trials(_config("oracle", protocol=protocol, agent_options=tuple(point["params"].items())),
                              make_trials(protocol))  # fmt: skip
         errors = [summarize(records)[c]["overall"]["error_mean"] for c in protocol.conditions]
@@ -331,7 +359,9 @@ def test_two_training_seeds_on_ray_tune_report_their_evaluations_and_resume(head
 
     from baselines.rl.tune import tune_training
 
-    rows = tune_training("ppo", tmp_path / "exp", seeds=[0, 1], timesteps=2048, overrides=TINY_PPO, address=head)
+    rows = tune_training(
+        "ppo", tmp_path / "exp", seeds=[0, 1], timesteps=2048, overrides=TINY_PPO, address=head
+    )
     assert sorted(r["seed"] for r in rows) == [0, 1]
     curves = []
     for row in rows:

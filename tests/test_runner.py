@@ -135,7 +135,9 @@ def test_sigterm_mid_run_then_resume_gives_the_uninterrupted_summary(tmp_path):
     written = load_records(path)
     assert 2 <= len(written) < 8, "the run should have been stopped mid-way"
     assert not (out / "summary.json").exists()
-    resumed = subprocess.run(_cli(*args, "--out", str(out), "--resume"), cwd=REPO, env=env, capture_output=True)
+    resumed = subprocess.run(
+        _cli(*args, "--out", str(out), "--resume"), cwd=REPO, env=env, capture_output=True
+    )
     assert resumed.returncode == 0, resumed.stderr.decode()
     whole = tmp_path / "whole"
     subprocess.run(_cli(*args, "--out", str(whole)), cwd=REPO, env=env, check=True, capture_output=True)

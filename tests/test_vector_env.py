@@ -10,7 +10,15 @@ from toolreach_env import ToolReachEnv
 from toolreach_env.vector import SingleView, ToolReachVectorEnv
 from toolreach_env.wrappers import vector_observation
 
-INFO_KEYS = ("grasped", "grasp_step", "hand_to_origin", "tip_to_ball", "success_now", "tool_speed", "ball_speed")
+INFO_KEYS = (
+    "grasped",
+    "grasp_step",
+    "hand_to_origin",
+    "tip_to_ball",
+    "success_now",
+    "tool_speed",
+    "ball_speed",
+)
 
 
 def _towards_tool(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -43,8 +51,19 @@ def _assert_same_step(single: tuple, batched: tuple, i: int) -> None:
         ("moving_both", {"obs_mode": "vector", "grasp_radius": 60.0}),
         ("static", {"obs_mode": "vector", "grasp_radius": 15.0}),
         ("moving_tool", {"vision_noise_std": 2.0, "proprio_noise_std": 0.01, "grasp_radius": 60.0}),
-        ("moving_ball", {"obs_mode": "vector", "ball_speed": 20.0, "reward_mode": "sparse", "grasp_radius": 60.0}),
-        ("moving_both", {"obs_mode": "vector", "joint_limits": [(-170, 170)] * 4, "start_angles": "random", "grasp_radius": 60.0}),
+        (
+            "moving_ball",
+            {"obs_mode": "vector", "ball_speed": 20.0, "reward_mode": "sparse", "grasp_radius": 60.0},
+        ),
+        (
+            "moving_both",
+            {
+                "obs_mode": "vector",
+                "joint_limits": [(-170, 170)] * 4,
+                "start_angles": "random",
+                "grasp_radius": 60.0,
+            },
+        ),
     ],
 )
 def test_every_sub_env_plays_the_single_envs_episode_with_the_same_seed(condition: str, kwargs: dict) -> None:

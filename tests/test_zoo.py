@@ -73,12 +73,18 @@ def test_zoo_trains_ppo_with_the_shipped_file_and_the_benchmark_evaluates_it(tmp
         next(handle)  # the monitor's JSON header line
         assert "is_success" in next(csv.reader(handle))
     # the README's step: the statistics beside the model, then `toolreach evaluate --agent ppo`
-    shutil.copy(run / "toolreach-ToolReachStatic-v0" / "vecnormalize.pkl", run / "toolreach-ToolReachStatic-v0.vecnormalize.pkl")
+    shutil.copy(
+        run / "toolreach-ToolReachStatic-v0" / "vecnormalize.pkl",
+        run / "toolreach-ToolReachStatic-v0.vecnormalize.pkl",
+    )
     from toolreach_env.benchmark.cli import main
 
     out = tmp_path / "eval"
     args = ["evaluate", "--agent", "ppo", "--model", str(model), "--conditions", "static"]
-    assert main([*args, "--trials", "2", "--steps", "50", "--workers", "1", "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main([*args, "--trials", "2", "--steps", "50", "--workers", "1", "--out", str(out), "--no-progress"])
+        == 0
+    )
     assert len((out / "trials.jsonl").read_text().splitlines()) == 2
 
 

@@ -261,7 +261,11 @@ class ToolReachEnv(gym.Env):
                 f"arena_size={arena_size!r} is invalid: expected a float in [{2.0 * reach:g}, 100000] px"
                 f" (at least twice the reach of arm and tool, {reach:g} px, as the arm's base is the arena's centre)"
             )
-        if _is_bool(frame_skip) or not isinstance(frame_skip, (int, np.integer)) or not 1 <= frame_skip <= 100:
+        if (
+            _is_bool(frame_skip)
+            or not isinstance(frame_skip, (int, np.integer))
+            or not 1 <= frame_skip <= 100
+        ):
             raise ValueError(f"frame_skip={frame_skip!r} is invalid: expected an int in [1, 100]")
         self._frame_skip = int(frame_skip)
         self._vision_noise = _check_non_negative("vision_noise_std", vision_noise_std)
@@ -279,7 +283,11 @@ class ToolReachEnv(gym.Env):
                     f"joint_limits={joint_limits!r} is invalid: expected (lo, hi) pairs with lo < hi"
                 )
             limits = tuple((float(lo), float(hi)) for lo, hi in lim)
-        if _is_bool(render_size) or not isinstance(render_size, (int, np.integer)) or not 64 <= render_size <= 4096:
+        if (
+            _is_bool(render_size)
+            or not isinstance(render_size, (int, np.integer))
+            or not 64 <= render_size <= 4096
+        ):
             raise ValueError(f"render_size={render_size!r} is invalid: expected an int in [64, 4096]")
         self._render_size = int(render_size)
 
@@ -519,7 +527,9 @@ class ToolReachEnv(gym.Env):
             "is_success": success,
             "tool_speed": self._start.tool_speed,
             "ball_speed": self._start.ball_speed,
-            "grip_angle": math.degrees((math.atan2(st[19] - st[17], st[18] - st[16]) - a3 + pi) % two_pi - pi),
+            "grip_angle": math.degrees(
+                (math.atan2(st[19] - st[17], st[18] - st[16]) - a3 + pi) % two_pi - pi
+            ),
         }
         if self._vision_noise > 0.0 or self._proprio_noise > 0.0:
             arr = np.array(flat)

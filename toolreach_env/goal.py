@@ -105,7 +105,9 @@ class ToolReachGoalEnv(gym.Env):
             reward = -distance - (np.abs(achieved[..., 2] - desired[..., 2]) >= 0.5)
         return reward if reward.ndim else float(reward)
 
-    def compute_terminated(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+    def compute_terminated(
+        self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any
+    ) -> np.ndarray:
         """Always False (a tracking task: reaching the goal does not end the episode)."""
         shape = np.asarray(achieved_goal).shape[:-1]
         return np.zeros(shape, bool) if shape else False

@@ -37,7 +37,9 @@ class StartState:
     ball_speed: float  # px/step
 
 
-def _no_room(obj: str, condition: str, links: np.ndarray, tool_length: float, arena_size: float) -> ValueError:
+def _no_room(
+    obj: str, condition: str, links: np.ndarray, tool_length: float, arena_size: float
+) -> ValueError:
     return ValueError(
         f"no start position for the {obj} in {MAX_DRAWS} draws ({condition}, link_lengths="
         f"{[float(x) for x in links]}, tool_length={tool_length:g}, arena_size={arena_size:g}): the geometry"

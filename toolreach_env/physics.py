@@ -224,7 +224,9 @@ class Scene:
 
     def detach(self) -> None:
         """Remove this scene's bodies, joints and shapes from its (shared) space."""
-        present = [obj for obj in self.objects if obj not in (self.tool_body, self._tool_shape) or not self.grasped]
+        present = [
+            obj for obj in self.objects if obj not in (self.tool_body, self._tool_shape) or not self.grasped
+        ]
         self.space.remove(*present)
         self.objects = []
 

@@ -171,7 +171,9 @@ class BatchedScenes:
             c, s = cos[g, 3], sin[g, 3]
             local = self._tool_local[g]
             ox, oy, tx, ty = local[:, 0, 0], local[:, 0, 1], local[:, 1, 0], local[:, 1, 1]
-            held = np.stack([x + c * ox - s * oy, y + s * ox + c * oy, x + c * tx - s * ty, y + s * tx + c * ty], 1)
+            held = np.stack(
+                [x + c * ox - s * oy, y + s * ox + c * oy, x + c * tx - s * ty, y + s * tx + c * ty], 1
+            )
             half = 0.5 * self._lengths[-1]
             rx, ry = held[:, 0] - (x + half * c), held[:, 1] - (y + half * s)
             st[g, 16:20] = held
@@ -183,7 +185,9 @@ class BatchedScenes:
     def set_joint_velocities(self, rel_velocity: np.ndarray) -> None:
         """``(n, 4)`` relative joint velocities, rad/step: Scene.set_joint_velocities for the batch."""
         if self.config.joint_limits is not None:  # clamped per scene against its joint angles
-            for i, (scene, row, w) in enumerate(zip(self.scenes, self.state, rel_velocity.tolist(), strict=True)):
+            for i, (scene, row, w) in enumerate(
+                zip(self.scenes, self.state, rel_velocity.tolist(), strict=True)
+            ):
                 scene.state = row.tolist()
                 scene.set_joint_velocities(w)
                 self._cmd_spin[i] = scene._cmd_spin
@@ -192,7 +196,9 @@ class BatchedScenes:
         self._cmd_spin = np.abs(absolute).sum(axis=1)
         set_rate = _chipmunk.cpSimpleMotorSetRate
         # pymunk's SimpleMotor drives w_b - w_a towards -rate
-        for motor, rate in zip(self._motors, (-absolute * (1.0 / self.config.step_dt)).ravel().tolist(), strict=True):
+        for motor, rate in zip(
+            self._motors, (-absolute * (1.0 / self.config.step_dt)).ravel().tolist(), strict=True
+        ):
             set_rate(motor, rate)
 
     def step(self) -> None:
@@ -308,9 +314,13 @@ class ToolReachVectorEnv(VectorEnv):
         if mode not in (AutoresetMode.SAME_STEP, AutoresetMode.DISABLED):
             raise ValueError(f"autoreset_mode={autoreset_mode!r} is invalid: expected SAME_STEP or DISABLED")
         if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int) or max_episode_steps <= 0
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, int)
+            or max_episode_steps <= 0
         ):
-            raise ValueError(f"max_episode_steps={max_episode_steps!r} is invalid: expected an int > 0 or None")
+            raise ValueError(
+                f"max_episode_steps={max_episode_steps!r} is invalid: expected an int > 0 or None"
+            )
         if speed_levels is not None and (
             isinstance(speed_levels, bool) or not isinstance(speed_levels, int) or speed_levels <= 0
         ):
@@ -367,7 +377,9 @@ class ToolReachVectorEnv(VectorEnv):
         else:
             per_env = list(options)
             if len(per_env) != n:
-                raise ValueError(f"options has {len(per_env)} entries: expected a dict or one per sub-env ({n})")
+                raise ValueError(
+                    f"options has {len(per_env)} entries: expected a dict or one per sub-env ({n})"
+                )
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
         for i in range(n):
@@ -465,9 +477,13 @@ class ToolReachVectorEnv(VectorEnv):
         try:
             a = np.asarray(actions, dtype=np.float64)
         except (TypeError, ValueError) as err:
-            raise ValueError(f"actions={actions!r} is invalid: expected ({self.num_envs}, 4) finite floats") from err
+            raise ValueError(
+                f"actions={actions!r} is invalid: expected ({self.num_envs}, 4) finite floats"
+            ) from err
         if a.shape != (self.num_envs, 4):
-            raise ValueError(f"actions have shape {a.shape}: expected ({self.num_envs}, 4) finite floats in [-1, 1]")
+            raise ValueError(
+                f"actions have shape {a.shape}: expected ({self.num_envs}, 4) finite floats in [-1, 1]"
+            )
         if not np.all(np.isfinite(a)):
             raise ValueError("actions are invalid: expected finite floats in [-1, 1] (got NaN or inf)")
         return np.clip(a, -1.0, 1.0)  # out-of-range values are clipped, as in ToolReachEnv
@@ -489,8 +505,12 @@ class ToolReachVectorEnv(VectorEnv):
         flat[:, 26] = grasped
         # math.hypot, as the single env (NumPy's hypot can differ in the last bit)
         hypot = math.hypot
-        hand_to_origin = np.array(list(map(hypot, (st[:, 14] - st[:, 16]).tolist(), (st[:, 15] - st[:, 17]).tolist())))
-        tip_to_ball = np.array(list(map(hypot, (st[:, 18] - st[:, 22]).tolist(), (st[:, 19] - st[:, 23]).tolist())))
+        hand_to_origin = np.array(
+            list(map(hypot, (st[:, 14] - st[:, 16]).tolist(), (st[:, 15] - st[:, 17]).tolist()))
+        )
+        tip_to_ball = np.array(
+            list(map(hypot, (st[:, 18] - st[:, 22]).tolist(), (st[:, 19] - st[:, 23]).tolist()))
+        )
         if self._noisy:
             for i in range(n):
                 env = self._templates[i][self._active[i]]
@@ -533,7 +553,9 @@ class ToolReachVectorEnv(VectorEnv):
     def _reward(self, info: Mapping[str, np.ndarray]) -> np.ndarray:
         if not self._dense:
             return info["success_now"].astype(np.float64)
-        r = np.where(info["grasped"], 1.0 - info["tip_to_ball"] / self._half, -info["hand_to_origin"] / self._half)
+        r = np.where(
+            info["grasped"], 1.0 - info["tip_to_ball"] / self._half, -info["hand_to_origin"] / self._half
+        )
         return np.clip(r, -2.0, 2.0)
 
 

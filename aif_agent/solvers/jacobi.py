@@ -35,15 +35,20 @@ def ext_dynamics_precision(params: Params) -> np.ndarray:
 
 
 def euler_iteration(
-    mu_int: np.ndarray, mu_int1: np.ndarray, mu_ext: np.ndarray, mu_ext1: np.ndarray,
-    inp: Inputs, params: Params, v4: np.ndarray, v5: np.ndarray,
+    mu_int: np.ndarray,
+    mu_int1: np.ndarray,
+    mu_ext: np.ndarray,
+    mu_ext1: np.ndarray,
+    inp: Inputs,
+    params: Params,
+    v4: np.ndarray,
+    v5: np.ndarray,
 ) -> Inference:
     """One Euler step of every unit (Algorithms 5 and 6), **in place** on the four belief
     arrays ``(B, L, E, 2 or 3)``. Returns the errors it started from (the dynamics errors
     ``eps_x`` are those before the step)."""
     cfg = params.cfg
-    err = units.prediction_errors(mu_int, mu_ext, params.base, inp.y_prop, inp.y_vis,
-                                  params.vis_mask)
+    err = units.prediction_errors(mu_int, mu_ext, params.base, inp.y_prop, inp.y_vis, params.vis_mask)
     w_ext = params.pi_ext * err.eps_ext
     dyn = level_dynamics(mu_int, mu_int1, mu_ext, v4, v5, cfg)
     eps_x_ext = mu_ext1 - dyn.eta_ext1
@@ -55,9 +60,9 @@ def euler_iteration(
     prior_int = static_prior_gradient(mu_int, inp, params, v5)
 
     d_int, d_int1 = units.intrinsic_update(
-        mu_int, mu_int1, err, w_ext, cfg.pi_prop, w_x_int, g_int, prior_int)
-    d_ext, d_ext1 = units.extrinsic_update(
-        mu_int, mu_ext1, err, w_ext, params.pi_vis, w_x_ext, g_ext)
+        mu_int, mu_int1, err, w_ext, cfg.pi_prop, w_x_int, g_int, prior_int
+    )
+    d_ext, d_ext1 = units.extrinsic_update(mu_int, mu_ext1, err, w_ext, params.pi_vis, w_x_ext, g_ext)
     if cfg.pi_ext1 > 0:
         eps_ext1 = units.first_order_errors(mu_int, mu_int1, mu_ext1, params.base, err)
         a1, b1 = units.first_order_update(mu_int, err, cfg.pi_ext1 * eps_ext1)
@@ -65,8 +70,9 @@ def euler_iteration(
         d_ext1 += b1
     # first-order observations: object velocities (per env step -> per time unit)
     if cfg.pi_vel_obs > 0:
-        d_ext1[..., :2] += cfg.pi_vel_obs * inp.vis1_mask[..., None] * (
-            inp.y_vis1 / cfg.step_time - mu_ext1[..., :2])
+        d_ext1[..., :2] += (
+            cfg.pi_vel_obs * inp.vis1_mask[..., None] * (inp.y_vis1 / cfg.step_time - mu_ext1[..., :2])
+        )
 
     m = params.ent_mask[None, :, :, None]
     if cfg.precondition:
@@ -79,9 +85,10 @@ def euler_iteration(
             D_int = D_int + gated_prior_curvature(inp, params, v5)
         D_ext = c_ext + params.curv_ext + lam2 * ext_dynamics_precision(params)
         # (+ 1e-9: the masked arm entity of level 5 has no curvature at all)
-        D_int1 = params.pi_x_int_le + cfg.pi_ext1 * c_int / np.maximum(
-            params.pi_ext[..., :2], 1e-12) + 1e-9
-        D_ext1 = ext_dynamics_precision(params) + cfg.pi_ext1 * c_ext / np.maximum(params.pi_ext, 1e-12) + 1e-9
+        D_int1 = params.pi_x_int_le + cfg.pi_ext1 * c_int / np.maximum(params.pi_ext[..., :2], 1e-12) + 1e-9
+        D_ext1 = (
+            ext_dynamics_precision(params) + cfg.pi_ext1 * c_ext / np.maximum(params.pi_ext, 1e-12) + 1e-9
+        )
         D_ext1[..., :2] += cfg.pi_vel_obs * inp.vis1_mask[..., None]
         lr = cfg.lr
         mu_int += (cfg.dt * mu_int1 + lr * (d_int - mu_int1) / D_int) * m
@@ -100,7 +107,12 @@ def euler_iteration(
 
 
 def solve(
-    state: AgentState, inp: Inputs, params: Params, v4: np.ndarray, v5: np.ndarray, n_iter: int,
+    state: AgentState,
+    inp: Inputs,
+    params: Params,
+    v4: np.ndarray,
+    v5: np.ndarray,
+    n_iter: int,
 ) -> tuple[AgentState, Inference]:
     """``n_iter`` Euler iterations (:func:`euler_iteration`) on copies of the beliefs.
 

@@ -35,7 +35,9 @@ def ext_dynamics_precision(params: Params) -> np.ndarray:
 
 
 def extrinsic_fixed_point(
-    mu_int: np.ndarray, inp: Inputs, params: Params,
+    mu_int: np.ndarray,
+    inp: Inputs,
+    params: Params,
 ) -> tuple[units.Chain, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The extrinsic units at their fixed point given the intrinsic beliefs ``(B, L, E, 2)``.
 
@@ -56,7 +58,10 @@ def extrinsic_fixed_point(
 
 
 def intrinsic_prior_gradient(
-    mu_int: np.ndarray, inp: Inputs, params: Params, v5: np.ndarray | None = None,
+    mu_int: np.ndarray,
+    inp: Inputs,
+    params: Params,
+    v5: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Gradients of proprioception and the static priors on the intrinsic 0th order.
 
@@ -70,7 +75,12 @@ def intrinsic_prior_gradient(
 
 
 def solve(
-    state: AgentState, inp: Inputs, params: Params, v4: np.ndarray, v5: np.ndarray, n_iter: int,
+    state: AgentState,
+    inp: Inputs,
+    params: Params,
+    v4: np.ndarray,
+    v5: np.ndarray,
+    n_iter: int,
 ) -> tuple[AgentState, Inference]:
     """One env step of inference in the fast-extrinsic limit.
 

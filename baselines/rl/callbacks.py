@@ -38,7 +38,6 @@ __all__ = [
 ]
 
 
-
 def append_jsonl(path: Path, record: Mapping[str, Any]) -> None:
     """Append ``record`` as one JSON line, in one ``write`` and fsynced.
 
@@ -104,7 +103,11 @@ class RotatingCheckpoints(BaseCallback):
     """
 
     def __init__(
-        self, save_path: Path, keep: int, replay_buffer: bool = False, on_saved: Callable[[int], None] | None = None
+        self,
+        save_path: Path,
+        keep: int,
+        replay_buffer: bool = False,
+        on_saved: Callable[[int], None] | None = None,
     ) -> None:
         super().__init__()
         self.save_path = Path(save_path)
@@ -224,7 +227,9 @@ class ProgressReport(BaseCallback):
         if self.bar:
             from tqdm import tqdm
 
-            self._pbar = tqdm(total=self.total, initial=self._start_steps, unit="step", unit_scale=True, dynamic_ncols=True)
+            self._pbar = tqdm(
+                total=self.total, initial=self._start_steps, unit="step", unit_scale=True, dynamic_ncols=True
+            )
         elif self.enabled:
             self.log(f"training: {self._start_steps}/{self.total} env steps")
 

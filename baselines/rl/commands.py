@@ -53,7 +53,10 @@ def add_train(commands: Any, name: str = "train", algo: str | None = None) -> No
     )
     if algo is None:
         parser.add_argument(
-            "--algo", type=_choice("--algo", tuple(ALGOS)), default="ppo", help=f"one of {', '.join(ALGOS)} (default ppo)"
+            "--algo",
+            type=_choice("--algo", tuple(ALGOS)),
+            default="ppo",
+            help=f"one of {', '.join(ALGOS)} (default ppo)",
         )
     parser.add_argument(
         "--timesteps",
@@ -61,7 +64,11 @@ def add_train(commands: Any, name: str = "train", algo: str | None = None) -> No
         help="total env-step budget (default: n_timesteps of the hyperparameter file)",
     )
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed (default 0)")
-    parser.add_argument("--out", type=Path, help="run directory (default models/ALGO/seed<SEED>; with --backend ray models/tune-ALGO)")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        help="run directory (default models/ALGO/seed<SEED>; with --backend ray models/tune-ALGO)",
+    )
     parser.add_argument(
         "--backend",
         type=_choice("--backend", ("local", "ray")),
@@ -69,10 +76,20 @@ def add_train(commands: Any, name: str = "train", algo: str | None = None) -> No
         help="local (this process) or ray: each of --seeds is a Ray Tune trial (the ray extra; as `toolreach tune-rl`)",
     )
     parser.add_argument(
-        "--seeds", type=non_negative_int, nargs="+", help="with --backend ray: the training seeds (default: --seed)"
+        "--seeds",
+        type=non_negative_int,
+        nargs="+",
+        help="with --backend ray: the training seeds (default: --seed)",
     )
-    parser.add_argument("--address", help="with --backend ray: the cluster's head, HOST:PORT (default: a local Ray instance)")
-    parser.add_argument("--ray-cpus", type=positive_int, metavar="N", help="with --backend ray: CPUs of the local Ray instance")
+    parser.add_argument(
+        "--address", help="with --backend ray: the cluster's head, HOST:PORT (default: a local Ray instance)"
+    )
+    parser.add_argument(
+        "--ray-cpus",
+        type=positive_int,
+        metavar="N",
+        help="with --backend ray: CPUs of the local Ray instance",
+    )
     parser.add_argument(
         "--config", type=Path, help="hyperparameter file (default baselines/rl/hyperparams/ALGO.yml)"
     )
@@ -93,9 +110,13 @@ def add_train(commands: Any, name: str = "train", algo: str | None = None) -> No
         help="continue from the newest complete state in --out (a run stopped before its first checkpoint starts over)",
     )
     parser.add_argument(
-        "--no-progress", action="store_true", help="no progress output (default: a bar on a TTY, else a line a minute)"
+        "--no-progress",
+        action="store_true",
+        help="no progress output (default: a bar on a TTY, else a line a minute)",
     )
-    parser.add_argument("--progress", action="store_true", help=argparse.SUPPRESS)  # the old flag: now the default
+    parser.add_argument(
+        "--progress", action="store_true", help=argparse.SUPPRESS
+    )  # the old flag: now the default
     parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (default 0)")
     parser.set_defaults(handler=_train, **({"algo": algo} if algo else {}))
 
@@ -129,7 +150,9 @@ def _train(args: argparse.Namespace) -> int:
         args.seeds = args.seeds or [args.seed]
         return run_training_trials(args, overrides)
     if args.seeds is not None or args.address is not None or args.ray_cpus is not None:
-        raise RunError("--seeds, --address and --ray-cpus need --backend ray (one local training has one --seed)")
+        raise RunError(
+            "--seeds, --address and --ray-cpus need --backend ray (one local training has one --seed)"
+        )
     hyperparams = read_hyperparameters(args.algo, args.config, overrides)
     out = args.out or Path("models") / args.algo / f"seed{args.seed}"
     try:

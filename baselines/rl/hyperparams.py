@@ -126,8 +126,14 @@ def _speed_levels(name: str, value: Any) -> int | None:
 TRAINING_KEYS: Mapping[str, tuple[Callable[[str, Any], Any], str]] = {
     "n_timesteps": (_positive_count, "env-step budget (toolreach train --timesteps overrides it)"),
     "n_envs": (_positive_count, "scenes stepped at once (batched) or worker processes (subproc)"),
-    "vec_env": (_vec_env, "batched (all scenes in one process) or subproc (one worker each); --vec-env overrides it"),
-    "speed_levels": (_speed_levels, "moving objects move at an integer speed uniform in 0..speed_levels-1 px/step (null: uniform in [0, 8])"),
+    "vec_env": (
+        _vec_env,
+        "batched (all scenes in one process) or subproc (one worker each); --vec-env overrides it",
+    ),
+    "speed_levels": (
+        _speed_levels,
+        "moving objects move at an integer speed uniform in 0..speed_levels-1 px/step (null: uniform in [0, 8])",
+    ),
     "normalize": (_normalize, "VecNormalize: true, false, or its keyword arguments"),
     "conditions": (_conditions, "conditions each training episode draws from, uniformly"),
     "env_kwargs": (_env_kwargs, "extra ToolReachEnv arguments (obs_mode is always 'vector')"),
@@ -137,7 +143,10 @@ TRAINING_KEYS: Mapping[str, tuple[Callable[[str, Any], Any], str]] = {
     "eval_freq": (check_non_negative_int, "env steps between protocol evaluations (0 = none)"),
     "eval_trials": (_positive_count, "trials per condition of the fixed evaluation set"),
     "eval_steps": (_positive_count, "env steps per evaluation trial"),
-    "eval_seed": (check_non_negative_int, "base seed of the evaluation set (the benchmark uses 0-9, tuning 100+)"),
+    "eval_seed": (
+        check_non_negative_int,
+        "base seed of the evaluation set (the benchmark uses 0-9, tuning 100+)",
+    ),
     "curve_freq": (_positive_count, "env steps between lines of curve.jsonl (at the next rollout end)"),
     "save_replay_buffer": (_bool, "checkpoints of an off-policy algorithm include its replay buffer"),
 }

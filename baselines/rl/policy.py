@@ -240,7 +240,11 @@ def _check_saved_together(model_path: Path) -> None:
         state = json.loads(state_path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError):
         return
-    expected = {"model_sha256": model_path, "stats_sha256": stats_path(model_path)} if isinstance(state, dict) else {}
+    expected = (
+        {"model_sha256": model_path, "stats_sha256": stats_path(model_path)}
+        if isinstance(state, dict)
+        else {}
+    )
     for key, path in expected.items():
         if key in state and path.is_file() and hashlib.sha256(path.read_bytes()).hexdigest() != state[key]:
             raise ModelError(

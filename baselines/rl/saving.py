@@ -56,8 +56,6 @@ def checkpoints(folder: Path) -> list[tuple[int, Path]]:
     return sorted(found)
 
 
-
-
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     """Write ``path`` through ``write(temporary path)``, fsync it, rename it over ``path``, fsync the folder."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -149,11 +147,11 @@ def publish_final(out: Path, source: Path | None, model: Any | None, record: Map
         assert source is not None
         atomic_write(final, lambda tmp: shutil.copyfile(source, tmp))
         atomic_write(stats_path(final), lambda tmp: shutil.copyfile(stats_path(source), tmp))
-    write_state(out, {**record, "model_sha256": file_sha256(final), "stats_sha256": file_sha256(stats_path(final))})
+    write_state(
+        out, {**record, "model_sha256": file_sha256(final), "stats_sha256": file_sha256(stats_path(final))}
+    )
 
 
 def write_state(out: Path, fields: Mapping[str, Any]) -> None:
     previous = read_state(out)
     write_text(out / STATE_FILE, json.dumps({**previous, **fields}, indent=2) + "\n")
-
-

@@ -270,7 +270,10 @@ def _callbacks(hyperparams: Mapping[str, Any], out: Path, on_checkpoint: Callabl
         )
         callbacks.append(AtRolloutEnd(hyperparams["eval_freq"], evaluation))
     saving = RotatingCheckpoints(
-        out / CHECKPOINT_DIR, hyperparams["keep_checkpoints"], hyperparams["save_replay_buffer"], on_checkpoint
+        out / CHECKPOINT_DIR,
+        hyperparams["keep_checkpoints"],
+        hyperparams["save_replay_buffer"],
+        on_checkpoint,
     )
     callbacks.append(AtRolloutEnd(hyperparams["checkpoint_freq"], saving))
     return CallbackList(callbacks)
@@ -361,7 +364,9 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     try:
         with training_lock(out):
-            return _train_locked(algo, hyperparams, out, timesteps, seed, record, resume, progress, verbose, log)
+            return _train_locked(
+                algo, hyperparams, out, timesteps, seed, record, resume, progress, verbose, log
+            )
     finally:
         if created and {p.name for p in out.iterdir()} <= {LOCK_FILE}:
             shutil.rmtree(out, ignore_errors=True)  # refused before writing: leave nothing behind
@@ -408,7 +413,9 @@ def _train_locked(
     from baselines.rl.callbacks import ProgressReport
 
     try:
-        _write_yaml(out / CONFIG_FILE, {**record, "system_info": _system_info(), "command": " ".join(sys.argv)})
+        _write_yaml(
+            out / CONFIG_FILE, {**record, "system_info": _system_info(), "command": " ".join(sys.argv)}
+        )
         done_before = checkpoint[0] if checkpoint is not None else 0
         for name in (CURVE_FILE, EVAL_FILE):
             _truncate_jsonl(out / name, done_before)
@@ -453,7 +460,9 @@ def _train_locked(
                 path.parent.mkdir(exist_ok=True)
                 save_model(model, path, replay_buffer=bool(hyperparams["save_replay_buffer"]))
                 # model.zip is always the newest state: it evaluates, and resumes on its own
-                publish_final(out, path, None, {**session, "checkpoint_timesteps": interrupted, "sessions": sessions})
+                publish_final(
+                    out, path, None, {**session, "checkpoint_timesteps": interrupted, "sessions": sessions}
+                )
             raise TrainingInterrupted(
                 f"training interrupted at {interrupted} of {timesteps} env steps; the state is saved"
                 f" ({out / MODEL_FILE} and {path.parent}), continue with --resume (same --out {str(out)!r})"

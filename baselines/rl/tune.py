@@ -101,7 +101,9 @@ def train_trial(
     result = outcome["result"]
     if last is None or last["steps"] != result.num_timesteps:
         success = math.nan if last is None else last["success"]
-        tune.report({"success": success, "steps": result.num_timesteps, "seed": seed, "model": str(result.model_path)})
+        tune.report(
+            {"success": success, "steps": result.num_timesteps, "seed": seed, "model": str(result.model_path)}
+        )
 
 
 def _scheduler(name: str, timesteps: int, grace: int) -> Any:
@@ -157,7 +159,9 @@ def tune_training(
         check_distribution(name, dist)
     names = [name for name, _ in [*grid, *search]]
     # every hyperparameter value must be accepted before any trial starts
-    points = [{name: values[0] for name, values in grid}] + [{name: v} for name, values in grid for v in values]
+    points = [{name: values[0] for name, values in grid}] + [
+        {name: v} for name, values in grid for v in values
+    ]
     if search:
         points = [{name: args[0] for name, (_, *args) in search}]
     for point in points:
@@ -165,14 +169,21 @@ def tune_training(
     out = Path(out).resolve()  # Tune runs each trial in a folder of its own
     experiment = out / "tune" / "train"
     if experiment.exists() and not resume:
-        raise RunError(f"{out} already holds a Tune experiment; pass --resume to continue it or choose another --out")
+        raise RunError(
+            f"{out} already holds a Tune experiment; pass --resume to continue it or choose another --out"
+        )
     from ray import tune
 
     cpus = max(1, int(hyperparams["n_envs"]))
     trainable = tune.with_resources(
         tune.with_parameters(
-            train_trial, algo=algo, hyperparams_file=None if hyperparams_file is None else str(Path(hyperparams_file).resolve()),
-            overrides=overrides, names=names, out=str(out), timesteps=timesteps,
+            train_trial,
+            algo=algo,
+            hyperparams_file=None if hyperparams_file is None else str(Path(hyperparams_file).resolve()),
+            overrides=overrides,
+            names=names,
+            out=str(out),
+            timesteps=timesteps,
         ),  # fmt: skip
         {"cpu": cpus},
     )
@@ -180,9 +191,14 @@ def tune_training(
     grace = int(hyperparams["eval_freq"]) or budget
     with ray_session(address, ray_cpus or os.cpu_count(), worker_logs=False):
         if resume and tune.Tuner.can_restore(experiment):
-            tuner = tune.Tuner.restore(str(experiment), trainable, resume_unfinished=True, restart_errored=True)
+            tuner = tune.Tuner.restore(
+                str(experiment), trainable, resume_unfinished=True, restart_errored=True
+            )
         else:
-            space = {"seed": tune.grid_search(list(seeds)) if not search else seeds[0], **search_space(grid, search)}
+            space = {
+                "seed": tune.grid_search(list(seeds)) if not search else seeds[0],
+                **search_space(grid, search),
+            }
             search_alg = None
             if search:
                 import optuna
@@ -212,7 +228,9 @@ def tune_training(
     for result in results:
         if result.error is not None:
             cause = getattr(result.error, "cause", None) or result.error
-            raise RunError(f"a training trial failed ({type(cause).__name__}): {cause}; fix it and continue with --resume")
+            raise RunError(
+                f"a training trial failed ({type(cause).__name__}): {cause}; fix it and continue with --resume"
+            )
         params = {name: result.config[name] for name in names}
         seed = int(result.config["seed"])
         metrics = result.metrics or {}
@@ -225,7 +243,12 @@ def tune_training(
                 "run": str(out / _point_name(params) / f"seed{seed}"),
             }
         )
-    rows.sort(key=lambda r: (-(r["success"] if r["success"] is not None and r["success"] == r["success"] else -1.0), r["run"]))
+    rows.sort(
+        key=lambda r: (
+            -(r["success"] if r["success"] is not None and r["success"] == r["success"] else -1.0),
+            r["run"],
+        )
+    )
     return rows
 
 
@@ -235,9 +258,13 @@ def _progress_callback() -> Any:
     class ReportLines(tune.Callback):
         """One line per evaluation report on stderr."""
 
-        def on_trial_result(self, iteration: int, trials: list, trial: Any, result: dict, **info: Any) -> None:
+        def on_trial_result(
+            self, iteration: int, trials: list, trial: Any, result: dict, **info: Any
+        ) -> None:
             shown = ", ".join(f"{k}={v}" for k, v in sorted(trial.config.items()))
-            print(f"tune-rl: {shown}: {result['steps']} steps, success {result['success']:.3f}", file=sys.stderr)
+            print(
+                f"tune-rl: {shown}: {result['steps']} steps, success {result['success']:.3f}", file=sys.stderr
+            )
 
     return ReportLines()
 
@@ -258,18 +285,31 @@ def add_tune_rl(commands: Any) -> None:
         ),
     )
     parser.add_argument("--algo", choices=tuple(ALGOS), default="ppo", help="algorithm (default ppo)")
-    parser.add_argument("--seeds", type=non_negative_int, nargs="+", default=[0], help="training seeds (default 0)")
-    parser.add_argument("--timesteps", type=positive_int, help="env-step budget per trial (default: the file's n_timesteps)")
+    parser.add_argument(
+        "--seeds", type=non_negative_int, nargs="+", default=[0], help="training seeds (default 0)"
+    )
+    parser.add_argument(
+        "--timesteps", type=positive_int, help="env-step budget per trial (default: the file's n_timesteps)"
+    )
     parser.add_argument("--config", type=Path, help="hyperparameter file (default: the committed one)")
-    add_key_values(parser, "--set", "fix one hyperparameter for every trial (repeatable)", parse=_hyperparameter_value)
+    add_key_values(
+        parser, "--set", "fix one hyperparameter for every trial (repeatable)", parse=_hyperparameter_value
+    )
     parser.add_argument("--grid", type=parse_grid, action="append", default=[], metavar="KEY=V1,V2,...",
                         help="a hyperparameter and its values; every combination x every seed is a trial")  # fmt: skip
     parser.add_argument("--search", type=parse_search, action="append", default=[], metavar="KEY=DIST:ARGS",
                         help="a hyperparameter Optuna draws: uniform/loguniform/int:LOW:HIGH or choice:A,B")  # fmt: skip
     parser.add_argument("--samples", type=positive_int, default=8, help="points of a --search (default 8)")
-    parser.add_argument("--scheduler", choices=SCHEDULERS, default="fifo", help="trial scheduler (default fifo)")
+    parser.add_argument(
+        "--scheduler", choices=SCHEDULERS, default="fifo", help="trial scheduler (default fifo)"
+    )
     parser.add_argument("--address", help="the Ray cluster's head, HOST:PORT (default: a local Ray instance)")
-    parser.add_argument("--ray-cpus", type=positive_int, metavar="N", help="CPUs of the local Ray instance (default: all cores)")
+    parser.add_argument(
+        "--ray-cpus",
+        type=positive_int,
+        metavar="N",
+        help="CPUs of the local Ray instance (default: all cores)",
+    )
     parser.add_argument("--out", type=Path, help="experiment directory (default models/tune-<algo>)")
     parser.add_argument("--resume", action="store_true", help="continue the experiment in --out")
     parser.set_defaults(handler=_tune_rl)
@@ -296,7 +336,9 @@ def run_training_trials(args: argparse.Namespace, overrides: Mapping[str, Any]) 
     try:
         import stable_baselines3  # noqa: F401
     except ModuleNotFoundError:
-        raise RunError('stable-baselines3 is not installed; install the rl extra: pip install -e ".[rl]"') from None
+        raise RunError(
+            'stable-baselines3 is not installed; install the rl extra: pip install -e ".[rl]"'
+        ) from None
     out = args.out or Path("models") / f"tune-{args.algo}"
     rows = tune_training(
         args.algo, out, seeds=args.seeds, timesteps=args.timesteps, hyperparams_file=args.config,
@@ -308,9 +350,19 @@ def run_training_trials(args: argparse.Namespace, overrides: Mapping[str, Any]) 
     print("| " + " | ".join([*names, "seed", "env steps", "last evaluation success", "run"]) + " |")
     print("|" + "---:|" * (len(names) + 4))
     for row in rows:
-        success = "-" if row["success"] is None or row["success"] != row["success"] else f"{row['success']:.3f}"
+        success = (
+            "-" if row["success"] is None or row["success"] != row["success"] else f"{row['success']:.3f}"
+        )
         run_dir = Path(out) / Path(row["run"]).relative_to(Path(out).resolve())  # as the user named --out
-        cells = [*(str(row["params"][n]) for n in names), str(row["seed"]), str(row["steps"]), success, str(run_dir)]
+        cells = [
+            *(str(row["params"][n]) for n in names),
+            str(row["seed"]),
+            str(row["steps"]),
+            success,
+            str(run_dir),
+        ]
         print("| " + " | ".join(cells) + " |")
-    print(f"\nexperiment: {Path(out)}/tune/train (evaluate a model with `toolreach evaluate --agent {args.algo} --model RUN/model.zip`)")
+    print(
+        f"\nexperiment: {Path(out)}/tune/train (evaluate a model with `toolreach evaluate --agent {args.algo} --model RUN/model.zip`)"
+    )
     return 0

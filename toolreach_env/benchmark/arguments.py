@@ -141,9 +141,7 @@ def conditions(values: Sequence[str] | None) -> tuple[str, ...]:
         return CONDITIONS
     for value in values:
         if value not in CONDITIONS:
-            raise RunError(
-                f"unknown condition {value!r}: use {', '.join(CONDITIONS)} or 'all'"
-            )
+            raise RunError(f"unknown condition {value!r}: use {', '.join(CONDITIONS)} or 'all'")
     return tuple(values)
 
 
@@ -162,7 +160,10 @@ def add_protocol_arguments(parser: argparse.ArgumentParser, *, trials: int, step
         help=f"trials per condition (default {trials}, at most {MAX_TRIALS})",
     )
     parser.add_argument(
-        "--steps", type=bounded_int(MAX_STEPS), default=steps, help=f"env steps per trial (default {steps}, at most {MAX_STEPS})"
+        "--steps",
+        type=bounded_int(MAX_STEPS),
+        default=steps,
+        help=f"env steps per trial (default {steps}, at most {MAX_STEPS})",
     )
     parser.add_argument(
         "--seed", type=non_negative_int, default=0, help="base seed of the trials (default 0)"
@@ -175,7 +176,9 @@ def add_protocol_arguments(parser: argparse.ArgumentParser, *, trials: int, step
         type=positive_int,
         help="envs driven by one policy instance (default: balanced over the workers, <= 100)",
     )
-    add_key_values(parser, "--env", "extra ToolReachEnv argument (JSON value), e.g. vision_noise_std=2; repeatable")
+    add_key_values(
+        parser, "--env", "extra ToolReachEnv argument (JSON value), e.g. vision_noise_std=2; repeatable"
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 

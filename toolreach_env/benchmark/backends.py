@@ -41,7 +41,9 @@ def run_serial(make_runner: RunnerFactory, batches: list[list[TrialSpec]]) -> It
         runner.close()
 
 
-def _worker_main(make_runner: RunnerFactory, conn: Any, parent_pid: int) -> None:  # pragma: no cover - runs in a child process
+def _worker_main(
+    make_runner: RunnerFactory, conn: Any, parent_pid: int
+) -> None:  # pragma: no cover - runs in a child process
     """Loop of one worker process: receive batches on its own pipe, send back records (or the error)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -125,7 +127,9 @@ def run_local(make_runner: RunnerFactory, batches: list[list[TrialSpec]], worker
     try:
         for _ in range(n_procs):
             parent_end, child_end = context.Pipe()
-            proc = context.Process(target=_worker_main, args=(make_runner, child_end, os.getpid()), daemon=True)
+            proc = context.Process(
+                target=_worker_main, args=(make_runner, child_end, os.getpid()), daemon=True
+            )
             proc.start()
             child_end.close()  # so that the worker's death is an EOF here
             procs.append(proc)
@@ -135,7 +139,9 @@ def run_local(make_runner: RunnerFactory, batches: list[list[TrialSpec]], worker
         def dead(i: int) -> RunError:
             procs[i].join(timeout=5)
             code = procs[i].exitcode
-            how = f"was killed by signal {-code}" if code is not None and code < 0 else f"exited (code {code})"
+            how = (
+                f"was killed by signal {-code}" if code is not None and code < 0 else f"exited (code {code})"
+            )
             return RunError(
                 f"worker process {procs[i].pid} {how} while running {_batch_name(running[i])};"
                 " the finished trials are kept: rerun with --resume"

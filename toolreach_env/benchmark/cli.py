@@ -74,15 +74,21 @@ def build_parser() -> argparse.ArgumentParser:
             " are written at the end. An interrupted run continues with --resume."
         ),
     )
-    evaluate.add_argument("--agent", required=True, help=f"agent name ({names}) or 'module:factory' for your own policy")
+    evaluate.add_argument(
+        "--agent", required=True, help=f"agent name ({names}) or 'module:factory' for your own policy"
+    )
     add_protocol_arguments(evaluate, trials=150, steps=3000)
     add_backend_arguments(evaluate)
     evaluate.add_argument(
         "--out", type=Path, help="run directory (default: runs/AGENT-<hash of the configuration and code>)"
     )
-    evaluate.add_argument("--resume", action="store_true", help="continue the run in --out, rerunning nothing")
+    evaluate.add_argument(
+        "--resume", action="store_true", help="continue the run in --out, rerunning nothing"
+    )
     evaluate.add_argument("--model", type=Path, help="model file, for agents that need one (ppo)")
-    add_key_values(evaluate, "--agent-option", "extra keyword option for the agent factory (JSON value), repeatable")
+    add_key_values(
+        evaluate, "--agent-option", "extra keyword option for the agent factory (JSON value), repeatable"
+    )
     evaluate.add_argument("--by-speed", action="store_true", help="also print the per-speed table")
     evaluate.set_defaults(handler=_evaluate)
 
@@ -119,7 +125,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--agent", help="agent to run instead of the best installed")
     add_protocol_arguments(demo, trials=DEMO_TRIALS, steps=DEMO_STEPS)
     demo.add_argument(
-        "--out", type=Path, help="run directory (default: runs/demo-AGENT-<hash of the configuration and code>)"
+        "--out",
+        type=Path,
+        help="run directory (default: runs/demo-AGENT-<hash of the configuration and code>)",
     )
     demo.set_defaults(handler=_demo)
 
@@ -138,7 +146,9 @@ def build_parser() -> argparse.ArgumentParser:
     video.add_argument("--trials", type=positive_int, default=150, help="trials per condition (default 150)")
     video.add_argument("--steps", type=positive_int, default=3000, help="env steps (default 3000)")
     video.add_argument("--seed", type=non_negative_int, default=0, help="base seed of the trials (default 0)")
-    video.add_argument("--every", type=positive_int, default=3, help="keep one frame every N steps (default 3)")
+    video.add_argument(
+        "--every", type=positive_int, default=3, help="keep one frame every N steps (default 3)"
+    )
     video.add_argument("--fps", type=positive_int, default=30, help="frames per second (default 30)")
     video.add_argument("--model", type=Path, help="model file, for agents that need one (ppo)")
     add_key_values(video, "--env", "env keyword argument (JSON value), repeatable")
@@ -265,7 +275,13 @@ def _video(args: argparse.Namespace) -> int:
     try:
         ref = TrialRef(args.condition, args.trial, args.trials, args.steps, args.seed, dict(args.env))
         result = record_trial_video(
-            args.agent, ref, args.out, every=args.every, fps=args.fps, agent_options=options, progress=not args.no_progress
+            args.agent,
+            ref,
+            args.out,
+            every=args.every,
+            fps=args.fps,
+            agent_options=options,
+            progress=not args.no_progress,
         )
     except ValueError as exc:
         raise RunError(str(exc)) from None

@@ -29,7 +29,15 @@ from toolreach_env.benchmark.protocol import (
 )
 from toolreach_env.conditions import CONDITIONS
 
-__all__ = ["DEFAULT_ENV", "BatchRunner", "TrialRef", "TrialStep", "import_attribute", "play_episodes", "play_trial"]
+__all__ = [
+    "DEFAULT_ENV",
+    "BatchRunner",
+    "TrialRef",
+    "TrialStep",
+    "import_attribute",
+    "play_episodes",
+    "play_trial",
+]
 
 DEFAULT_ENV = "toolreach_env.env:ToolReachEnv"
 """The env class the benchmark builds, as ``"module:attribute"``."""
@@ -55,7 +63,10 @@ def play_episodes(
         ValueError: the policy returned actions of the wrong shape (``label`` names it).
     """
     size = len(specs)
-    first = [env.reset(seed=spec.seed, options=spec.reset_options())[0] for env, spec in zip(envs, specs, strict=True)]
+    first = [
+        env.reset(seed=spec.seed, options=spec.reset_options())[0]
+        for env, spec in zip(envs, specs, strict=True)
+    ]
     obs = stack_observations(first)
     seed = getattr(policy, "seed", None)
     if callable(seed):
@@ -64,7 +75,9 @@ def play_episodes(
     for t in range(n_steps):
         actions = np.asarray(policy.act(obs))
         if actions.shape != (size, 4):
-            raise ValueError(f"policy {label!r} returned actions of shape {actions.shape}, expected {(size, 4)}")
+            raise ValueError(
+                f"policy {label!r} returned actions of shape {actions.shape}, expected {(size, 4)}"
+            )
         step_obs, infos = [], []
         for env, action in zip(envs, actions, strict=True):
             o, _, _, _, info = env.step(action)
@@ -188,16 +201,24 @@ class TrialRef:
 
     def __post_init__(self) -> None:
         if self.condition not in CONDITIONS:
-            raise ValueError(f"condition={self.condition!r} is invalid: expected one of {', '.join(CONDITIONS)}")
+            raise ValueError(
+                f"condition={self.condition!r} is invalid: expected one of {', '.join(CONDITIONS)}"
+            )
         if not 0 <= self.trial < self.n_trials:
-            raise ValueError(f"trial={self.trial} is out of range: expected an index in [0, {self.n_trials - 1}]")
+            raise ValueError(
+                f"trial={self.trial} is out of range: expected an index in [0, {self.n_trials - 1}]"
+            )
         if not 0 < self.steps <= MAX_STEPS:
             raise ValueError(f"steps={self.steps} is invalid: expected an integer in [1, {MAX_STEPS}]")
 
     def spec(self) -> TrialSpec:
         """The trial's layout and seed."""
         protocol = ProtocolConfig.create(
-            dict(self.env_kwargs), conditions=(self.condition,), n_trials=self.n_trials, n_steps=self.steps, seed=self.seed
+            dict(self.env_kwargs),
+            conditions=(self.condition,),
+            n_trials=self.n_trials,
+            n_steps=self.steps,
+            seed=self.seed,
         )
         return make_trial(protocol, self.condition, self.trial)
 

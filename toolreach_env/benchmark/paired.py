@@ -144,7 +144,9 @@ def compare_runs(
         first_only = int(np.sum(success[:, 0] & ~success[:, 1]))
         second_only = int(np.sum(~success[:, 0] & success[:, 1]))
         timed = [
-            k for k, (s1, s2) in zip(pairs, success, strict=True) if s1 and s2 and a[k]["time"] is not None and b[k]["time"] is not None
+            k
+            for k, (s1, s2) in zip(pairs, success, strict=True)
+            if s1 and s2 and a[k]["time"] is not None and b[k]["time"] is not None
         ]
         results.append(
             PairedComparison(
@@ -155,8 +157,12 @@ def compare_runs(
                 second_only=second_only,
                 neither=len(pairs) - both - first_only - second_only,
                 mcnemar_p=mcnemar_exact(first_only, second_only),
-                time=paired_bootstrap([a[k]["time"] for k in timed], [b[k]["time"] for k in timed], seed=seed),
-                error=paired_bootstrap([a[k]["error"] for k in pairs], [b[k]["error"] for k in pairs], seed=seed),
+                time=paired_bootstrap(
+                    [a[k]["time"] for k in timed], [b[k]["time"] for k in timed], seed=seed
+                ),
+                error=paired_bootstrap(
+                    [a[k]["error"] for k in pairs], [b[k]["error"] for k in pairs], seed=seed
+                ),
             )
         )
     return results

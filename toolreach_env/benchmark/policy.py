@@ -20,6 +20,7 @@ __all__ = [
     "stack_observations",
 ]
 
+
 @runtime_checkable
 class Policy(Protocol):
     """What the runner drives: one object acting for a batch of ``B`` envs at once.

@@ -99,9 +99,7 @@ class ProtocolConfig:
             raise ValueError("conditions must name at least one condition")
         for condition in self.conditions:
             if condition not in CONDITIONS:
-                raise ValueError(
-                    f"unknown condition {condition!r}: use one of {', '.join(CONDITIONS)}"
-                )
+                raise ValueError(f"unknown condition {condition!r}: use one of {', '.join(CONDITIONS)}")
         if len(set(self.conditions)) != len(self.conditions):
             raise ValueError(f"conditions repeat a condition: {self.conditions}")
         for name in ("n_trials", "n_steps", "speed_levels", "final_window", "curve_bins"):
@@ -110,7 +108,11 @@ class ProtocolConfig:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         for name, limit in (("n_trials", MAX_TRIALS), ("n_steps", MAX_STEPS)):
             if getattr(self, name) > limit:
-                why = "the trials are laid out up front" if name == "n_trials" else "a batch keeps every step's distances"
+                why = (
+                    "the trials are laid out up front"
+                    if name == "n_trials"
+                    else "a batch keeps every step's distances"
+                )
                 raise ValueError(f"{name}={getattr(self, name)} is too large: at most {limit} ({why})")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")

@@ -79,4 +79,7 @@ def code_digests(agent: str, env: str) -> dict[str, str | None]:
         AgentNotFoundError: the agent cannot be loaded.
     """
     sources = agent_info(agent).sources
-    return {"env": env_code_digest(env), "agent": "+".join(source_digest(module) or "-" for module in sources)}
+    return {
+        "env": env_code_digest(env),
+        "agent": "+".join(source_digest(module) or "-" for module in sources),
+    }

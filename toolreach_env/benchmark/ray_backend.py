@@ -93,7 +93,9 @@ def require_ray(address: str | None = None, *, what: str = "--backend ray") -> A
         try:
             socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT).close()
         except OSError as exc:
-            raise RunError(f"--address {address}: no Ray head answers there ({exc.strerror or exc})") from None
+            raise RunError(
+                f"--address {address}: no Ray head answers there ({exc.strerror or exc})"
+            ) from None
     import ray
 
     return ray
@@ -101,7 +103,11 @@ def require_ray(address: str | None = None, *, what: str = "--backend ray") -> A
 
 @contextlib.contextmanager
 def ray_session(
-    address: str | None = None, num_cpus: int | None = None, *, agent: str | None = None, worker_logs: bool = True
+    address: str | None = None,
+    num_cpus: int | None = None,
+    *,
+    agent: str | None = None,
+    worker_logs: bool = True,
 ) -> Iterator[Any]:
     """Ray, connected: to the cluster at ``address``, or to a new local instance of ``num_cpus``.
 
@@ -130,7 +136,11 @@ def ray_session(
     saved = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)} if main_thread else {}
     import logging
 
-    options: dict[str, Any] = {"include_dashboard": False, "logging_level": logging.WARNING, "log_to_driver": worker_logs}
+    options: dict[str, Any] = {
+        "include_dashboard": False,
+        "logging_level": logging.WARNING,
+        "log_to_driver": worker_logs,
+    }
     staging = tempfile.TemporaryDirectory(prefix="toolreach-ray-")
     staged = stage_user_code(agent, Path(staging.name) / "code") if agent else None
     if staged is not None:
@@ -181,7 +191,8 @@ def check_node_code(agent: str, env: str, expected: Mapping[str, Any]) -> None:
         import socket
 
         detail = "; ".join(
-            f"{name} code: driver {str(expected.get(name))[:12]}, node {str(actual.get(name))[:12]}" for name in differing
+            f"{name} code: driver {str(expected.get(name))[:12]}, node {str(actual.get(name))[:12]}"
+            for name in differing
         )
         raise CodeMismatchError(
             f"Ray node {socket.gethostname()} runs other code than the driver ({detail}): install the"

@@ -15,7 +15,14 @@ import numpy as np
 from toolreach_env.benchmark.stats import SPEED_BANDS
 from toolreach_env.conditions import CONDITIONS
 
-__all__ = ["MIN_TRIALS_PER_SPEED", "comparison_table", "plot_scores", "pools_speeds", "score_points", "summary_markdown"]
+__all__ = [
+    "MIN_TRIALS_PER_SPEED",
+    "comparison_table",
+    "plot_scores",
+    "pools_speeds",
+    "score_points",
+    "summary_markdown",
+]
 
 MIN_TRIALS_PER_SPEED = 5
 """Below this many trials at some speed the score figure pools speeds into :data:`SPEED_BANDS`:

@@ -132,7 +132,12 @@ def _check_record(path: Path, number: int, record: Any) -> dict[str, Any]:
     if missing:
         raise _damaged(path, number, f"is not a trial record (no {', '.join(missing)})")
     trial = record["trial"]
-    if record["condition"] not in CONDITIONS or isinstance(trial, bool) or not isinstance(trial, int) or trial < 0:
+    if (
+        record["condition"] not in CONDITIONS
+        or isinstance(trial, bool)
+        or not isinstance(trial, int)
+        or trial < 0
+    ):
         raise _damaged(path, number, f"names no trial (condition {record['condition']!r}, trial {trial!r})")
     return record
 
@@ -166,7 +171,9 @@ def load_records(path: Path, *, repair: bool = False) -> list[dict[str, Any]]:
             if record is None:
                 if not is_last:
                     raise _damaged(path, number, "is not valid JSON")
-                print(f"toolreach: {path}: dropped a torn last line (that trial will be rerun)", file=sys.stderr)
+                print(
+                    f"toolreach: {path}: dropped a torn last line (that trial will be rerun)", file=sys.stderr
+                )
                 break
             record = _check_record(path, number, record)
             key = (record["condition"], record["trial"])
@@ -284,7 +291,9 @@ def locked(out: Path) -> Iterator[Path]:
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise RunError(f"cannot create the run directory {out}: {os.strerror(exc.errno or 0) or exc}") from None
+        raise RunError(
+            f"cannot create the run directory {out}: {os.strerror(exc.errno or 0) or exc}"
+        ) from None
     fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY)
     try:
         try:
@@ -354,7 +363,9 @@ def write_outputs(out: Path, fingerprint: Mapping[str, Any], summary: Mapping[st
         with atomic_path(path) as tmp:
             plot_scores({label: summary}, tmp)
         path = out / SUMMARY_FILE
-        write_atomic(path, (json.dumps({"config": fingerprint, "summary": summary}, indent=2) + "\n").encode())
+        write_atomic(
+            path, (json.dumps({"config": fingerprint, "summary": summary}, indent=2) + "\n").encode()
+        )
     except OSError as exc:
         raise _write_error(path, exc, "every trial result is kept") from None
 
@@ -393,13 +404,17 @@ def read_run(out: str | os.PathLike[str]) -> RunContents:
     try:
         config = _read_config(out / CONFIG_FILE)
     except RunError as exc:
-        raise RunError(f"{exc}: its results cannot be attributed to a configuration; restore it from a copy") from None
+        raise RunError(
+            f"{exc}: its results cannot be attributed to a configuration; restore it from a copy"
+        ) from None
     protocol = config["protocol"]
     try:
         conditions = [str(c) for c in protocol["conditions"]]
         n_trials = int(protocol["n_trials"])
     except (KeyError, TypeError, ValueError):
-        raise RunError(f"{out / CONFIG_FILE} is damaged (its protocol has no conditions or n_trials)") from None
+        raise RunError(
+            f"{out / CONFIG_FILE} is damaged (its protocol has no conditions or n_trials)"
+        ) from None
     records = load_records(out / TRIALS_FILE)
     if not records:
         raise RunError(f"{out} holds no trial results")

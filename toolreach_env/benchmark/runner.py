@@ -225,7 +225,9 @@ def check_agent(config: RunConfig) -> PolicyFactory:
     return factory
 
 
-_TYPE_NAMES = MappingProxyType({bool: "true or false", int: "an integer", float: "a finite number", str: "a string"})
+_TYPE_NAMES = MappingProxyType(
+    {bool: "true or false", int: "an integer", float: "a finite number", str: "a string"}
+)
 
 
 def _simple_types(hint: Any) -> tuple[type, ...] | None:
@@ -247,7 +249,12 @@ def _matches(value: Any, allowed: tuple[type, ...]) -> bool:
             return True
         if kind is int and isinstance(value, int) and not isinstance(value, bool):
             return True
-        if kind is float and isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value):
+        if (
+            kind is float
+            and isinstance(value, int | float)
+            and not isinstance(value, bool)
+            and math.isfinite(value)
+        ):
             return True
         if kind is str and isinstance(value, str):
             return True
@@ -276,7 +283,9 @@ def _check_options(agent: str, factory: PolicyFactory, options: dict[str, Any]) 
         allowed = _simple_types(hints.get(key))
         if allowed is not None and not _matches(value, allowed):
             expected = " or ".join("null" if a is type(None) else _TYPE_NAMES[a] for a in allowed)
-            raise RunError(f"agent option {key}={value!r} is invalid for agent {agent!r}: expected {expected}")
+            raise RunError(
+                f"agent option {key}={value!r} is invalid for agent {agent!r}: expected {expected}"
+            )
 
 
 def validate(config: RunConfig) -> None:
@@ -369,7 +378,9 @@ def run(config: RunConfig, out: str | os.PathLike[str], *, resume: bool = False)
         batches = _batches(pending, config.batch_size, workers)
         with (
             signals_raise(),
-            progress(len(specs), initial=len(done), unit="trial", desc=config.agent, enabled=config.progress) as bar,
+            progress(
+                len(specs), initial=len(done), unit="trial", desc=config.agent, enabled=config.progress
+            ) as bar,
         ):
             if config.backend == "ray":
                 from toolreach_env.benchmark.ray_backend import run_ray
@@ -400,5 +411,3 @@ def run(config: RunConfig, out: str | os.PathLike[str], *, resume: bool = False)
         wall_time=time.perf_counter() - start,
         new_trials=len(pending),
     )
-
-

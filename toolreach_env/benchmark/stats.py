@@ -14,7 +14,15 @@ import numpy as np
 
 from toolreach_env.conditions import CONDITIONS
 
-__all__ = ["SPEED_BANDS", "group_stats", "mean_interval", "speed_band", "summarize", "t_quantile", "wilson_interval"]
+__all__ = [
+    "SPEED_BANDS",
+    "group_stats",
+    "mean_interval",
+    "speed_band",
+    "summarize",
+    "t_quantile",
+    "wilson_interval",
+]
 
 SPEED_BANDS: tuple[tuple[str, float, float], ...] = (("0-2", 0.0, 2.0), ("3-5", 3.0, 5.0), ("6-8", 6.0, 8.0))
 """Speed bands (name, lowest, highest speed in px/step, inclusive) that pool the benchmark's
@@ -36,9 +44,7 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tup
 
 def _t_cdf(x: float, df: int) -> float:
     """Student t CDF for ``x >= 0`` by Simpson integration of the density."""
-    log_norm = (
-        math.lgamma((df + 1) / 2) - math.lgamma(df / 2) - 0.5 * math.log(df * math.pi)
-    )
+    log_norm = math.lgamma((df + 1) / 2) - math.lgamma(df / 2) - 0.5 * math.log(df * math.pi)
     grid = np.linspace(0.0, x, 2001)
     density = np.exp(log_norm - (df + 1) / 2 * np.log1p(grid * grid / df))
     h = x / 2000

@@ -106,7 +106,9 @@ class SweepSpec:
             raise RunError("give either --grid or --search options (one kind, at least one option)")
         names = [name for name, _ in self.grid + self.search]
         if len(set(names)) != len(names):
-            raise RunError(f"an option is swept twice: {', '.join(sorted(n for n in names if names.count(n) > 1))}")
+            raise RunError(
+                f"an option is swept twice: {', '.join(sorted(n for n in names if names.count(n) > 1))}"
+            )
         clash = sorted(set(names) & {name for name, _ in self.fixed_options})
         if clash:
             raise RunError(f"option {clash[0]!r} is both swept and fixed (--agent-option)")
@@ -117,7 +119,9 @@ class SweepSpec:
             check_distribution(name, dist)
         metric = self.objective.rpartition(".")[2]
         if metric not in METRICS:
-            raise RunError(f"--objective {self.objective!r}: expected [CONDITION.]METRIC, METRIC one of {', '.join(METRICS)}")
+            raise RunError(
+                f"--objective {self.objective!r}: expected [CONDITION.]METRIC, METRIC one of {', '.join(METRICS)}"
+            )
         condition = self.objective.rpartition(".")[0]
         if condition and condition not in self.protocol.conditions:
             raise RunError(f"--objective {self.objective!r}: condition {condition!r} is not in the protocol")
@@ -126,7 +130,9 @@ class SweepSpec:
         for name in ("samples", "confirm"):
             value = getattr(self, name)
             if not isinstance(value, int) or value < (1 if name == "samples" else 0):
-                raise RunError(f"{name} must be a {'positive' if name == 'samples' else 'non-negative'} integer, got {value!r}")
+                raise RunError(
+                    f"{name} must be a {'positive' if name == 'samples' else 'non-negative'} integer, got {value!r}"
+                )
         object.__setattr__(self, "mode", self.mode or METRICS[metric])
         if self.confirm_seed is None:
             object.__setattr__(self, "confirm_seed", self.protocol.seed + 1000)
@@ -168,7 +174,9 @@ class SweepResult:
 def check_distribution(name: str, dist: Sequence[Any]) -> None:
     kind, args = dist[0], dist[1:]
     if kind not in DISTRIBUTIONS:
-        raise RunError(f"--search {name}={kind}:...: unknown distribution; use one of {', '.join(DISTRIBUTIONS)}")
+        raise RunError(
+            f"--search {name}={kind}:...: unknown distribution; use one of {', '.join(DISTRIBUTIONS)}"
+        )
     if kind == "choice":
         if not args:
             raise RunError(f"--search {name}=choice: give the values, e.g. choice:a,b")
@@ -177,7 +185,9 @@ def check_distribution(name: str, dist: Sequence[Any]) -> None:
         raise RunError(f"--search {name}={kind}:LOW:HIGH needs two numbers, got {':'.join(map(str, args))!r}")
     low, high = args
     if not low < high or (kind == "loguniform" and low <= 0):
-        raise RunError(f"--search {name}={kind}:{low}:{high}: need {'0 < ' if kind == 'loguniform' else ''}LOW < HIGH")
+        raise RunError(
+            f"--search {name}={kind}:{low}:{high}: need {'0 < ' if kind == 'loguniform' else ''}LOW < HIGH"
+        )
     if kind == "int" and not all(float(a).is_integer() for a in args):
         raise RunError(f"--search {name}=int:{low}:{high}: LOW and HIGH must be integers")
 
@@ -202,7 +212,9 @@ def parse_search(text: str) -> tuple[str, tuple[Any, ...]]:
     key, sep, raw = text.partition("=")
     kind, _, rest = raw.partition(":")
     if not sep or not key or not kind:
-        raise argparse.ArgumentTypeError(f"expected KEY=DIST:ARGS (DIST one of {', '.join(DISTRIBUTIONS)}), got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected KEY=DIST:ARGS (DIST one of {', '.join(DISTRIBUTIONS)}), got {text!r}"
+        )
     parts = rest.split(",") if kind == "choice" else rest.split(":")
     return key, (kind, *(_value(p) for p in parts if p != ""))
 
@@ -229,13 +241,19 @@ def objective_value(summary: Mapping[str, Any], objective: str) -> float | None:
     return float(sum(values) / len(values))
 
 
-def _point_config(spec: SweepSpec, params: Mapping[str, Any], seed: int, backend: dict[str, Any]) -> RunConfig:
+def _point_config(
+    spec: SweepSpec, params: Mapping[str, Any], seed: int, backend: dict[str, Any]
+) -> RunConfig:
     protocol = dataclasses.replace(spec.protocol, seed=seed)
     options = {**dict(spec.fixed_options), **dict(params)}
-    return RunConfig(agent=spec.agent, protocol=protocol, agent_options=tuple(options.items()), progress=False, **backend)
+    return RunConfig(
+        agent=spec.agent, protocol=protocol, agent_options=tuple(options.items()), progress=False, **backend
+    )
 
 
-def _evaluate_point(params: dict[str, Any], *, spec: SweepSpec, out: str) -> None:  # pragma: no cover - a Tune trial
+def _evaluate_point(
+    params: dict[str, Any], *, spec: SweepSpec, out: str
+) -> None:  # pragma: no cover - a Tune trial
     """The Tune trial of one point: run (or reuse) its run directory, report the objective."""
     from ray import tune
 
@@ -297,10 +315,16 @@ def _check_out(out: Path, spec: SweepSpec, resume: bool) -> None:
     if path.is_file():
         stored = json.loads(path.read_text())
         if stored != spec.to_dict():
-            differing = sorted(k for k in set(stored) | set(spec.to_dict()) if stored.get(k) != spec.to_dict().get(k))
-            raise RunError(f"{out} holds another sweep (differs in: {', '.join(differing)}); choose another --out")
+            differing = sorted(
+                k for k in set(stored) | set(spec.to_dict()) if stored.get(k) != spec.to_dict().get(k)
+            )
+            raise RunError(
+                f"{out} holds another sweep (differs in: {', '.join(differing)}); choose another --out"
+            )
         if not resume:
-            raise RunError(f"{out} already holds this sweep; pass --resume to continue it or choose another --out")
+            raise RunError(
+                f"{out} already holds this sweep; pass --resume to continue it or choose another --out"
+            )
     elif out.is_dir() and any(out.iterdir()):
         raise RunError(f"--out {out} holds files but no {SPEC_FILE}; choose another --out")
 
@@ -314,12 +338,17 @@ def _progress_callback(total: int | None) -> Any:
         def __init__(self) -> None:
             self.done = 0
 
-        def on_trial_result(self, iteration: int, trials: list, trial: Any, result: dict, **info: Any) -> None:
+        def on_trial_result(
+            self, iteration: int, trials: list, trial: Any, result: dict, **info: Any
+        ) -> None:
             self.done += 1
             shown = ", ".join(f"{k}={_short(v)}" for k, v in sorted(trial.config.items()))
             status = "reused" if result.get("new_trials") == 0 else "ran"
             of = f"/{total}" if total else ""
-            print(f"sweep: point {self.done}{of} {shown}: objective {result['objective']:.4g} ({status})", file=sys.stderr)
+            print(
+                f"sweep: point {self.done}{of} {shown}: objective {result['objective']:.4g} ({status})",
+                file=sys.stderr,
+            )
 
     return PointLines()
 
@@ -331,7 +360,8 @@ def _tune(spec: SweepSpec, out: Path, resume: bool, max_concurrent: int) -> None
     node = f"node:{ray.util.get_node_ip_address()}"
     # the trial only drives the point: no CPU of its own, on the driver's node (its disk)
     trainable = tune.with_resources(
-        tune.with_parameters(_evaluate_point, spec=spec, out=str(out)), {"cpu": 0, "custom_resources": {node: 0.001}}
+        tune.with_parameters(_evaluate_point, spec=spec, out=str(out)),
+        {"cpu": 0, "custom_resources": {node: 0.001}},
     )
     storage = str((out / "tune").resolve())
     experiment = Path(storage) / "search"
@@ -372,7 +402,9 @@ def _tune(spec: SweepSpec, out: Path, resume: bool, max_concurrent: int) -> None
     errors = [r.error for r in results if r.error is not None]
     if errors:
         cause = getattr(errors[0], "cause", None) or errors[0]
-        raise RunError(f"a sweep point failed ({type(cause).__name__}): {cause}; fix it and continue with --resume")
+        raise RunError(
+            f"a sweep point failed ({type(cause).__name__}): {cause}; fix it and continue with --resume"
+        )
 
 
 def _validate_points(spec: SweepSpec) -> None:
@@ -406,7 +438,9 @@ def _evaluated_points(spec: SweepSpec, out: Path) -> list[dict[str, Any]]:
         value = objective_value(summary, spec.objective)
         points.append({"params": params, "objective": value, "run": str(directory), "summary": summary})
     sign = -1.0 if spec.mode == "max" else 1.0
-    points.sort(key=lambda p: (p["objective"] is None, sign * (p["objective"] or 0.0), point_name(p["params"])))
+    points.sort(
+        key=lambda p: (p["objective"] is None, sign * (p["objective"] or 0.0), point_name(p["params"]))
+    )
     return points
 
 
@@ -437,7 +471,10 @@ def run_sweep(
     # Tune runs each trial in a folder of its own: every path it is given must be absolute
     out = Path(out).resolve()
     if "model" in dict(spec.fixed_options):
-        options = {**dict(spec.fixed_options), "model": str(Path(dict(spec.fixed_options)["model"]).resolve())}
+        options = {
+            **dict(spec.fixed_options),
+            "model": str(Path(dict(spec.fixed_options)["model"]).resolve()),
+        }
         spec = dataclasses.replace(spec, fixed_options=tuple(sorted(options.items())))
     require_ray(address, what="toolreach sweep")
     _check_out(out, spec, resume)
@@ -499,9 +536,19 @@ def plot_sweep(spec: SweepSpec, points: Sequence[Mapping[str, Any]], path: Path)
         xs = values if numeric else [labels.index(json.dumps(v)) for v in values]
         ys = [math.nan if p["objective"] is None else p["objective"] for p in points]
         ax.scatter(xs, ys, color="tab:blue", label=f"seed {spec.protocol.seed}", zorder=2)
-        confirmed = [(x, p["confirm_objective"]) for x, p in zip(xs, points, strict=True) if p.get("confirm_objective") is not None]
+        confirmed = [
+            (x, p["confirm_objective"])
+            for x, p in zip(xs, points, strict=True)
+            if p.get("confirm_objective") is not None
+        ]
         if confirmed:
-            ax.scatter(*zip(*confirmed, strict=True), marker="x", color="tab:red", label=f"rerun, seed {spec.confirm_seed}", zorder=3)
+            ax.scatter(
+                *zip(*confirmed, strict=True),
+                marker="x",
+                color="tab:red",
+                label=f"rerun, seed {spec.confirm_seed}",
+                zorder=3,
+            )
         if not numeric:
             ax.set_xticks(range(len(labels)), [json.loads(label) for label in labels])
         elif any(kind == "loguniform" for n, (kind, *_) in spec.search if n == name):
@@ -551,16 +598,29 @@ def add_sweep(commands: Any) -> None:
         "--objective", default="accuracy",
         help=f"[CONDITION.]METRIC to optimise, METRIC one of {', '.join(METRICS)}; the mean over conditions without CONDITION (default accuracy)",
     )  # fmt: skip
-    parser.add_argument("--mode", choices=("max", "min"), help="maximise or minimise (default: the metric's better way)")
-    parser.add_argument("--confirm", type=non_negative_int, default=3, help="best points rerun on --confirm-seed (default 3)")
-    parser.add_argument("--confirm-seed", type=non_negative_int, help="base seed of the reruns (default: --seed + 1000)")
+    parser.add_argument(
+        "--mode", choices=("max", "min"), help="maximise or minimise (default: the metric's better way)"
+    )
+    parser.add_argument(
+        "--confirm", type=non_negative_int, default=3, help="best points rerun on --confirm-seed (default 3)"
+    )
+    parser.add_argument(
+        "--confirm-seed", type=non_negative_int, help="base seed of the reruns (default: --seed + 1000)"
+    )
     add_protocol_arguments(parser, trials=45, steps=3000)
     parser.set_defaults(seed=100)
     parser.add_argument("--model", type=Path, help="model file, for agents that need one")
     add_key_values(parser, "--agent-option", "option common to every point (JSON value), repeatable")
     parser.add_argument("--address", help="the Ray cluster's head, HOST:PORT (default: a local Ray instance)")
-    parser.add_argument("--ray-cpus", type=positive_int, metavar="N", help="CPUs of the local Ray instance (default: all cores)")
-    parser.add_argument("--max-concurrent", type=positive_int, default=2, help="points evaluated at once (default 2)")
+    parser.add_argument(
+        "--ray-cpus",
+        type=positive_int,
+        metavar="N",
+        help="CPUs of the local Ray instance (default: all cores)",
+    )
+    parser.add_argument(
+        "--max-concurrent", type=positive_int, default=2, help="points evaluated at once (default 2)"
+    )
     parser.add_argument("--out", type=Path, required=True, help="sweep directory")
     parser.add_argument("--resume", action="store_true", help="continue the sweep in --out")
     parser.set_defaults(handler=_sweep)
@@ -586,7 +646,10 @@ def _sweep(args: argparse.Namespace) -> int:
     )  # fmt: skip
     for name, seed in (("--seed", spec.protocol.seed), ("--confirm-seed", spec.confirm_seed)):
         if seed in REPORT_SEEDS:
-            print(f"toolreach: warning: {name} {seed} is one of the benchmark's report seeds 0-9; tune on 100+", file=sys.stderr)
+            print(
+                f"toolreach: warning: {name} {seed} is one of the benchmark's report seeds 0-9; tune on 100+",
+                file=sys.stderr,
+            )
     result = run_sweep(spec, args.out, resume=args.resume, address=args.address, ray_cpus=args.ray_cpus,
                        max_concurrent=args.max_concurrent)  # fmt: skip
     print(sweep_table(spec, result.points), end="")

@@ -76,7 +76,9 @@ def record_trial_video(
     """
     out = Path(out)
     if out.suffix.lower() not in VIDEO_SUFFIXES:
-        raise ValueError(f"out={str(out)!r} is invalid: expected a file ending in {' or '.join(VIDEO_SUFFIXES)}")
+        raise ValueError(
+            f"out={str(out)!r} is invalid: expected a file ending in {' or '.join(VIDEO_SUFFIXES)}"
+        )
     for name, value in (("every", every), ("fps", fps)):
         if value <= 0:
             raise ValueError(f"{name}={value} is invalid: expected a positive integer")
