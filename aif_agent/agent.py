@@ -29,7 +29,19 @@ from .dynamics import Dynamics
 from .kinematics import ANGLE_SCALE, chain_forward, wrap_angle
 from .observations import Inputs, observation_to_inputs
 from .solvers import SOLVERS, Inference
-from .state import ARM, N_ENTITY, N_JOINT, N_LEVEL, AgentState, Params, make_params, stay_causes
+from .state import (
+    ARM,
+    HAND_LEVEL,
+    N_ENTITY,
+    N_JOINT,
+    N_LEVEL,
+    VIRTUAL_LEVEL,
+    VIRTUAL_SLICE,
+    AgentState,
+    Params,
+    make_params,
+    stay_causes,
+)
 from .units import Errors
 
 __all__ = [
@@ -143,8 +155,21 @@ def accumulate_evidence(state: AgentState, params: Params, dyn: Dynamics) -> Age
     P_e, P_i = np.maximum(cfg.pi_bmr_post * pi_e, 1e-12), np.maximum(cfg.pi_bmr_post * pi_i, 1e-12)
     # every reduced prior only moves the mean: Pi_m = Pi (Algorithm 2 with equal precisions)
     ev = bmr.log_evidence_shifted_means
-    d4 = ev(state.mu_ext1[:, 3], dyn.eta_ext1[:, 3], dyn.f4_ext[:, :, 0], P_e[3], pi_e[3])
-    d5 = ev(state.mu_ext1[:, 4, 1:], dyn.eta_ext1[:, 4, 1:], dyn.f5_ext[:, :, 0, 1:], P_e[4, 1:], pi_e[4, 1:])
+    d4 = ev(
+        state.mu_ext1[:, HAND_LEVEL],
+        dyn.eta_ext1[:, HAND_LEVEL],
+        dyn.f4_ext[:, :, 0],
+        P_e[HAND_LEVEL],
+        pi_e[HAND_LEVEL],
+    )
+    # the virtual level without its (masked) arm entity
+    d5 = ev(
+        state.mu_ext1[:, VIRTUAL_LEVEL, 1:],
+        dyn.eta_ext1[:, VIRTUAL_LEVEL, 1:],
+        dyn.f5_ext[:, :, 0, 1:],
+        P_e[VIRTUAL_LEVEL, 1:],
+        pi_e[VIRTUAL_LEVEL, 1:],
+    )
     if dyn.f4_int is not None:
         d4 = d4 + ev(
             state.mu_int1[:, :N_JOINT, :, :1],
@@ -153,7 +178,13 @@ def accumulate_evidence(state: AgentState, params: Params, dyn: Dynamics) -> Age
             P_i[:N_JOINT],
             pi_i[:N_JOINT],
         )
-        d5 = d5 + ev(state.mu_int1[:, 4:5], dyn.eta_int1[:, 4:5], dyn.f5_int, P_i[4:5], pi_i[4:5])
+        d5 = d5 + ev(
+            state.mu_int1[:, VIRTUAL_SLICE],
+            dyn.eta_int1[:, VIRTUAL_SLICE],
+            dyn.f5_int,
+            P_i[VIRTUAL_SLICE],
+            pi_i[VIRTUAL_SLICE],
+        )
     return state._replace(
         log_ev4=state.log_ev4 + cfg.step_time * d4, log_ev5=state.log_ev5 + cfg.step_time * d5
     )
@@ -289,7 +320,7 @@ class AIFAgent:
             for name, value in zip(st._fields, st, strict=True)
             if isinstance(value, np.ndarray)
         }
-        out["hand_px"] = st.mu_ext[:, 3, ARM, :2] * self.config.arm_length
+        out["hand_px"] = st.mu_ext[:, HAND_LEVEL, ARM, :2] * self.config.arm_length
         rec = self.record
         if rec is not None:
             out["eps_ext"] = rec.eps_ext.copy()

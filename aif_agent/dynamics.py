@@ -17,7 +17,7 @@ import numpy as np
 
 from . import intentions
 from .config import AgentConfig
-from .state import N_JOINT
+from .state import HAND_LEVEL, HAND_SLICE, N_JOINT, VIRTUAL_SLICE
 
 __all__ = ["Dynamics", "backward_error_ext", "backward_error_int", "level_dynamics"]
 
@@ -58,13 +58,13 @@ def level_dynamics(
     """
     ff = cfg.intention_ff
     f4_ext = intentions.potential_dynamics(
-        mu_ext[:, 3:4],
+        mu_ext[:, HAND_SLICE],
         intentions.K_LEVEL4,
         cfg.lambda_ext,
         (2,),
     )  # (B, 3, 1, E, 3)
     f5_ext = intentions.potential_dynamics(
-        mu_ext[:, 4:5],
+        mu_ext[:, VIRTUAL_SLICE],
         intentions.K_LEVEL5_EXT,
         cfg.lambda_ext,
         (2,),
@@ -77,35 +77,35 @@ def level_dynamics(
             mu_ext,
             cfg.pre_grasp_distance / unit,
             cfg.pre_grasp_angle / 180.0,
-            cfg.link_lengths[3] / unit,
-            cfg.grasp_axis_reach * sum(cfg.link_lengths[:3]) / unit,
+            cfg.link_lengths[HAND_LEVEL] / unit,
+            cfg.grasp_axis_reach * sum(cfg.link_lengths[:HAND_LEVEL]) / unit,
         )
         f4_ext[:, intentions.TOOL, 0, intentions.ARM] += cfg.lambda_ext * pre[0]
     eta_ext1 = np.zeros_like(mu_ext)
-    eta_ext1[:, 3:4] = intentions.mixture(f4_ext, v4)
-    eta_ext1[:, 4:5] = intentions.mixture(f5_ext, v5)
+    eta_ext1[:, HAND_SLICE] = intentions.mixture(f4_ext, v4)
+    eta_ext1[:, VIRTUAL_SLICE] = intentions.mixture(f5_ext, v5)
     eta_int1 = np.zeros_like(mu_int)
     f4_int = f5_int = None
     if cfg.intrinsic_intentions:
         k4, k5 = intentions.INTRINSIC_TARGETS[cfg.intention_targets]
         f4_int = intentions.potential_dynamics(
-            mu_int[:, :4, :, :1],
+            mu_int[:, :N_JOINT, :, :1],
             k4,
             cfg.lambda_int,
             (0,),
-            mu_int1[:, :4, :, :1] if ff else None,
+            mu_int1[:, :N_JOINT, :, :1] if ff else None,
         )  # (B, 3, 4, E, 1)
         if pre is not None:
             f4_int[:, intentions.TOOL, :, intentions.ARM, 0] += cfg.lambda_int * pre[1]
         f5_int = intentions.potential_dynamics(
-            mu_int[:, 4:5],
+            mu_int[:, VIRTUAL_SLICE],
             k5,
             cfg.lambda_int,
             (0,),
-            mu_int1[:, 4:5] if ff else None,
+            mu_int1[:, VIRTUAL_SLICE] if ff else None,
         )  # (B, 2, 1, E, 2)
-        eta_int1[:, :4, :, :1] = intentions.mixture(f4_int, v4)
-        eta_int1[:, 4:5] = intentions.mixture(f5_int, v5)
+        eta_int1[:, :N_JOINT, :, :1] = intentions.mixture(f4_int, v4)
+        eta_int1[:, VIRTUAL_SLICE] = intentions.mixture(f5_int, v5)
     return Dynamics(f4_ext, f5_ext, eta_ext1, eta_int1, f4_int, f5_int)
 
 
@@ -117,11 +117,11 @@ def backward_error_ext(w_x_ext: np.ndarray, v4: np.ndarray, v5: np.ndarray, cfg:
     nonzero at levels 4 and 5, where the extrinsic intentions act.
     """
     g = np.zeros_like(w_x_ext)
-    g[:, 3:4] = intentions.mixture_gradient(
-        w_x_ext[:, 3:4], intentions.K_LEVEL4, v4, cfg.lambda_ext, cfg.pull_target
+    g[:, HAND_SLICE] = intentions.mixture_gradient(
+        w_x_ext[:, HAND_SLICE], intentions.K_LEVEL4, v4, cfg.lambda_ext, cfg.pull_target
     )
-    g[:, 4:5] = intentions.mixture_gradient(
-        w_x_ext[:, 4:5], intentions.K_LEVEL5_EXT, v5, cfg.lambda_ext, cfg.pull_target
+    g[:, VIRTUAL_SLICE] = intentions.mixture_gradient(
+        w_x_ext[:, VIRTUAL_SLICE], intentions.K_LEVEL5_EXT, v5, cfg.lambda_ext, cfg.pull_target
     )
     return g
 
@@ -139,5 +139,7 @@ def backward_error_int(w_x_int: np.ndarray, v4: np.ndarray, v5: np.ndarray, cfg:
         g[:, :N_JOINT, :, :1] = intentions.mixture_gradient(
             w_x_int[:, :N_JOINT, :, :1], k4, v4, cfg.lambda_int, cfg.pull_target
         )
-        g[:, 4:5] = intentions.mixture_gradient(w_x_int[:, 4:5], k5, v5, cfg.lambda_int, cfg.pull_target)
+        g[:, VIRTUAL_SLICE] = intentions.mixture_gradient(
+            w_x_int[:, VIRTUAL_SLICE], k5, v5, cfg.lambda_int, cfg.pull_target
+        )
     return g

@@ -36,6 +36,7 @@ from .bmr import softmax
 from .discrete import POSITION_NAMES, STATE_NAMES
 from .policy import belief_overlay
 from .recorder import TraceRecorder, load_trace
+from .state import ARM, HAND_LEVEL, VIRTUAL_LEVEL
 
 __all__ = ["FIGURES", "FigureError", "figure_builders", "make_figures", "record_trial_trace", "trace_path"]
 
@@ -278,7 +279,10 @@ def figure_dynamics(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
         ax.plot(t, tr["v5"][:end, i], lw=1.2, ls="--", color=CAUSE_COLORS[name], label=f"$v^{{(5)}}$ {name}")
     ax.set_ylabel("extrinsic hidden causes $v_e$")
     ax.set_ylim(-0.05, 1.05)
-    for ax, key, level, names in ((axes[1], "f4_ext", 3, CAUSES4), (axes[2], "f5_ext", 4, CAUSES5)):
+    for ax, key, level, names in (
+        (axes[1], "f4_ext", HAND_LEVEL, CAUSES4),
+        (axes[2], "f5_ext", VIRTUAL_LEVEL, CAUSES5),
+    ):
         f = np.linalg.norm(tr[key][:end, :, :, :2], axis=(-1, -2)) * scale  # (T, cause)
         for i, name in enumerate(names):
             ax.plot(
@@ -306,10 +310,10 @@ def figure_updates(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
     t = np.arange(end)
     upd = tr["update"][:end]  # (T, term, L, E, 3)
     fig, axes = plt.subplots(3, 2, figsize=(11, 8.2), sharex=True)
-    for col, level in enumerate((3, 4)):
+    for col, level in enumerate((HAND_LEVEL, VIRTUAL_LEVEL)):
         for row, entity in enumerate(ENTITIES):
             ax = axes[row, col]
-            if level == 4 and row == 0:
+            if level == VIRTUAL_LEVEL and row == ARM:
                 ax.text(
                     0.5,
                     0.5,
@@ -338,7 +342,8 @@ def figure_updates(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
                 ax.set_ylim(0, 1.15 * max(peak, 1e-6))
                 _mark_phases(ax, tr)
             ax.set_title(
-                f"level {level + 1} ({'hand' if level == 3 else 'virtual'}), {entity} belief", fontsize=10
+                f"level {level + 1} ({'hand' if level == HAND_LEVEL else 'virtual'}), {entity} belief",
+                fontsize=10,
             )
             ax.grid(alpha=0.3)
             if col == 0:

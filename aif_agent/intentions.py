@@ -21,9 +21,14 @@ from __future__ import annotations
 import numpy as np
 
 from .kinematics import nearest_grip, wrap_angle
+from .state import ARM, HAND_LEVEL, VIRTUAL_LEVEL
+from .state import BALL as BALL_E
+from .state import TOOL as TOOL_E
 
 STAY, TOOL, BALL = 0, 1, 2
-ARM, TOOL_E, BALL_E = 0, 1, 2
+"""The hidden causes (intentions) of the hand level: stay, reach tool, reach ball (the virtual
+level's are stay and reach ball). The entities are :mod:`aif_agent.state`'s ``ARM``, ``TOOL``
+and ``BALL``, here ``ARM``, ``TOOL_E`` and ``BALL_E`` beside the causes' names."""
 
 
 def intention_matrices(targets: list[dict[int, int]], n_entity: int = 3) -> np.ndarray:
@@ -153,12 +158,12 @@ def pre_grasp_offsets(
     orientation (damped least squares on the tool pathway's Jacobian).
     """
     tool = mu_ext[:, :, TOOL_E]  # (B, L, 3)
-    hand = tool[:, 3, :2]
-    grip_phi = tool[:, 4, 2] - nearest_grip(
-        hand, tool[:, 4, 2], last_link, reach
+    hand = tool[:, HAND_LEVEL, :2]
+    grip_phi = tool[:, VIRTUAL_LEVEL, 2] - nearest_grip(
+        hand, tool[:, VIRTUAL_LEVEL, 2], last_link, reach
     )  # hand orientation to grasp with
-    mis = np.abs(wrap_angle(mu_ext[:, 3, ARM, 2] - grip_phi))
-    rel = mu_ext[:, 3, ARM, :2] - hand
+    mis = np.abs(wrap_angle(mu_ext[:, HAND_LEVEL, ARM, 2] - grip_phi))
+    rel = mu_ext[:, HAND_LEVEL, ARM, :2] - hand
     beta = np.arctan2(rel[:, 1], rel[:, 0]) / np.pi
     turn = wrap_angle(grip_phi + 1.0 - beta)  # to the bearing behind the hand's grasp
     d = distance * np.minimum(1.0, np.maximum(mis, np.abs(turn)) / angle)
@@ -166,7 +171,7 @@ def pre_grasp_offsets(
     d_ext = np.zeros((mu_ext.shape[0], 3))
     d_ext[:, 0] = d * np.cos(goal)
     d_ext[:, 1] = d * np.sin(goal)
-    joints = np.concatenate((np.zeros_like(hand[:, None]), tool[:, :3, :2]), axis=1)  # (B, 4, 2)
+    joints = np.concatenate((np.zeros_like(hand[:, None]), tool[:, :HAND_LEVEL, :2]), axis=1)  # (B, 4, 2)
     r = hand[:, None] - joints
     J = np.empty((mu_ext.shape[0], 3, 4))
     J[:, 0] = -np.pi * r[..., 1]

@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .config import AgentConfig
-from .state import N_ENTITY, N_LEVEL
+from .state import ARM, BALL, HAND_LEVEL, N_ENTITY, N_JOINT, N_LEVEL, TOOL, VIRTUAL_LEVEL
 
 __all__ = ["OBS_SHAPES", "Inputs", "observation_to_inputs"]
 
@@ -86,18 +86,18 @@ def observation_to_inputs(obs: dict, cfg: AgentConfig, batch_size: int) -> Input
     ball_v = _get(obs, "ball_velocity", batch_size) / scale
     touch = _get(obs, "touch", batch_size)[:, 0]
     y_vis = np.zeros((batch_size, N_LEVEL, N_ENTITY, 2))
-    y_vis[:, :4, 0] = links
-    y_vis[:, 3, 1] = tool[:, 0]
-    y_vis[:, 4, 1] = tool[:, 1]
-    y_vis[:, 4, 2] = ball
+    y_vis[:, :N_JOINT, ARM] = links
+    y_vis[:, HAND_LEVEL, TOOL] = tool[:, 0]
+    y_vis[:, VIRTUAL_LEVEL, TOOL] = tool[:, 1]
+    y_vis[:, VIRTUAL_LEVEL, BALL] = ball
     y_vis1 = np.zeros_like(y_vis)
     vis1_mask = np.zeros((batch_size, N_LEVEL, N_ENTITY))
     free = touch < 0.5
-    y_vis1[:, 4, 2] = ball_v
-    vis1_mask[:, 4, 2] = 1.0
+    y_vis1[:, VIRTUAL_LEVEL, BALL] = ball_v
+    vis1_mask[:, VIRTUAL_LEVEL, BALL] = 1.0
     # the free tool translates without spinning: origin and tip share its velocity
-    y_vis1[:, 3, 1] = tool_v
-    y_vis1[:, 4, 1] = tool_v
-    vis1_mask[:, 3, 1] = free
-    vis1_mask[:, 4, 1] = free
+    y_vis1[:, HAND_LEVEL, TOOL] = tool_v
+    y_vis1[:, VIRTUAL_LEVEL, TOOL] = tool_v
+    vis1_mask[:, HAND_LEVEL, TOOL] = free
+    vis1_mask[:, VIRTUAL_LEVEL, TOOL] = free
     return Inputs(q, dq, y_vis, y_vis1, vis1_mask, (touch > 0.5).astype(float))

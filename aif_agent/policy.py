@@ -21,6 +21,7 @@ from . import discrete
 from .agent import AIFAgent
 from .config import AgentConfig
 from .presets import PAPER
+from .state import ARM, BALL, HAND_LEVEL, TOOL
 
 __all__ = ["AIFPolicy", "belief_overlay", "config_from_env_kwargs", "make_paper_policy", "make_policy"]
 
@@ -111,9 +112,12 @@ def belief_overlay(mu_ext: np.ndarray, arm_length: float, text: str = "") -> dic
     base = np.zeros((1, 2))
     arms = [
         (label, np.vstack((base, mu_ext[:, e, :2] * arm_length)), color)
-        for label, e, color in (("tool configuration", 1, TOOL_GHOST), ("ball configuration", 2, BALL_GHOST))
+        for label, e, color in (
+            ("tool configuration", TOOL, TOOL_GHOST),
+            ("ball configuration", BALL, BALL_GHOST),
+        )
     ]
-    hand = mu_ext[3, 0, :2] * arm_length
+    hand = mu_ext[HAND_LEVEL, ARM, :2] * arm_length
     return {"arms": arms, "markers": [("hand belief", hand, HAND_BELIEF)], "text": text}
 
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from .kinematics import nearest_grip, wrap_angle
 from .observations import Inputs
-from .state import ARM, BALL, N_JOINT, TOOL, Params
+from .state import ARM, BALL, HAND_LEVEL, N_JOINT, TOOL, VIRTUAL_LEVEL, Params
 
 __all__ = ["gated_prior_curvature", "static_prior_gradient"]
 
@@ -41,16 +41,16 @@ def static_prior_gradient(
     if cfg.pi_grasp_axis > 0:
         # affordance of the free tool: grasped by its origin, as nearly in line with the hand
         # as the arm's reach allows (the wrist point behind the origin within reach)
-        origin, tip = inp.y_vis[:, 3, TOOL], inp.y_vis[:, 4, TOOL]
+        origin, tip = inp.y_vis[:, HAND_LEVEL, TOOL], inp.y_vis[:, VIRTUAL_LEVEL, TOOL]
         axis = tip - origin
         grip = nearest_grip(
             origin,
             np.arctan2(axis[:, 1], axis[:, 0]) / np.pi,
-            params.eta_len[3, ARM],
-            cfg.grasp_axis_reach * params.eta_len[:3, ARM].sum(),
+            params.eta_len[HAND_LEVEL, ARM],
+            cfg.grasp_axis_reach * params.eta_len[:HAND_LEVEL, ARM].sum(),
         )
-        grad[:, 4, TOOL, 0] += (
-            cfg.pi_grasp_axis * (1.0 - inp.touch) * wrap_angle(grip - mu_int[:, 4, TOOL, 0])
+        grad[:, VIRTUAL_LEVEL, TOOL, 0] += (
+            cfg.pi_grasp_axis * (1.0 - inp.touch) * wrap_angle(grip - mu_int[:, VIRTUAL_LEVEL, TOOL, 0])
         )
     if cfg.pi_in_hand > 0:
         # once touch reports the grasp, the tool pathway's body is the arm itself
@@ -60,9 +60,9 @@ def static_prior_gradient(
         )
     if cfg.pi_grip > 0 and v5 is not None:
         # reaching the ball, the ball configuration holds the tool as the tool pathway does
-        diff = mu_int[:, 4, TOOL] - mu_int[:, 4, BALL]
+        diff = mu_int[:, VIRTUAL_LEVEL, TOOL] - mu_int[:, VIRTUAL_LEVEL, BALL]
         diff[:, 0] = wrap_angle(diff[:, 0])
-        grad[:, 4, BALL] += cfg.pi_grip * v5[:, 1:2] * diff
+        grad[:, VIRTUAL_LEVEL, BALL] += cfg.pi_grip * v5[:, 1:2] * diff
     return grad
 
 
@@ -76,8 +76,8 @@ def gated_prior_curvature(inp: Inputs, params: Params, v5: np.ndarray | None = N
     """
     cfg = params.cfg
     curv = np.zeros((inp.touch.shape[0], *params.curv_int.shape))
-    curv[:, 4, TOOL, 0] = cfg.pi_grasp_axis * (1.0 - inp.touch)
+    curv[:, VIRTUAL_LEVEL, TOOL, 0] = cfg.pi_grasp_axis * (1.0 - inp.touch)
     curv[:, :N_JOINT, TOOL, 0] = cfg.pi_in_hand * inp.touch[:, None]
     if v5 is not None:
-        curv[:, 4, BALL] = cfg.pi_grip * v5[:, 1:2]
+        curv[:, VIRTUAL_LEVEL, BALL] = cfg.pi_grip * v5[:, 1:2]
     return curv

@@ -34,8 +34,9 @@ tip_to_ball
 ========================  ===================  ====================================================
 
 Beliefs are in the agent's normalised units (lengths / arm length, angles / 180 deg). Levels
-are 0-based in arrays (index 3 = the paper's level 4, the hand; 4 = level 5, virtual);
-entities arm 0, tool 1, ball 2. Evidence accumulated over one discrete step is the value at
+are 0-based in arrays (:data:`~aif_agent.state.HAND_LEVEL` = 3 is the paper's level 4, the
+hand; :data:`~aif_agent.state.VIRTUAL_LEVEL` = 4 its level 5, the virtual link); entities
+arm 0, tool 1, ball 2 (``meta["entities"]``, ``meta["levels"]``). Evidence accumulated over one discrete step is the value at
 steps ``n_tau * k + n_tau - 1``.
 
 The extrinsic update terms are those of Algorithm 6 evaluated on the state of the step. With
@@ -61,7 +62,7 @@ from .agent import AIFAgent, StepRecord
 from .discrete import STATE_NAMES
 from .dynamics import backward_error_ext
 from .solvers import SOLVERS
-from .state import ARM, BALL, N_ENTITY, N_JOINT, N_LEVEL, TOOL, AgentState, Params
+from .state import ARM, BALL, HAND_LEVEL, N_ENTITY, N_JOINT, N_LEVEL, TOOL, VIRTUAL_LEVEL, AgentState, Params
 
 __all__ = ["ENV_SHAPES", "TraceRecorder", "extrinsic_components", "load_trace"]
 
@@ -190,6 +191,7 @@ class TraceRecorder:
             "state_names": list(STATE_NAMES),
             "update_components": list(units.UPDATE_COMPONENTS),
             "entities": {"arm": ARM, "tool": TOOL, "ball": BALL},
+            "levels": {"hand": HAND_LEVEL, "virtual": VIRTUAL_LEVEL},
             "config": asdict(cfg),
             **meta,
         }

@@ -4,6 +4,10 @@ Shapes: ``B`` batch, ``L`` = 5 levels (0-3 the joints, 4 the virtual tool level;
 levels 1-5), ``E`` = 3 entities (pathways): the arm, the potential configuration for the
 tool, the potential configuration for the ball. The virtual level has no arm entity (masked
 out by ``Params.ent_mask``).
+
+Arrays index levels from 0, the paper counts them from 1: :data:`HAND_LEVEL` (index 3) is the
+paper's level 4 and :data:`VIRTUAL_LEVEL` (index 4) its level 5, the two levels where the
+intentions act and whose hidden causes are ``v4`` and ``v5``.
 """
 
 from __future__ import annotations
@@ -19,10 +23,14 @@ from .config import AgentConfig
 __all__ = [
     "ARM",
     "BALL",
+    "HAND_LEVEL",
+    "HAND_SLICE",
     "N_ENTITY",
     "N_JOINT",
     "N_LEVEL",
     "TOOL",
+    "VIRTUAL_LEVEL",
+    "VIRTUAL_SLICE",
     "AgentState",
     "Params",
     "make_params",
@@ -31,6 +39,17 @@ __all__ = [
 
 N_LEVEL, N_ENTITY, N_JOINT = 5, 3, 4
 ARM, TOOL, BALL = 0, 1, 2
+HAND_LEVEL = 3
+"""The paper's level 4: the arm's last link, whose end is the hand (the tool's origin is seen
+here, and the hand's extrinsic intentions act here). Levels ``:HAND_LEVEL`` are the links
+before it, ``HAND_LEVEL:`` the paper's levels 4 and 5."""
+VIRTUAL_LEVEL = 4
+"""The paper's level 5: the virtual link from the hand to the tool's tip (tool pathway) or to
+the ball (ball pathway); it has no arm entity."""
+HAND_SLICE = slice(HAND_LEVEL, HAND_LEVEL + 1)
+"""The hand level as a slice (keeps the level axis: ``mu_ext[:, HAND_SLICE]`` is ``(B, 1, E, 3)``)."""
+VIRTUAL_SLICE = slice(VIRTUAL_LEVEL, VIRTUAL_LEVEL + 1)
+"""The virtual level as a slice (keeps the level axis)."""
 
 
 @dataclass(frozen=True)
@@ -86,23 +105,23 @@ class AgentState(NamedTuple):
 def make_params(cfg: AgentConfig) -> Params:
     """Masks, precisions and priors as arrays over (level, entity)."""
     ent_mask = np.ones((N_LEVEL, N_ENTITY))
-    ent_mask[4, ARM] = 0.0
+    ent_mask[VIRTUAL_LEVEL, ARM] = 0.0
     vis_mask = np.zeros((N_LEVEL, N_ENTITY))
-    vis_mask[:4, ARM] = 1.0
-    vis_mask[3, TOOL] = 1.0  # tool origin at the hand level
-    vis_mask[4, TOOL] = 1.0  # tool tip at the virtual level
-    vis_mask[4, BALL] = 1.0  # ball at the virtual level
+    vis_mask[:N_JOINT, ARM] = 1.0
+    vis_mask[HAND_LEVEL, TOOL] = 1.0  # tool origin at the hand level
+    vis_mask[VIRTUAL_LEVEL, TOOL] = 1.0  # tool tip at the virtual level
+    vis_mask[VIRTUAL_LEVEL, BALL] = 1.0  # ball at the virtual level
     pi_vis = vis_mask * cfg.pi_vis_obj
-    pi_vis[:4, ARM] = cfg.pi_vis_arm
-    pi_vis[3, TOOL] = cfg.pi_vis_origin
+    pi_vis[:N_JOINT, ARM] = cfg.pi_vis_arm
+    pi_vis[HAND_LEVEL, TOOL] = cfg.pi_vis_origin
     pi_ext = np.empty((N_LEVEL, N_ENTITY, 3))
     pi_ext[..., :2] = cfg.pi_ext_pos
     pi_ext[..., 2] = cfg.pi_ext_phi
     pi_ext *= ent_mask[..., None]
     lengths = np.array(cfg.link_lengths) / cfg.arm_length
     eta_len = np.empty((N_LEVEL, N_ENTITY))
-    eta_len[:4] = lengths[:, None]
-    eta_len[4] = cfg.tool_length / cfg.arm_length
+    eta_len[:N_JOINT] = lengths[:, None]
+    eta_len[VIRTUAL_LEVEL] = cfg.tool_length / cfg.arm_length
     base = np.zeros((1, 1, N_ENTITY, 3))
     model = discrete.build_model(
         a_precision=cfg.a_precision,
@@ -115,16 +134,16 @@ def make_params(cfg: AgentConfig) -> Params:
     )
     pi_x_int = np.array([cfg.pi_x_int, cfg.pi_x_pot, cfg.pi_x_pot])
     pi_x_int_le = np.broadcast_to(pi_x_int[None, :, None], (N_LEVEL, N_ENTITY, 1)).copy()
-    pi_x_int_le[4, BALL] = cfg.pi_x_grip
+    pi_x_int_le[VIRTUAL_LEVEL, BALL] = cfg.pi_x_grip
     pi_x_int_le *= ent_mask[..., None]
     pi_x_ext = np.full(N_LEVEL, cfg.pi_x_free)
-    pi_x_ext[3:] = cfg.pi_x_ext
+    pi_x_ext[HAND_LEVEL:] = cfg.pi_x_ext
     # extrinsic dynamics precision of every unit (both solvers): levels 1-3 pi_x_free; at
     # levels 4-5 the pursuing entities (arm at 4, tool pathway at 4 and 5) and the others
     pi_x_ext_le = np.full((N_LEVEL, N_ENTITY), cfg.pi_x_free)
-    pi_x_ext_le[3:] = cfg.pi_x_target
-    pi_x_ext_le[3, ARM] = cfg.pi_x_ext
-    pi_x_ext_le[3:, TOOL] = cfg.pi_x_ext_tool
+    pi_x_ext_le[HAND_LEVEL:] = cfg.pi_x_target
+    pi_x_ext_le[HAND_LEVEL, ARM] = cfg.pi_x_ext
+    pi_x_ext_le[HAND_LEVEL:, TOOL] = cfg.pi_x_ext_tool
     pi_x_ext_le *= ent_mask
     curv_int = np.zeros((N_LEVEL, N_ENTITY, 2))
     curv_int[:N_JOINT, ARM, 0] += cfg.pi_prop
@@ -133,8 +152,8 @@ def make_params(cfg: AgentConfig) -> Params:
     if not cfg.gn_gated_priors:
         # the fixed preconditioner: the gated priors' curvature at full weight (with
         # gn_gated_priors the solvers add aif_agent.priors.gated_prior_curvature per step)
-        curv_int[4, TOOL, 0] += cfg.pi_grasp_axis
-        curv_int[4, BALL] += cfg.pi_grip
+        curv_int[VIRTUAL_LEVEL, TOOL, 0] += cfg.pi_grasp_axis
+        curv_int[VIRTUAL_LEVEL, BALL] += cfg.pi_grip
         curv_int[:N_JOINT, TOOL, 0] += cfg.pi_in_hand
     curv_ext = np.zeros((N_LEVEL, N_ENTITY, 3))
     curv_ext[..., :2] += pi_vis[..., None]

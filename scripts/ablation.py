@@ -139,8 +139,8 @@ def perception_errors(agent: str, options: Mapping[str, Any]) -> dict[str, float
     largest distance of the tool pathway's hand (the grasp point the arm is sent to) from
     the tool's origin (``grasp_point``, ``grasp_point_max``, per layout)."""
     from aif_agent import AgentConfig, AIFAgent
-    from aif_agent.intentions import TOOL_E
     from aif_agent.presets import PAPER
+    from aif_agent.state import HAND_LEVEL, TOOL
     from toolreach_env import ToolReachEnv
     from toolreach_env.benchmark.policy import stack_observations
     from toolreach_env.benchmark.protocol import ProtocolConfig, make_trial
@@ -161,7 +161,7 @@ def perception_errors(agent: str, options: Mapping[str, Any]) -> dict[str, float
         if t >= PERCEPTION_STEPS // 2:
             tr = policy.trace()
             hand.append(np.linalg.norm(tr["hand_px"] - obs["link_positions"][:, 3], axis=1))
-            tool_hand = tr["mu_ext"][:, 3, TOOL_E, :2] * cfg.arm_length
+            tool_hand = tr["mu_ext"][:, HAND_LEVEL, TOOL, :2] * cfg.arm_length
             grasp.append(np.linalg.norm(tool_hand - obs["tool"][:, 0], axis=1))
     for e in envs:
         e.close()
