@@ -65,9 +65,8 @@ class Params:
     pi_x_int_le: np.ndarray  # (L, E, 1) intrinsic dynamics precision per level and entity
     pi_x_ext: np.ndarray  # (L,) extrinsic dynamics precision per level
     pi_x_ext_le: np.ndarray  # (L, E) extrinsic dynamics precision per level and entity
-    curv_int: (
-        np.ndarray
-    )  # (L, E, 2) curvature of proprioception and static priors (AgentConfig.gn_gated_priors)
+    # (L, E, 2) curvature of proprioception and the static priors (AgentConfig.gn_gated_priors)
+    curv_int: np.ndarray
     pi_data0: np.ndarray  # (1, L, E, 3) data precisions of the 0th-order chain
     prior0: np.ndarray  # (L, E, 2) prior curvature of the 0th order (sweep solver)
     pi_ext_safe: np.ndarray  # (L, E, 3) extrinsic precisions, no zeros
@@ -103,7 +102,42 @@ class AgentState(NamedTuple):
 
 
 def make_params(cfg: AgentConfig) -> Params:
-    """Masks, precisions and priors as arrays over (level, entity)."""
+    """Masks, precisions and priors as arrays over (level, entity), built once per config."""
+    ent_mask, vis_mask = _masks()
+    pi_vis = _visual_precisions(cfg, vis_mask)
+    pi_ext = _extrinsic_precisions(cfg, ent_mask)
+    pi_x_int, pi_x_int_le = _intrinsic_dynamics_precisions(cfg, ent_mask)
+    pi_x_ext, pi_x_ext_le = _extrinsic_dynamics_precisions(cfg, ent_mask)
+    curv_int, curv_ext = _curvatures(cfg, pi_vis)
+    # the Gauss-Newton solver's data and prior precisions (aif_agent.solvers.gauss_newton)
+    pi_data0 = np.zeros((1, N_LEVEL, N_ENTITY, 3))
+    pi_data0[..., :2] = pi_vis[None, ..., None]
+    return Params(
+        cfg=cfg,
+        ent_mask=ent_mask,
+        vis_mask=vis_mask,
+        pi_vis=pi_vis,
+        pi_ext=pi_ext,
+        pi_x_int=pi_x_int,
+        pi_x_int_le=pi_x_int_le,
+        pi_x_ext=pi_x_ext,
+        pi_x_ext_le=pi_x_ext_le,
+        curv_int=curv_int,
+        pi_data0=pi_data0,
+        prior0=curv_int + 2.0 * cfg.lambda_int**2 * pi_x_int_le,
+        pi_ext_safe=np.maximum(pi_ext, 1e-12),
+        rows0=pi_data0.transpose(0, 2, 1, 3).reshape(1, N_ENTITY, -1),
+        prior1=np.broadcast_to(pi_x_int_le, (N_LEVEL, N_ENTITY, 2)).copy(),
+        curv_ext=curv_ext,
+        eta_len=_length_priors(cfg),
+        base=np.zeros((1, 1, N_ENTITY, 3)),
+        model=_discrete_model(cfg),
+    )
+
+
+def _masks() -> tuple[np.ndarray, np.ndarray]:
+    """``(ent_mask, vis_mask)``, both ``(L, E)``: which units exist (the virtual level has no
+    arm entity) and which extrinsic units see an observed position."""
     ent_mask = np.ones((N_LEVEL, N_ENTITY))
     ent_mask[VIRTUAL_LEVEL, ARM] = 0.0
     vis_mask = np.zeros((N_LEVEL, N_ENTITY))
@@ -111,40 +145,54 @@ def make_params(cfg: AgentConfig) -> Params:
     vis_mask[HAND_LEVEL, TOOL] = 1.0  # tool origin at the hand level
     vis_mask[VIRTUAL_LEVEL, TOOL] = 1.0  # tool tip at the virtual level
     vis_mask[VIRTUAL_LEVEL, BALL] = 1.0  # ball at the virtual level
+    return ent_mask, vis_mask
+
+
+def _visual_precisions(cfg: AgentConfig, vis_mask: np.ndarray) -> np.ndarray:
+    """``pi_vis`` ``(L, E)``: the arm's own links, the tool's origin and the other objects."""
     pi_vis = vis_mask * cfg.pi_vis_obj
     pi_vis[:N_JOINT, ARM] = cfg.pi_vis_arm
     pi_vis[HAND_LEVEL, TOOL] = cfg.pi_vis_origin
+    return pi_vis
+
+
+def _extrinsic_precisions(cfg: AgentConfig, ent_mask: np.ndarray) -> np.ndarray:
+    """``pi_ext`` ``(L, E, 3)``: precisions of the extrinsic likelihood (positions, angle)."""
     pi_ext = np.empty((N_LEVEL, N_ENTITY, 3))
     pi_ext[..., :2] = cfg.pi_ext_pos
     pi_ext[..., 2] = cfg.pi_ext_phi
     pi_ext *= ent_mask[..., None]
-    lengths = np.array(cfg.link_lengths) / cfg.arm_length
-    eta_len = np.empty((N_LEVEL, N_ENTITY))
-    eta_len[:N_JOINT] = lengths[:, None]
-    eta_len[VIRTUAL_LEVEL] = cfg.tool_length / cfg.arm_length
-    base = np.zeros((1, 1, N_ENTITY, 3))
-    model = discrete.build_model(
-        a_precision=cfg.a_precision,
-        touch_precision=cfg.touch_precision,
-        b_success=cfg.b_success,
-        c_ball=cfg.pref_ball,
-        c_tool=cfg.pref_tool,
-        horizon=cfg.horizon,
-        d0_other=cfg.d0_other,
-    )
+    return pi_ext
+
+
+def _intrinsic_dynamics_precisions(cfg: AgentConfig, ent_mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(pi_x_int (E,), pi_x_int_le (L, E, 1))``: the arm's and the potential configurations'
+    intrinsic dynamics precision, and per unit (the ball configuration's virtual link apart)."""
     pi_x_int = np.array([cfg.pi_x_int, cfg.pi_x_pot, cfg.pi_x_pot])
     pi_x_int_le = np.broadcast_to(pi_x_int[None, :, None], (N_LEVEL, N_ENTITY, 1)).copy()
     pi_x_int_le[VIRTUAL_LEVEL, BALL] = cfg.pi_x_grip
     pi_x_int_le *= ent_mask[..., None]
+    return pi_x_int, pi_x_int_le
+
+
+def _extrinsic_dynamics_precisions(cfg: AgentConfig, ent_mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(pi_x_ext (L,), pi_x_ext_le (L, E))``: extrinsic dynamics precision per level, and of
+    every unit (both solvers): levels 1-3 ``pi_x_free``; at levels 4-5 the pursuing entities
+    (arm at 4, tool pathway at 4 and 5) and the others."""
     pi_x_ext = np.full(N_LEVEL, cfg.pi_x_free)
     pi_x_ext[HAND_LEVEL:] = cfg.pi_x_ext
-    # extrinsic dynamics precision of every unit (both solvers): levels 1-3 pi_x_free; at
-    # levels 4-5 the pursuing entities (arm at 4, tool pathway at 4 and 5) and the others
     pi_x_ext_le = np.full((N_LEVEL, N_ENTITY), cfg.pi_x_free)
     pi_x_ext_le[HAND_LEVEL:] = cfg.pi_x_target
     pi_x_ext_le[HAND_LEVEL, ARM] = cfg.pi_x_ext
     pi_x_ext_le[HAND_LEVEL:, TOOL] = cfg.pi_x_ext_tool
     pi_x_ext_le *= ent_mask
+    return pi_x_ext, pi_x_ext_le
+
+
+def _curvatures(cfg: AgentConfig, pi_vis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(curv_int (L, E, 2), curv_ext (L, E, 3))``: curvature of proprioception and the static
+    priors on the intrinsic units, and of the visual likelihoods on the extrinsic ones (each
+    plus 1e-6, so that no unit has none)."""
     curv_int = np.zeros((N_LEVEL, N_ENTITY, 2))
     curv_int[:N_JOINT, ARM, 0] += cfg.pi_prop
     curv_int[:N_JOINT, 1:, 0] += cfg.pi_body
@@ -159,30 +207,28 @@ def make_params(cfg: AgentConfig) -> Params:
     curv_ext[..., :2] += pi_vis[..., None]
     curv_int += 1e-6
     curv_ext += 1e-6
-    pi_data0 = np.zeros((1, N_LEVEL, N_ENTITY, 3))
-    pi_data0[..., :2] = pi_vis[None, ..., None]
-    prior0 = curv_int + 2.0 * cfg.lambda_int**2 * pi_x_int_le
-    pi_ext_safe = np.maximum(pi_ext, 1e-12)
-    return Params(
-        cfg,
-        ent_mask,
-        vis_mask,
-        pi_vis,
-        pi_ext,
-        pi_x_int,
-        pi_x_int_le,
-        pi_x_ext,
-        pi_x_ext_le,
-        curv_int,
-        pi_data0,
-        prior0,
-        pi_ext_safe,
-        pi_data0.transpose(0, 2, 1, 3).reshape(1, N_ENTITY, -1),
-        np.broadcast_to(pi_x_int_le, (N_LEVEL, N_ENTITY, 2)).copy(),
-        curv_ext,
-        eta_len,
-        base,
-        model,
+    return curv_int, curv_ext
+
+
+def _length_priors(cfg: AgentConfig) -> np.ndarray:
+    """``eta_len`` ``(L, E)``: the prior link lengths (the body's, then the tool's), arm lengths."""
+    lengths = np.array(cfg.link_lengths) / cfg.arm_length
+    eta_len = np.empty((N_LEVEL, N_ENTITY))
+    eta_len[:N_JOINT] = lengths[:, None]
+    eta_len[VIRTUAL_LEVEL] = cfg.tool_length / cfg.arm_length
+    return eta_len
+
+
+def _discrete_model(cfg: AgentConfig) -> discrete.DiscreteModel:
+    """The discrete model of Algorithms 1 and 4 with the config's constants."""
+    return discrete.build_model(
+        a_precision=cfg.a_precision,
+        touch_precision=cfg.touch_precision,
+        b_success=cfg.b_success,
+        c_ball=cfg.pref_ball,
+        c_tool=cfg.pref_tool,
+        horizon=cfg.horizon,
+        d0_other=cfg.d0_other,
     )
 
 
