@@ -292,76 +292,13 @@ def intrinsic_messages(chain: Chain, w: np.ndarray) -> np.ndarray:
     return vjp_int(w, chain.length, chain.c, chain.s)
 
 
-def chain_jacobian(chain: Chain) -> np.ndarray:
-    """Jacobian of every level's extrinsic prediction wrt every intrinsic belief.
-
-    ``J[b, i, e, c, k, v] = d pred[b, i, e, c] / d mu_int[b, k, e, v]`` with ``c`` in
-    (p_x, p_y, phi) and ``v`` in (theta, l); zero for ``k > i``. Shape
-    ``(B, L, E, 3, L, 2)``.
-    """
-    p = chain.pred[..., :2]  # (B, L, E, 2)
-    joints = np.concatenate((np.zeros_like(p[:, :1]), p[:, :-1]), axis=1)
-    d = p[:, :, None] - joints[:, None]  # (B, i, k, E, 2)
-    n = p.shape[1]
-    tri = np.tril(np.ones((n, n)))[None, :, :, None]  # (1, i, k, 1)
-    J = np.zeros(p.shape[:2] + (p.shape[2], 3, n, 2))
-    # theta_k turns everything beyond joint k: d p_i = pi * perp(p_i - joint_k)
-    J[:, :, :, 0, :, 0] = np.moveaxis(-ANGLE_SCALE * d[..., 1] * tri, 2, 3)
-    J[:, :, :, 1, :, 0] = np.moveaxis(ANGLE_SCALE * d[..., 0] * tri, 2, 3)
-    J[:, :, :, 2, :, 0] = np.moveaxis(np.broadcast_to(tri, d.shape[:-1]), 2, 3)
-    # l_k stretches link k along its direction
-    J[:, :, :, 0, :, 1] = np.moveaxis(tri * chain.c[:, None], 2, 3)
-    J[:, :, :, 1, :, 1] = np.moveaxis(tri * chain.s[:, None], 2, 3)
-    return J
-
-
-def gauss_newton_step(
-    J: np.ndarray,
-    pi_data: np.ndarray,
-    grad: np.ndarray,
-    prior_diag: np.ndarray,
-    damping: float,
-    gn_vars: np.ndarray | None = None,
-) -> np.ndarray:
-    """Damped Gauss-Newton preconditioning of an intrinsic gradient (per pathway).
-
-    Solves ``(J^T Pi J + diag(prior) + damping I) step = grad`` for every batch element and
-    entity, with ``J`` from :func:`chain_jacobian`, ``pi_data`` ``(B or 1, L, E, 3)`` the
-    data precisions, ``grad`` and ``prior_diag`` ``(B or 1, L, E, 2)``. Returns the step
-    ``(B, L, E, 2)``: the local Newton step of the free energy (damping keeps it bounded
-    near singular postures).
-
-    ``gn_vars`` ``(L, 2)`` bool selects the variables solved jointly (default all); the
-    others (e.g. link lengths held by a strong prior) get a diagonal step scaled by the
-    Gershgorin bound of their rows of ``J^T Pi J`` (which cannot overshoot).
-    """
-    b, n_lvl, n_ent = grad.shape[:3]
-    n = n_lvl * 2
-    sel = np.ones(n, bool) if gn_vars is None else np.asarray(gn_vars, bool).reshape(-1)
-    # (B, E, i*c, n): rows are data components, columns intrinsic variables
-    Jf = J.reshape(b, n_lvl, n_ent, 3, n).transpose(0, 2, 1, 3, 4).reshape(b, n_ent, -1, n)
-    pw = np.broadcast_to(pi_data, (b, n_lvl, n_ent, 3)).transpose(0, 2, 1, 3).reshape(b, n_ent, -1, 1)
-    JW = Jf * pw
-    diag = np.broadcast_to(prior_diag, grad.shape).transpose(0, 2, 1, 3).reshape(b, n_ent, n)
-    g = grad.transpose(0, 2, 1, 3).reshape(b, n_ent, n)
-    step = np.empty_like(g)
-    if (~sel).any():
-        curv = (np.abs(JW[..., ~sel]) * np.abs(Jf).sum(axis=-1, keepdims=True)).sum(axis=2)
-        step[..., ~sel] = g[..., ~sel] / (curv + diag[..., ~sel] + damping)
-    Js, JWs = Jf[..., sel], JW[..., sel]
-    H = np.matmul(JWs.swapaxes(-1, -2), Js)
-    k = int(sel.sum())
-    H[..., np.arange(k), np.arange(k)] += diag[..., sel] + damping
-    step[..., sel] = np.linalg.solve(H, g[..., sel, None])[..., 0]
-    return step.reshape(b, n_ent, n_lvl, 2).transpose(0, 2, 1, 3)
-
-
 def pathway_jacobian(chain: Chain) -> np.ndarray:
     """Jacobian of each pathway's predictions wrt its joint angles and virtual length.
 
     Columns: ``theta`` of levels 1-5 and ``l`` of level 5 (the body's link lengths are
     known); rows: (level, [p_x, p_y, phi]). Shape ``(B, E, L * 3, L + 1)``, laid out for
-    batched matrix products (the same entries as :func:`chain_jacobian`).
+    batched matrix products. tests/test_agent_kinematics.py checks it against finite
+    differences through a reference Jacobian over every intrinsic variable.
     """
     p = chain.pred[..., :2].transpose(0, 2, 1, 3)  # (B, E, L, 2)
     b, n_ent, n_lvl, _ = p.shape
@@ -390,6 +327,8 @@ def joint_gauss_newton_step(
     entity: Jp from :func:`pathway_jacobian`, ``pi_rows`` ``(B or 1, E, L * 3)`` the data
     precision of each row, ``grad`` ``(B, L, E, 2)`` and ``prior_diag`` ``(B or 1, L, E, 2)``
     or broadcastable. Returns ``(B, L, E, 2)`` with zero for the body's link lengths.
+    tests/test_agent_kinematics.py checks it against a reference solve of the normal
+    equations on that full Jacobian.
     """
     b, n_lvl, n_ent = grad.shape[:3]
     g = np.concatenate(

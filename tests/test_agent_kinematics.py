@@ -29,6 +29,75 @@ def _central_diff(f, x: np.ndarray, h: float = 1e-6) -> np.ndarray:
     return np.stack(cols, axis=-1)
 
 
+# --------------------------------------------------------------------------------------
+# Reference implementations the live code is checked against: the Jacobian of every level's
+# prediction wrt every intrinsic variable, and the damped Gauss-Newton solve on it. The
+# agent's solver (aif_agent.solvers.gauss_newton) uses the narrower, batched
+# units.pathway_jacobian and units.joint_gauss_newton_step instead.
+
+
+def _chain_jacobian(chain: units.Chain) -> np.ndarray:
+    """Jacobian of every level's extrinsic prediction wrt every intrinsic belief.
+
+    ``J[b, i, e, c, k, v] = d pred[b, i, e, c] / d mu_int[b, k, e, v]`` with ``c`` in
+    (p_x, p_y, phi) and ``v`` in (theta, l); zero for ``k > i``. Shape
+    ``(B, L, E, 3, L, 2)``.
+    """
+    p = chain.pred[..., :2]  # (B, L, E, 2)
+    joints = np.concatenate((np.zeros_like(p[:, :1]), p[:, :-1]), axis=1)
+    d = p[:, :, None] - joints[:, None]  # (B, i, k, E, 2)
+    n = p.shape[1]
+    tri = np.tril(np.ones((n, n)))[None, :, :, None]  # (1, i, k, 1)
+    J = np.zeros(p.shape[:2] + (p.shape[2], 3, n, 2))
+    # theta_k turns everything beyond joint k: d p_i = pi * perp(p_i - joint_k)
+    J[:, :, :, 0, :, 0] = np.moveaxis(-K.ANGLE_SCALE * d[..., 1] * tri, 2, 3)
+    J[:, :, :, 1, :, 0] = np.moveaxis(K.ANGLE_SCALE * d[..., 0] * tri, 2, 3)
+    J[:, :, :, 2, :, 0] = np.moveaxis(np.broadcast_to(tri, d.shape[:-1]), 2, 3)
+    # l_k stretches link k along its direction
+    J[:, :, :, 0, :, 1] = np.moveaxis(tri * chain.c[:, None], 2, 3)
+    J[:, :, :, 1, :, 1] = np.moveaxis(tri * chain.s[:, None], 2, 3)
+    return J
+
+
+def _gauss_newton_step(
+    J: np.ndarray,
+    pi_data: np.ndarray,
+    grad: np.ndarray,
+    prior_diag: np.ndarray,
+    damping: float,
+    gn_vars: np.ndarray | None = None,
+) -> np.ndarray:
+    """Damped Gauss-Newton preconditioning of an intrinsic gradient (per pathway).
+
+    Solves ``(J^T Pi J + diag(prior) + damping I) step = grad`` for every batch element and
+    entity, with ``J`` from :func:`_chain_jacobian`, ``pi_data`` ``(B or 1, L, E, 3)`` the
+    data precisions, ``grad`` and ``prior_diag`` ``(B or 1, L, E, 2)``. Returns the step
+    ``(B, L, E, 2)``.
+
+    ``gn_vars`` ``(L, 2)`` bool selects the variables solved jointly (default all); the
+    others get a diagonal step scaled by the Gershgorin bound of their rows of ``J^T Pi J``.
+    """
+    b, n_lvl, n_ent = grad.shape[:3]
+    n = n_lvl * 2
+    sel = np.ones(n, bool) if gn_vars is None else np.asarray(gn_vars, bool).reshape(-1)
+    # (B, E, i*c, n): rows are data components, columns intrinsic variables
+    Jf = J.reshape(b, n_lvl, n_ent, 3, n).transpose(0, 2, 1, 3, 4).reshape(b, n_ent, -1, n)
+    pw = np.broadcast_to(pi_data, (b, n_lvl, n_ent, 3)).transpose(0, 2, 1, 3).reshape(b, n_ent, -1, 1)
+    JW = Jf * pw
+    diag = np.broadcast_to(prior_diag, grad.shape).transpose(0, 2, 1, 3).reshape(b, n_ent, n)
+    g = grad.transpose(0, 2, 1, 3).reshape(b, n_ent, n)
+    step = np.empty_like(g)
+    if (~sel).any():
+        curv = (np.abs(JW[..., ~sel]) * np.abs(Jf).sum(axis=-1, keepdims=True)).sum(axis=2)
+        step[..., ~sel] = g[..., ~sel] / (curv + diag[..., ~sel] + damping)
+    Js, JWs = Jf[..., sel], JW[..., sel]
+    H = np.matmul(JWs.swapaxes(-1, -2), Js)
+    k = int(sel.sum())
+    H[..., np.arange(k), np.arange(k)] += diag[..., sel] + damping
+    step[..., sel] = np.linalg.solve(H, g[..., sel, None])[..., 0]
+    return step.reshape(b, n_ent, n_lvl, 2).transpose(0, 2, 1, 3)
+
+
 def test_jacobian_wrt_intrinsic_matches_finite_differences():
     mu_int, mu_ext = _random_beliefs(np.random.default_rng(0))
     num = _central_diff(lambda q: K.forward(q, mu_ext), mu_int)
@@ -62,9 +131,9 @@ def test_chain_forward_makes_every_extrinsic_error_zero():
     np.testing.assert_allclose(x, K.forward(mu_int, par), atol=1e-12)
 
 
-def test_chain_jacobian_matches_finite_differences():
+def test_reference_chain_jacobian_matches_finite_differences():
     mu_int, _ = _random_beliefs(np.random.default_rng(4), (2, 5, 3))
-    J = units.chain_jacobian(units.chain_predictions(mu_int))
+    J = _chain_jacobian(units.chain_predictions(mu_int))
     h = 1e-6
     for k in range(5):
         for v in range(2):
@@ -108,7 +177,7 @@ def test_first_order_error_uses_the_same_jacobians():
 
 
 def test_backward_messages_are_the_gradient_through_the_chain():
-    """The tip-to-base sweep equals the gradient of the chain's data terms (FD)."""
+    """The backward pass (tip to base) equals the gradient of the chain's data terms (FD)."""
     rng = np.random.default_rng(7)
     mu_int, _ = _random_beliefs(rng, (2, 5, 3))
     y = rng.normal(size=(2, 5, 3, 2))
@@ -137,14 +206,14 @@ def test_backward_messages_are_the_gradient_through_the_chain():
     np.testing.assert_allclose(got, num, rtol=RTOL, atol=1e-7)
 
 
-def test_gauss_newton_step_solves_the_normal_equations():
+def test_reference_gauss_newton_step_solves_the_normal_equations():
     rng = np.random.default_rng(8)
     mu_int, _ = _random_beliefs(rng, (2, 5, 3))
-    J = units.chain_jacobian(units.chain_predictions(mu_int))
+    J = _chain_jacobian(units.chain_predictions(mu_int))
     pi = rng.uniform(0, 1, (1, 5, 3, 3))
     grad = rng.normal(size=mu_int.shape)
     prior = rng.uniform(0.1, 1, (1, 5, 3, 2))
-    step = units.gauss_newton_step(J, pi, grad, prior, 0.01)
+    step = _gauss_newton_step(J, pi, grad, prior, 0.01)
     Jf = J.reshape(2, 5, 3, 3, 10)
     for b in range(2):
         for e in range(3):
@@ -165,12 +234,13 @@ def test_wrap_angle_maps_to_half_open_interval(a):
 
 
 def test_pathway_gauss_newton_equals_general_solver_on_joint_angles():
-    """The fast solver (joint angles + virtual length, batched matmul) against the general
-    one on the full Jacobian with the same variable selection."""
+    """The live solver (joint angles + virtual length, batched matmul) against the reference
+    one on the full Jacobian with the same variable selection: the same Jacobian entries and
+    the same step."""
     rng = np.random.default_rng(9)
     mu_int, _ = _random_beliefs(rng, (3, 5, 3))
     chain = units.chain_predictions(mu_int)
-    J = units.chain_jacobian(chain)
+    J = _chain_jacobian(chain)
     Jp = units.pathway_jacobian(chain)
     ref = np.concatenate((J[..., 0], J[:, :, :, :, 4:5, 1]), axis=-1)
     np.testing.assert_array_equal(Jp, ref.transpose(0, 2, 1, 3, 4).reshape(3, 3, 15, 6))
@@ -181,7 +251,7 @@ def test_pathway_gauss_newton_equals_general_solver_on_joint_angles():
     sel = np.zeros((5, 2), bool)
     sel[:, 0] = True
     sel[4, 1] = True
-    a = units.gauss_newton_step(J, pi, grad, prior, 0.01, sel)
+    a = _gauss_newton_step(J, pi, grad, prior, 0.01, sel)
     b = units.joint_gauss_newton_step(Jp, pi.transpose(0, 2, 1, 3).reshape(1, 3, 15), grad, prior, 0.01)
     np.testing.assert_allclose(b[..., 0], a[..., 0], rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(b[:, 4, :, 1], a[:, 4, :, 1], rtol=1e-10, atol=1e-12)
