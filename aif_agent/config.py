@@ -9,6 +9,7 @@ dt`` of them per env step).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from types import MappingProxyType
 from typing import Any
@@ -17,8 +18,11 @@ import numpy as np
 
 from toolreach_env.conditions import DEFAULT_GEOMETRY
 
-EXT_SOLVERS: tuple[str, ...] = ("sweep", "jacobi")
+EXT_SOLVERS: tuple[str, ...] = ("gauss_newton", "jacobi")
 """The values of :attr:`AgentConfig.ext_solver`; :data:`aif_agent.solvers.SOLVERS` implements each."""
+EXT_SOLVER_ALIASES: Mapping[str, str] = MappingProxyType({"sweep": "gauss_newton"})
+"""Former names of :attr:`AgentConfig.ext_solver` values, still accepted (run configurations
+stored with them build the same agent): ``"sweep"`` is ``"gauss_newton"``."""
 
 
 MAX_HORIZON = 6
@@ -76,23 +80,24 @@ class AgentConfig:
     above about 1)."""
     n_iter: int = 1
     """Inference iterations per env step (0th order; the first order is updated once per
-    step). ref 1. With the Gauss-Newton sweep one iteration converges: 1, 2 and 3 gave the
+    step). ref 1. With the Gauss-Newton solver one iteration converges: 1, 2 and 3 gave the
     same success on moving balls (8 trials at 4 and 8 px/step), so 1 (the cheapest)."""
-    ext_solver: str = "sweep"
+    ext_solver: str = "gauss_newton"
     """How the units are updated (:mod:`aif_agent.solvers`): ``"jacobi"`` = one Euler step
     of Algorithms 5 and 6 per iteration for all levels at once (the paper; information
     crosses one level per iteration, so every stage of the chain lags a moving target);
-    ``"sweep"`` = the extrinsic units relaxed to their fixed point by a tip-to-base sweep
-    of messages and a base-to-tip sweep of predictions (vectorised cumulative sums), so an
-    observation at the tip reaches every joint in one iteration, and damped Gauss-Newton
-    steps on each pathway's joints."""
+    ``"gauss_newton"`` = the extrinsic units relaxed to their fixed point by a forward pass
+    of predictions (base to tip) and a backward pass of messages (tip to base; vectorised
+    cumulative sums), so an observation at the tip reaches every joint in one iteration,
+    and damped Gauss-Newton steps on each pathway's joints. The former name ``"sweep"``
+    is accepted and stored as ``"gauss_newton"`` (:data:`EXT_SOLVER_ALIASES`)."""
     precondition: bool = True
     """Jacobi solver only: scale each belief's gradient step by the inverse Gershgorin
     bound of its local curvature (a diagonal preconditioner that dominates the
     Gauss-Newton curvature, so it cannot diverge) instead of one learning rate for all.
-    Paper/ref: plain Euler (False). The sweep solver always uses Gauss-Newton steps."""
+    Paper/ref: plain Euler (False). The Gauss-Newton solver always uses Gauss-Newton steps."""
     gn_damping: float = 0.2
-    """Damping added to the Gauss-Newton curvature of each pathway in the sweep solver
+    """Damping added to the Gauss-Newton curvature of each pathway in the Gauss-Newton solver
     (normalised units): bounds the step near singular postures (as damped least squares).
     0.01 -> 0.2: with 0.01 a pathway whose target is out of reach flips between two
     postures every step (the arm chatters at full speed); measured 10 trials each, moving
@@ -146,12 +151,12 @@ class AgentConfig:
     pi_ext_pos: float = 20.0
     """Extrinsic likelihood precision, positions. ref 0.5 -> 20: a stiff kinematic chain
     (the extrinsic beliefs stay within a few px of the forward kinematics of their
-    intrinsic beliefs; the sweep solver has no stability limit on it)."""
+    intrinsic beliefs; the Gauss-Newton solver has no stability limit on it)."""
     pi_ext_phi: float = 20.0
     """Extrinsic likelihood precision, orientation. ref 1.0 -> 20 (as positions)."""
     pi_len: float = 0.0
     """Prior precision of the virtual link's length towards the nominal tool length (the
-    body's link lengths are known and not updated by the sweep solver). The paper has none
+    body's link lengths are known and not updated by the Gauss-Newton solver). The paper has none
     (0). It was 0.1 until this round's ablation showed nothing for it: on base seed 7
     reverting it cost no trial, and on the tuning set (base seeds 100-103, 600 trials per
     condition) reverting it together with ``pi_vis_arm`` gave 99.3 / 97.0 / 96.3 % against
@@ -360,6 +365,9 @@ class AgentConfig:
             )
         if self.intention_targets not in ("grip", "paper"):
             raise ValueError(f"intention_targets={self.intention_targets!r}: expected 'grip' or 'paper'")
+        if self.ext_solver in EXT_SOLVER_ALIASES:
+            # a frozen dataclass: the one place its field is set after __init__
+            object.__setattr__(self, "ext_solver", EXT_SOLVER_ALIASES[self.ext_solver])
         if self.ext_solver not in EXT_SOLVERS:
             expected = " or ".join(map(repr, EXT_SOLVERS))
             raise ValueError(f"ext_solver={self.ext_solver!r}: expected {expected}")

@@ -33,6 +33,7 @@ import numpy as np
 from toolreach_env.benchmark.episode import TrialRef, play_trial
 
 from .bmr import softmax
+from .config import EXT_SOLVER_ALIASES
 from .discrete import POSITION_NAMES, STATE_NAMES
 from .policy import belief_overlay
 from .recorder import TraceRecorder, load_trace
@@ -307,7 +308,6 @@ def figure_updates(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
     """(d) Every term of the extrinsic belief update, levels 4 (left) and 5 (right), per entity."""
     plt = _plt()
     end = _window(tr)
-    t = np.arange(end)
     upd = tr["update"][:end]  # (T, term, L, E, 3)
     fig, axes = plt.subplots(3, 2, figsize=(11, 8.2), sharex=True)
     for col, level in enumerate((HAND_LEVEL, VIRTUAL_LEVEL)):
@@ -325,22 +325,7 @@ def figure_updates(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
                 )
                 ax.set_yticks([])
             else:
-                norms = np.linalg.norm(upd[:, :, level, row], axis=-1)  # (T, term)
-                for k, label in enumerate(COMPONENT_LABELS):
-                    # the previous-level error is drawn dashed on top: with the Gauss-Newton
-                    # sweep it equals -(next level + visual) and would hide behind them
-                    ax.plot(
-                        t,
-                        norms[:, k],
-                        lw=1.5 if k == 1 else 1.2,
-                        color=f"C{k}",
-                        label=label,
-                        ls="--" if k == 1 else "-",
-                        zorder=3 if k == 1 else 2,
-                    )
-                peak = np.percentile(norms, 99.5)
-                ax.set_ylim(0, 1.15 * max(peak, 1e-6))
-                _mark_phases(ax, tr)
+                _plot_update_terms(ax, np.linalg.norm(upd[:, :, level, row], axis=-1), tr)
             ax.set_title(
                 f"level {level + 1} ({'hand' if level == HAND_LEVEL else 'virtual'}), {entity} belief",
                 fontsize=10,
@@ -352,18 +337,39 @@ def figure_updates(tr: dict[str, np.ndarray], meta: dict[str, Any]) -> Any:
                 ax.set_xlabel("env step")
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=5, fontsize=8, frameon=False)
-    solver = meta["config"]["ext_solver"]
+    # traces recorded before the solver's rename store its former name
+    solver = EXT_SOLVER_ALIASES.get(meta["config"]["ext_solver"], meta["config"]["ext_solver"])
     note = (
         (
-            "\nsweep solver: extrinsic beliefs at their fixed point, so previous-level error"
+            "\nGauss-Newton solver: extrinsic beliefs at their fixed point, so previous-level error"
             " = -(next-level + visual)"
         )
-        if solver == "sweep"
+        if solver == "gauss_newton"
         else ""
     )
     fig.suptitle(_title(meta) + f": terms of the extrinsic update ({solver} solver){note}", fontsize=10)
     fig.tight_layout(rect=(0, 0.04, 1, 0.96))
     return fig
+
+
+def _plot_update_terms(ax: Any, norms: np.ndarray, tr: dict[str, np.ndarray]) -> None:
+    """The norms ``(T, term)`` of the extrinsic update's terms of one level and entity."""
+    t = np.arange(len(norms))
+    for k, label in enumerate(COMPONENT_LABELS):
+        # the previous-level error is drawn dashed on top: with the Gauss-Newton solver it
+        # equals -(next level + visual) and would hide behind them
+        ax.plot(
+            t,
+            norms[:, k],
+            lw=1.5 if k == 1 else 1.2,
+            color=f"C{k}",
+            label=label,
+            ls="--" if k == 1 else "-",
+            zorder=3 if k == 1 else 2,
+        )
+    peak = np.percentile(norms, 99.5)
+    ax.set_ylim(0, 1.15 * max(peak, 1e-6))
+    _mark_phases(ax, tr)
 
 
 def figure_scores(run_dir: Path, path: Path) -> None:

@@ -5,7 +5,7 @@ The paper's units have no static prior on the intrinsic beliefs; these are the t
 length (``pi_len``), the potential configurations' posture (``pi_body``), the tool's
 affordance of an in-line grip (``pi_grasp_axis``), the tool pathway held by the arm once
 touch reports the grasp (``pi_in_hand``) and the ball configuration holding the tool as the
-tool pathway does (``pi_grip``). Both :mod:`aif_agent.solvers.sweep` and
+tool pathway does (``pi_grip``). Both :mod:`aif_agent.solvers.gauss_newton` and
 :mod:`aif_agent.solvers.jacobi` add :func:`static_prior_gradient` to Algorithm 5's
 0th-order gradient, so the solver is the only difference between them.
 """

@@ -40,7 +40,7 @@ arm 0, tool 1, ball 2 (``meta["entities"]``, ``meta["levels"]``). Evidence accum
 steps ``n_tau * k + n_tau - 1``.
 
 The extrinsic update terms are those of Algorithm 6 evaluated on the state of the step. With
-the default Gauss-Newton sweep (``ext_solver="sweep"``) the 0th-order extrinsic beliefs sit
+the default Gauss-Newton solver (``ext_solver="gauss_newton"``) the 0th-order extrinsic beliefs sit
 at their fixed point, so the three error terms (previous level, next level, visual) cancel,
 and the backward dynamics term is the paper's ``d eta'/d mu^T Pi_x eps_x`` which this solver
 applies through the intrinsic units instead; with ``ext_solver="jacobi"`` the sum of the

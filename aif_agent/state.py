@@ -68,7 +68,7 @@ class Params:
     # (L, E, 2) curvature of proprioception and the static priors (AgentConfig.gn_gated_priors)
     curv_int: np.ndarray
     pi_data0: np.ndarray  # (1, L, E, 3) data precisions of the 0th-order chain
-    prior0: np.ndarray  # (L, E, 2) prior curvature of the 0th order (sweep solver)
+    prior0: np.ndarray  # (L, E, 2) prior curvature of the 0th order (Gauss-Newton solver)
     pi_ext_safe: np.ndarray  # (L, E, 3) extrinsic precisions, no zeros
     rows0: np.ndarray  # (1, E, L * 3) data precision per Jacobian row, 0th order
     prior1: np.ndarray  # (L, E, 2) prior curvature of the first order

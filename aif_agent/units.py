@@ -17,10 +17,10 @@ the fixed arm base). Prediction errors come by kind:
 * ``eps_vis = y_v - g_v(mu_ext)`` (visual, observed positions only),
 * ``eps_x_int = mu_int1 - eta'_int``, ``eps_x_ext = mu_ext1 - eta'_ext`` (dynamics).
 
-The second part is the fast-extrinsic limit used by the Gauss-Newton sweep
-(:mod:`aif_agent.solvers.sweep`): the extrinsic units relaxed to their fixed point by a
-base-to-tip sweep of predictions and a tip-to-base sweep of messages, and damped
-Gauss-Newton steps on each pathway's joints.
+The second part is the fast-extrinsic limit used by the Gauss-Newton solver
+(:mod:`aif_agent.solvers.gauss_newton`): the extrinsic units relaxed to their fixed point by
+a forward pass of predictions (base to tip) and a backward pass of messages (tip to base),
+and damped Gauss-Newton steps on each pathway's joints.
 """
 
 from __future__ import annotations
@@ -209,7 +209,8 @@ def curvature_bounds(mu_int: np.ndarray, err: Errors, pi_ext: np.ndarray) -> tup
 
 # --------------------------------------------------------------------------------------
 # Fast-extrinsic limit: the extrinsic units relaxed to their fixed point within one
-# iteration by a tip-to-base sweep of messages and a base-to-tip sweep of predictions.
+# iteration by a forward pass of predictions (base to tip, cumulative sums over the levels)
+# and a backward pass of messages (tip to base, reversed cumulative sums).
 # --------------------------------------------------------------------------------------
 
 
@@ -228,7 +229,8 @@ class Chain:
 
 
 def chain_predictions(mu_int: np.ndarray) -> Chain:
-    """Base-to-tip sweep of the extrinsic predictions ``T`` (cumulative sums over levels).
+    """Forward pass (base to tip) of the extrinsic predictions ``T`` (cumulative sums over
+    levels).
 
     mu_int ``(B, L, E, 2)``; the base is at the origin with orientation 0.
     """
@@ -246,7 +248,7 @@ def _reverse_cumsum(a: np.ndarray) -> np.ndarray:
 
 
 def backward_messages(chain: Chain, force: np.ndarray) -> np.ndarray:
-    """Tip-to-base sweep: the precision-weighted extrinsic errors at the fixed point.
+    """Backward pass (tip to base): the precision-weighted extrinsic errors at the fixed point.
 
     With ``force`` ``(B, L, E, 3)`` the data term acting on each extrinsic unit (visual
     errors ``Pi_v eps_v``, dynamics), the extrinsic units' stationarity condition of
@@ -264,7 +266,7 @@ def backward_messages(chain: Chain, force: np.ndarray) -> np.ndarray:
 
 
 def forward_deviations(chain: Chain, eps: np.ndarray) -> np.ndarray:
-    """Base-to-tip sweep of the extrinsic beliefs' deviations from ``chain.pred``.
+    """Forward pass (base to tip) of the extrinsic beliefs' deviations from ``chain.pred``.
 
     ``delta_i = eps_i + dT_i/dx_e delta_{i-1}`` (linearised), so that
     ``mu_ext = pred + delta`` has extrinsic prediction errors ``eps``.
@@ -279,7 +281,7 @@ def forward_deviations(chain: Chain, eps: np.ndarray) -> np.ndarray:
 
 def chain_velocity(chain: Chain, mu_int1: np.ndarray) -> np.ndarray:
     """First-order prediction of every extrinsic unit, ``g_e' = J mu_int'`` for the whole
-    chain (base-to-tip): ``(B, L, E, 3)``."""
+    chain (a forward pass, base to tip): ``(B, L, E, 3)``."""
     phi1 = np.cumsum(mu_int1[..., 0], axis=1)
     rate = ANGLE_SCALE * chain.length * phi1
     vx = np.cumsum(mu_int1[..., 1] * chain.c - rate * chain.s, axis=1)

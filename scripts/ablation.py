@@ -55,7 +55,7 @@ ROWS: tuple[tuple[str, str, dict[str, Any], str], ...] = (
         "solver: jacobi",
         "aif",
         {"ext_solver": "jacobi"},
-        "Euler steps of every unit (preconditioned), same priors, instead of the Gauss-Newton sweep",
+        "Euler steps of every unit (preconditioned), same priors, instead of the Gauss-Newton solver",
     ),
     (
         "no pre-grasp",
@@ -75,7 +75,7 @@ ROWS: tuple[tuple[str, str, dict[str, Any], str], ...] = (
         "aif",
         {"gn_gated_priors": True},
         "gn_gated_priors False -> True: the Gauss-Newton curvature counts the gated priors with"
-        " their gates' weight (the paper has no Gauss-Newton step; a detail of the sweep)",
+        " their gates' weight (the paper has no Gauss-Newton step; a detail of that solver)",
     ),
     ("no observed velocities", "aif", {"pi_vel_obs": 0.0}, "pi_vel_obs 4 -> 0"),
     ("no first-order chain", "aif", {"pi_ext1": 0.0}, "pi_ext1 2 -> 0"),

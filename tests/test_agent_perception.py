@@ -9,6 +9,7 @@ toolreach_env = pytest.importorskip("toolreach_env")
 
 from aif_agent import AgentConfig, AIFAgent  # noqa: E402
 from aif_agent.kinematics import chain_forward  # noqa: E402
+from aif_agent.state import HAND_LEVEL, TOOL  # noqa: E402
 
 ARM = 500.0
 
@@ -57,9 +58,9 @@ def _hand_error(cfg: AgentConfig) -> float:
     return float(np.mean(errs[100:]))
 
 
-def test_sweep_solver_tracks_a_moving_arm_better_than_plain_euler():
+def test_gauss_newton_solver_tracks_a_moving_arm_better_than_plain_euler():
     """One Euler step of Algorithms 5-6 per iteration (the Jacobi solver) lags a moving arm;
-    the Gauss-Newton sweep does not."""
+    the Gauss-Newton solver (extrinsic units at their fixed point) does not."""
     jacobi = AgentConfig(
         ext_solver="jacobi", dt=0.1, pi_ext_pos=2.0, pi_ext_phi=2.0, precondition=False, pi_ext1=0.0
     )
@@ -91,7 +92,7 @@ def _grasp_point_errors(cfg: AgentConfig) -> np.ndarray:
     # tools 186-306 px from the base (trials 0, 2, 4), never touched by the scripted arm
     agent, obs = _perceive_layouts(cfg, [0, 2, 4])
     assert not obs["touch"].any()
-    tool_hand = agent.trace()["mu_ext"][:, 3, 1, :2] * cfg.arm_length
+    tool_hand = agent.trace()["mu_ext"][:, HAND_LEVEL, TOOL, :2] * cfg.arm_length
     return np.linalg.norm(tool_hand - obs["tool"][:, 0], axis=1)
 
 
@@ -105,7 +106,7 @@ def test_with_the_exact_curvature_a_free_tools_grasp_point_is_perceived_on_its_o
     assert fixed.max() > 3.0 * exact.max()
 
 
-@pytest.mark.parametrize("solver", ["sweep", "jacobi"])
+@pytest.mark.parametrize("solver", ["gauss_newton", "jacobi"])
 def test_with_the_exact_curvature_a_prior_whose_gate_is_closed_changes_nothing(solver):
     """The in-hand prior acts only once touch reports the grasp: before it, neither its
     gradient nor its curvature (the step's preconditioner) may touch the beliefs."""

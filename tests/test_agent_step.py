@@ -9,16 +9,17 @@ toolreach_env = pytest.importorskip("toolreach_env")
 
 from aif_agent import AgentConfig, AIFAgent  # noqa: E402
 from aif_agent.agent import StepRecord, init_state, perceive, step  # noqa: E402
-from aif_agent.config import EXT_SOLVERS  # noqa: E402
+from aif_agent.config import EXT_SOLVER_ALIASES, EXT_SOLVERS  # noqa: E402
 from aif_agent.kinematics import wrap_angle  # noqa: E402
 from aif_agent.observations import observation_to_inputs  # noqa: E402
+from aif_agent.policy import make_policy  # noqa: E402
 from aif_agent.solvers import SOLVERS  # noqa: E402
 from aif_agent.state import make_params  # noqa: E402
 from toolreach_env.conditions import DEFAULT_GEOMETRY  # noqa: E402
 from toolreach_env.planar import wrap_angle as planar_wrap_angle  # noqa: E402
 
 SOLVER_CONFIGS = {
-    "sweep": AgentConfig(n_settle=5),
+    "gauss_newton": AgentConfig(n_settle=5),
     "jacobi": AgentConfig(ext_solver="jacobi", n_settle=5),
 }
 
@@ -43,6 +44,24 @@ def test_every_configurable_solver_is_in_the_table_and_only_those():
     assert sorted(SOLVERS) == sorted(EXT_SOLVERS)
     for name, solver in SOLVERS.items():
         assert solver.name == name
+
+
+def test_the_former_solver_name_sweep_builds_the_same_gauss_newton_agent():
+    """Run configurations stored with ``ext_solver="sweep"`` (the solver's former name) stay
+    re-runnable: the config is the Gauss-Newton one, and so are its steps."""
+    assert EXT_SOLVER_ALIASES == {"sweep": "gauss_newton"}
+    old = AgentConfig(ext_solver="sweep", n_settle=5)
+    assert old == SOLVER_CONFIGS["gauss_newton"]
+    assert old.ext_solver == "gauss_newton"
+    assert make_policy(1, None, ext_solver="sweep").agent.config.ext_solver == "gauss_newton"
+    inp = _inputs(old)
+    actions = []
+    for cfg in (old, SOLVER_CONFIGS["gauss_newton"]):
+        params = make_params(cfg)
+        actions.append(step(init_state(params, inp), inp, params)[1])
+    np.testing.assert_array_equal(actions[0], actions[1])
+    with pytest.raises(ValueError, match="ext_solver='euler'.*'gauss_newton' or 'jacobi'"):
+        AgentConfig(ext_solver="euler")
 
 
 @pytest.mark.parametrize("solver", sorted(SOLVER_CONFIGS))
@@ -80,7 +99,7 @@ def test_perception_leaves_the_given_state_unchanged_and_takes_no_action(solver)
 
 
 def test_shell_keeps_the_state_and_record_of_the_functional_step():
-    cfg = SOLVER_CONFIGS["sweep"]
+    cfg = SOLVER_CONFIGS["gauss_newton"]
     envs = [toolreach_env.ToolReachEnv(condition="moving_both") for _ in range(2)]
     obs = [env.reset(seed=3 + i)[0] for i, env in enumerate(envs)]
     batched = {k: np.stack([o[k] for o in obs]) for k in obs[0]}

@@ -7,7 +7,7 @@ per iteration (every stage of the chain is a first-order lag of a moving target)
 of its local curvature (:func:`aif_agent.units.curvature_bounds`) instead of using one
 learning rate for all; the first temporal order still advances the 0th by ``dt``.
 
-The static priors are those of the Gauss-Newton sweep (:func:`aif_agent.priors.static_prior_gradient`:
+The static priors are those of the Gauss-Newton solver (:func:`aif_agent.priors.static_prior_gradient`:
 link length, ``pi_body``, ``pi_grasp_axis``, ``pi_in_hand``, ``pi_grip``), with their
 curvature in the preconditioner (``Params.curv_int``), so that the solver is the only
 difference between the two.
@@ -30,7 +30,7 @@ __all__ = ["SOLVER", "euler_iteration", "ext_dynamics_precision", "solve"]
 
 def ext_dynamics_precision(params: Params) -> np.ndarray:
     """``Pi_x`` of the extrinsic dynamics errors, per level and entity ``(L, E, 1)`` (the
-    same as the sweep's, :attr:`aif_agent.state.Params.pi_x_ext_le`)."""
+    same as the Gauss-Newton solver's, :attr:`aif_agent.state.Params.pi_x_ext_le`)."""
     return params.pi_x_ext_le[..., None]
 
 

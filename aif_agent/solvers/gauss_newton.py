@@ -1,11 +1,11 @@
-"""The Gauss-Newton sweep (``ext_solver="sweep"``, the default): inference in the
+"""The Gauss-Newton solver (``ext_solver="gauss_newton"``, the default): inference in the
 fast-extrinsic limit.
 
 The extrinsic units of Algorithm 6 are relaxed to their fixed point given the intrinsic
-beliefs within every iteration: a base-to-tip sweep of predictions
-(:func:`aif_agent.units.chain_predictions`), a tip-to-base sweep of the precision-weighted
-errors (:func:`aif_agent.units.backward_messages`, the stationarity condition of Algorithm
-6), then ``mu_ext = prediction + deviations``. The intrinsic units (Algorithm 5) receive
+beliefs within every iteration: a forward pass of predictions from the base to the tip
+(:func:`aif_agent.units.chain_predictions`), a backward pass of the precision-weighted
+errors from the tip to the base (:func:`aif_agent.units.backward_messages`, the
+stationarity condition of Algorithm 6), then ``mu_ext = prediction + deviations``. The intrinsic units (Algorithm 5) receive
 these messages through ``dT/dx_i^T``, and each pathway's step is preconditioned by its damped
 Gauss-Newton curvature (:func:`aif_agent.units.joint_gauss_newton_step`), so an observation
 at the tip reaches every joint in one iteration. The first temporal order gets the same
@@ -85,7 +85,7 @@ def solve(
     """One env step of inference in the fast-extrinsic limit.
 
     Order: (1) extrinsic fixed point (:func:`extrinsic_fixed_point`) and potential dynamics
-    ``eta'`` of every unit; (2) first temporal order: the same sweeps on the generalised
+    ``eta'`` of every unit; (2) first temporal order: the same forward and backward passes on the generalised
     likelihood ``x' = J x_i'`` infer the intrinsic velocities from observed object
     velocities and the extrinsic potential dynamics, with the intrinsic potential dynamics
     as prior (Algorithm 5, ``dmu' = -Pi_x eps_x``), once per step; (3) ``n_iter``
@@ -149,5 +149,5 @@ def solve(
     return new, Inference(err, dyn, mu_ext1 - eta_ext1, eps_x_int)
 
 
-SOLVER = Solver("sweep", solve, ext_dynamics_precision)
+SOLVER = Solver("gauss_newton", solve, ext_dynamics_precision)
 """The table entry (:data:`aif_agent.solvers.SOLVERS`)."""
