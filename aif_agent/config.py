@@ -107,8 +107,7 @@ class AgentConfig:
     the tool is free, in-hand once it is held, grip with the weight of 'reach ball') with
     their gates' weight (True: the exact curvature, :func:`aif_agent.priors.gated_prior_curvature`)
     or at full weight whatever the gate (False: a fixed preconditioner; the gradients are
-    gated either way). Found this round: the fixed one had been in place unnamed. On the
-    tuning set (base seeds 100-103, 600 trials per condition) the exact curvature left
+    gated either way). On the tuning set (base seeds 100-103, 600 trials per condition) the exact curvature left
     accuracy about as it was (99.5 / 97.2 / 95.8 against 99.2 / 96.8 / 96.5 %) and raised
     reversed grips from 11.1 / 5.4 / 10.2 to 17.2 / 4.5 / 17.1 % (moving_tool / moving_ball
     / moving_both), and on the ablation seed it cost 6 moving_both trials: the in-hand
@@ -127,9 +126,9 @@ class AgentConfig:
     iteration; 1 = the full step."""
     n_settle: int = 0
     """Perception-only iterations at reset (no intention, no action), so that the potential
-    configurations start already inferred. ref 0. It was 60 until the ablation (base seed
-    7, 45 trials per condition): reverting it to 0 cost one trial in moving_ball and one in
-    moving_both, within noise, and on the tuning set (base seed 100, 36 trials, with
+    configurations start already inferred. ref 0. 60 settling iterations earn nothing: in
+    the ablation (base seed 7, 45 trials per condition) 0 instead of 60 cost one trial in
+    moving_ball and one in moving_both, within noise, and on the tuning set (base seed 100, 36 trials, with
     lambda_int 0.15) 0 gave moving_both 94.4 % (as 60) and moving_ball 97.2 % (60: 94.4 %).
     So the paper's 0."""
 
@@ -157,8 +156,8 @@ class AgentConfig:
     pi_len: float = 0.0
     """Prior precision of the virtual link's length towards the nominal tool length (the
     body's link lengths are known and not updated by the Gauss-Newton solver). The paper has none
-    (0). It was 0.1 until this round's ablation showed nothing for it: on base seed 7
-    reverting it cost no trial, and on the tuning set (base seeds 100-103, 600 trials per
+    (0). A precision of 0.1 shows nothing in the ablation: on base seed 7 0 instead of 0.1
+    cost no trial, and on the tuning set (base seeds 100-103, 600 trials per
     condition) reverting it together with ``pi_vis_arm`` gave 99.3 / 97.0 / 96.3 % against
     99.2 / 97.0 / 96.8 %; its effect on the perceived grasp point was under 1.5 px on the
     ablation's perception layouts."""
@@ -212,8 +211,8 @@ class AgentConfig:
     lambda_int: float = 0.15
     """Gain of intrinsic potential dynamics (joint space, levels 1-5), per env step: the
     arm closes this fraction of its joint-space gap to the potential configuration per step
-    (saturating the motors when far). ref 0.5 per 0.3 time units = 0.15 per step. An
-    earlier round chose 0.2 on the benchmark's seeds 0 and 1; the ablation (base seed 7, 45
+    (saturating the motors when far). ref 0.5 per 0.3 time units = 0.15 per step. 0.2
+    (tuned on the benchmark's seeds 0 and 1) is no better: the ablation (base seed 7, 45
     trials per condition) found no difference between 0.2 and 0.15 (identical accuracy in
     every condition and band), so the paper's value."""
     intrinsic_intentions: bool = True
@@ -230,8 +229,8 @@ class AgentConfig:
     with the pre-grasp on (base seed 101, 45 trials per condition; base seed 102, 90):
     0 -> static 45/45 and 83/90, moving_tool 43/45 and 87/90 (the failures this stop);
     0.02 -> 45/45, 90/90, 45/45, 89/90; 0.05 -> as 0.02 on seed 102, one moving_both trial
-    fewer on seed 101. An earlier measurement found 0.2 biases the potential
-    configurations off their targets by tens of px."""
+    fewer on seed 101; 0.2 biases the potential configurations off their targets by tens
+    of px."""
     pi_grasp_axis: float = 0.5
     """Prior precision of the tool pathway's virtual joint angle (the grip) towards the
     grip nearest to in line that the arm can take (:func:`aif_agent.kinematics.nearest_grip`:
@@ -239,8 +238,8 @@ class AgentConfig:
     ``grasp_axis_reach`` of the first three links' reach, else the tool direction clipped to
     the reachable cone) while the tool is free: the tool's affordance, to be held at its
     origin in line with the hand, so the grasped tool extends the arm (a reversed grip
-    leaves the tip behind the hand). Not in the paper (0). Earlier measurements, pulling
-    towards 0 inside the reach only: on moving balls at 5/6/7/8 px/step (10 trials each)
+    leaves the tip behind the hand). Not in the paper (0). Measured with a simpler target
+    (0 inside the reach only): on moving balls at 5/6/7/8 px/step (10 trials each)
     0 -> 0.8/0.9/1.0/0.7, 0.1 -> 1.0/1.0/1.0/1.0; full protocol (seed 0 / seed 1) moving
     ball / moving both 0.1 -> 90.0/86.7 and 92.0/89.3 %, 0.5 -> 94.7/88.0 and 92.7/90.0 %.
     It shapes the planned grasp, not the approach (``pre_grasp_distance`` does that)."""
@@ -264,8 +263,8 @@ class AgentConfig:
     tool pathway pursue the ball configuration; level 5: the tool pathway's virtual link
     pursues the ball configuration's). ``"grip"``: reaching the ball, the tool pathway
     follows the arm (the tool is then part of the arm) and the ball configuration's virtual
-    link copies the tool pathway's (the real grip). ``"grip"`` was the tuned value until the
-    ablation (base seed 7, 45 trials per condition) showed no benefit: reverting it cost one
+    link copies the tool pathway's (the real grip). ``"grip"`` shows no benefit in the
+    ablation (base seed 7, 45 trials per condition): ``"paper"`` instead cost one
     moving_both trial and nothing else, and on the tuning set (base seed 100, 36 moving_both
     trials) nothing (94.4 % both); the priors ``pi_in_hand`` and ``pi_grip`` do the same
     work. So the paper's maps."""

@@ -56,57 +56,83 @@ def level_dynamics(
     mu_int, mu_int1 ``(B, L, E, 2)``, mu_ext ``(B, L, E, 3)``; v4 ``(B, 3)``, v5 ``(B, 2)``
     the hidden causes of levels 4 and 5 (paper eq. for ``eta'_{x,e}``).
     """
-    ff = cfg.intention_ff
-    f4_ext = intentions.potential_dynamics(
-        mu_ext[:, HAND_SLICE],
-        intentions.K_LEVEL4,
-        cfg.lambda_ext,
-        (2,),
-    )  # (B, 3, 1, E, 3)
-    f5_ext = intentions.potential_dynamics(
-        mu_ext[:, VIRTUAL_SLICE],
-        intentions.K_LEVEL5_EXT,
-        cfg.lambda_ext,
-        (2,),
-    )  # (B, 2, 1, E, 3)
-    pre = None
-    if cfg.pre_grasp_distance > 0:
-        # the reach-tool intention's pre-grasp state: behind the tool on its axis (arm entity)
-        unit = cfg.arm_length
-        pre = intentions.pre_grasp_offsets(
-            mu_ext,
-            cfg.pre_grasp_distance / unit,
-            cfg.pre_grasp_angle / 180.0,
-            cfg.link_lengths[HAND_LEVEL] / unit,
-            cfg.grasp_axis_reach * sum(cfg.link_lengths[:HAND_LEVEL]) / unit,
-        )
-        f4_ext[:, intentions.TOOL, 0, intentions.ARM] += cfg.lambda_ext * pre[0]
+    pre = _pre_grasp(mu_ext, cfg)
+    f4_ext, f5_ext = _extrinsic_potential_dynamics(mu_ext, pre, cfg)
     eta_ext1 = np.zeros_like(mu_ext)
     eta_ext1[:, HAND_SLICE] = intentions.mixture(f4_ext, v4)
     eta_ext1[:, VIRTUAL_SLICE] = intentions.mixture(f5_ext, v5)
     eta_int1 = np.zeros_like(mu_int)
     f4_int = f5_int = None
     if cfg.intrinsic_intentions:
-        k4, k5 = intentions.INTRINSIC_TARGETS[cfg.intention_targets]
-        f4_int = intentions.potential_dynamics(
-            mu_int[:, :N_JOINT, :, :1],
-            k4,
-            cfg.lambda_int,
-            (0,),
-            mu_int1[:, :N_JOINT, :, :1] if ff else None,
-        )  # (B, 3, 4, E, 1)
-        if pre is not None:
-            f4_int[:, intentions.TOOL, :, intentions.ARM, 0] += cfg.lambda_int * pre[1]
-        f5_int = intentions.potential_dynamics(
-            mu_int[:, VIRTUAL_SLICE],
-            k5,
-            cfg.lambda_int,
-            (0,),
-            mu_int1[:, VIRTUAL_SLICE] if ff else None,
-        )  # (B, 2, 1, E, 2)
+        f4_int, f5_int = _intrinsic_potential_dynamics(mu_int, mu_int1, pre, cfg)
         eta_int1[:, :N_JOINT, :, :1] = intentions.mixture(f4_int, v4)
         eta_int1[:, VIRTUAL_SLICE] = intentions.mixture(f5_int, v5)
     return Dynamics(f4_ext, f5_ext, eta_ext1, eta_int1, f4_int, f5_int)
+
+
+def _pre_grasp(mu_ext: np.ndarray, cfg: AgentConfig) -> tuple[np.ndarray, np.ndarray] | None:
+    """The reach-tool intention's pre-grasp offsets (:func:`aif_agent.intentions.pre_grasp_offsets`,
+    ``(d_ext (B, 3), d_theta (B, 4))``: behind the tool on its axis, for the arm entity), or
+    ``None`` when ``pre_grasp_distance`` is 0."""
+    if not cfg.pre_grasp_distance > 0:
+        return None
+    unit = cfg.arm_length
+    return intentions.pre_grasp_offsets(
+        mu_ext,
+        cfg.pre_grasp_distance / unit,
+        cfg.pre_grasp_angle / 180.0,
+        cfg.link_lengths[HAND_LEVEL] / unit,
+        cfg.grasp_axis_reach * sum(cfg.link_lengths[:HAND_LEVEL]) / unit,
+    )
+
+
+def _extrinsic_potential_dynamics(
+    mu_ext: np.ndarray, pre: tuple[np.ndarray, np.ndarray] | None, cfg: AgentConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(f4_ext (B, 3, 1, E, 3), f5_ext (B, 2, 1, E, 3))``: the extrinsic ``f_m`` of the
+    hand and virtual levels (reach tool aims at the pre-grasp state ``pre`` when given)."""
+    f4_ext = intentions.potential_dynamics(
+        mu_ext[:, HAND_SLICE],
+        intentions.K_LEVEL4,
+        cfg.lambda_ext,
+        (2,),
+    )
+    f5_ext = intentions.potential_dynamics(
+        mu_ext[:, VIRTUAL_SLICE],
+        intentions.K_LEVEL5_EXT,
+        cfg.lambda_ext,
+        (2,),
+    )
+    if pre is not None:
+        f4_ext[:, intentions.TOOL, 0, intentions.ARM] += cfg.lambda_ext * pre[0]
+    return f4_ext, f5_ext
+
+
+def _intrinsic_potential_dynamics(
+    mu_int: np.ndarray, mu_int1: np.ndarray, pre: tuple[np.ndarray, np.ndarray] | None, cfg: AgentConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(f4_int (B, 3, 4, E, 1), f5_int (B, 2, 1, E, 2))``: the intrinsic ``f_m`` of levels
+    1-4 (joint angles, the level-4 causes) and of level 5, with the targets' own first order
+    fed forward when ``intention_ff``."""
+    ff = cfg.intention_ff
+    k4, k5 = intentions.INTRINSIC_TARGETS[cfg.intention_targets]
+    f4_int = intentions.potential_dynamics(
+        mu_int[:, :N_JOINT, :, :1],
+        k4,
+        cfg.lambda_int,
+        (0,),
+        mu_int1[:, :N_JOINT, :, :1] if ff else None,
+    )
+    if pre is not None:
+        f4_int[:, intentions.TOOL, :, intentions.ARM, 0] += cfg.lambda_int * pre[1]
+    f5_int = intentions.potential_dynamics(
+        mu_int[:, VIRTUAL_SLICE],
+        k5,
+        cfg.lambda_int,
+        (0,),
+        mu_int1[:, VIRTUAL_SLICE] if ff else None,
+    )
+    return f4_int, f5_int
 
 
 def backward_error_ext(w_x_ext: np.ndarray, v4: np.ndarray, v5: np.ndarray, cfg: AgentConfig) -> np.ndarray:

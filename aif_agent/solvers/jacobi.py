@@ -15,6 +15,8 @@ difference between the two.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from .. import units
@@ -25,7 +27,7 @@ from ..priors import gated_prior_curvature, static_prior_gradient
 from ..state import AgentState, Params
 from .base import Inference, Solver
 
-__all__ = ["SOLVER", "euler_iteration", "ext_dynamics_precision", "solve"]
+__all__ = ["SOLVER", "Derivatives", "euler_iteration", "ext_dynamics_precision", "solve", "unit_derivatives"]
 
 
 def ext_dynamics_precision(params: Params) -> np.ndarray:
@@ -49,10 +51,56 @@ def euler_iteration(
     ``eps_x`` are those before the step)."""
     cfg = params.cfg
     err = units.prediction_errors(mu_int, mu_ext, params.base, inp.y_prop, inp.y_vis, params.vis_mask)
-    w_ext = params.pi_ext * err.eps_ext
     dyn = level_dynamics(mu_int, mu_int1, mu_ext, v4, v5, cfg)
     eps_x_ext = mu_ext1 - dyn.eta_ext1
     eps_x_int = mu_int1 - dyn.eta_int1
+    d = unit_derivatives(mu_int, mu_int1, mu_ext1, err, eps_x_ext, eps_x_int, inp, params, v4, v5)
+    if cfg.precondition:
+        _preconditioned_step(mu_int, mu_int1, mu_ext, mu_ext1, d, err, inp, params, v5)
+    else:
+        m = params.ent_mask[None, :, :, None]
+        mu_int += cfg.dt * d.d_int * m
+        mu_int1 += cfg.dt * d.d_int1 * m
+        mu_ext += cfg.dt * d.d_ext * m
+        mu_ext1 += cfg.dt * d.d_ext1 * m
+    mu_int[..., 0] = wrap_angle(mu_int[..., 0])
+    mu_ext[..., 2] = wrap_angle(mu_ext[..., 2])
+    np.clip(mu_int[..., 1], 0.02, 2.0, out=mu_int[..., 1])
+    return Inference(err, dyn, eps_x_ext, eps_x_int)
+
+
+class Derivatives(NamedTuple):
+    """Time derivatives of both temporal orders of every unit (Algorithms 5 and 6).
+
+    d_int, d_int1 ``(B, L, E, 2)``: intrinsic 0th and 1st order; d_ext, d_ext1 ``(B, L, E,
+    3)``: extrinsic.
+    """
+
+    d_int: np.ndarray
+    d_int1: np.ndarray
+    d_ext: np.ndarray
+    d_ext1: np.ndarray
+
+
+def unit_derivatives(
+    mu_int: np.ndarray,
+    mu_int1: np.ndarray,
+    mu_ext1: np.ndarray,
+    err: units.Errors,
+    eps_x_ext: np.ndarray,
+    eps_x_int: np.ndarray,
+    inp: Inputs,
+    params: Params,
+    v4: np.ndarray,
+    v5: np.ndarray,
+) -> Derivatives:
+    """The updates of Algorithms 5 and 6 (:func:`aif_agent.units.intrinsic_update`,
+    :func:`aif_agent.units.extrinsic_update`) from the prediction errors ``err`` and the
+    dynamics errors ``eps_x_ext`` ``(B, L, E, 3)``, ``eps_x_int`` ``(B, L, E, 2)``, with the
+    static priors, the first-order chain likelihood (``pi_ext1``) and the observed object
+    velocities (``pi_vel_obs``) where they are on."""
+    cfg = params.cfg
+    w_ext = params.pi_ext * err.eps_ext
     w_x_ext = ext_dynamics_precision(params) * eps_x_ext
     w_x_int = params.pi_x_int_le * eps_x_int
     g_ext = backward_error_ext(w_x_ext, v4, v5, cfg)
@@ -73,37 +121,41 @@ def euler_iteration(
         d_ext1[..., :2] += (
             cfg.pi_vel_obs * inp.vis1_mask[..., None] * (inp.y_vis1 / cfg.step_time - mu_ext1[..., :2])
         )
+    return Derivatives(d_int, d_int1, d_ext, d_ext1)
 
+
+def _preconditioned_step(
+    mu_int: np.ndarray,
+    mu_int1: np.ndarray,
+    mu_ext: np.ndarray,
+    mu_ext1: np.ndarray,
+    d: Derivatives,
+    err: units.Errors,
+    inp: Inputs,
+    params: Params,
+    v5: np.ndarray,
+) -> None:
+    """``AgentConfig.precondition``: the step of every belief, in place, with a per-variable
+    learning rate ``lr / D``, ``D`` the Gershgorin bound of its local curvature
+    (:func:`aif_agent.units.curvature_bounds` plus the priors' and dynamics' curvature)."""
+    cfg = params.cfg
     m = params.ent_mask[None, :, :, None]
-    if cfg.precondition:
-        # per-variable learning rate = lr / (Gershgorin bound of the local curvature); the
-        # first temporal order mu' still advances mu by dt (the D operator, not a gradient)
-        c_int, c_ext = units.curvature_bounds(mu_int, err, params.pi_ext)
-        lam2 = 2.0 * max(cfg.lambda_int, cfg.lambda_ext) ** 2
-        D_int = c_int + params.curv_int + lam2 * params.pi_x_int_le
-        if cfg.gn_gated_priors:
-            D_int = D_int + gated_prior_curvature(inp, params, v5)
-        D_ext = c_ext + params.curv_ext + lam2 * ext_dynamics_precision(params)
-        # (+ 1e-9: the masked arm entity of level 5 has no curvature at all)
-        D_int1 = params.pi_x_int_le + cfg.pi_ext1 * c_int / np.maximum(params.pi_ext[..., :2], 1e-12) + 1e-9
-        D_ext1 = (
-            ext_dynamics_precision(params) + cfg.pi_ext1 * c_ext / np.maximum(params.pi_ext, 1e-12) + 1e-9
-        )
-        D_ext1[..., :2] += cfg.pi_vel_obs * inp.vis1_mask[..., None]
-        lr = cfg.lr
-        mu_int += (cfg.dt * mu_int1 + lr * (d_int - mu_int1) / D_int) * m
-        mu_ext += (cfg.dt * mu_ext1 + lr * (d_ext - mu_ext1) / D_ext) * m
-        mu_int1 += lr * d_int1 / D_int1 * m
-        mu_ext1 += lr * d_ext1 / D_ext1 * m
-    else:
-        mu_int += cfg.dt * d_int * m
-        mu_int1 += cfg.dt * d_int1 * m
-        mu_ext += cfg.dt * d_ext * m
-        mu_ext1 += cfg.dt * d_ext1 * m
-    mu_int[..., 0] = wrap_angle(mu_int[..., 0])
-    mu_ext[..., 2] = wrap_angle(mu_ext[..., 2])
-    np.clip(mu_int[..., 1], 0.02, 2.0, out=mu_int[..., 1])
-    return Inference(err, dyn, eps_x_ext, eps_x_int)
+    # the first temporal order mu' still advances mu by dt (the D operator, not a gradient)
+    c_int, c_ext = units.curvature_bounds(mu_int, err, params.pi_ext)
+    lam2 = 2.0 * max(cfg.lambda_int, cfg.lambda_ext) ** 2
+    D_int = c_int + params.curv_int + lam2 * params.pi_x_int_le
+    if cfg.gn_gated_priors:
+        D_int = D_int + gated_prior_curvature(inp, params, v5)
+    D_ext = c_ext + params.curv_ext + lam2 * ext_dynamics_precision(params)
+    # (+ 1e-9: the masked arm entity of level 5 has no curvature at all)
+    D_int1 = params.pi_x_int_le + cfg.pi_ext1 * c_int / np.maximum(params.pi_ext[..., :2], 1e-12) + 1e-9
+    D_ext1 = ext_dynamics_precision(params) + cfg.pi_ext1 * c_ext / np.maximum(params.pi_ext, 1e-12) + 1e-9
+    D_ext1[..., :2] += cfg.pi_vel_obs * inp.vis1_mask[..., None]
+    lr = cfg.lr
+    mu_int += (cfg.dt * mu_int1 + lr * (d.d_int - mu_int1) / D_int) * m
+    mu_ext += (cfg.dt * mu_ext1 + lr * (d.d_ext - mu_ext1) / D_ext) * m
+    mu_int1 += lr * d.d_int1 / D_int1 * m
+    mu_ext1 += lr * d.d_ext1 / D_ext1 * m
 
 
 def solve(
