@@ -12,6 +12,7 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+from toolreach_env import MAX_EPISODE_STEPS
 from toolreach_env.benchmark.arguments import add_key_values, non_negative_int, positive_int
 from toolreach_env.benchmark.episode import TrialRef
 from toolreach_env.benchmark.errors import RunError
@@ -40,7 +41,9 @@ def add_trace(commands: Any) -> None:
     trace.add_argument(
         "--trials", type=positive_int, help="trials per condition (default: the run's, or 150)"
     )
-    trace.add_argument("--steps", type=positive_int, help="env steps (default: the run's, or 3000)")
+    trace.add_argument(
+        "--steps", type=positive_int, help=f"env steps (default: the run's, or {MAX_EPISODE_STEPS})"
+    )
     trace.add_argument("--seed", type=non_negative_int, help="base seed (default: the run's, or 0)")
     add_key_values(
         trace,
@@ -95,7 +98,7 @@ def _trace(args: argparse.Namespace) -> int:
             args.condition,
             args.trial,
             n_trials=args.trials or protocol.get("n_trials", 150),
-            steps=args.steps or protocol.get("n_steps", 3000),
+            steps=args.steps or protocol.get("n_steps", MAX_EPISODE_STEPS),
             seed=protocol.get("seed", 0) if args.seed is None else args.seed,
             env_kwargs=dict(args.env) if args.env is not None else dict(protocol.get("env_kwargs", {})),
         )

@@ -31,6 +31,8 @@ from typing import Any
 import numpy as np
 
 from toolreach_env.benchmark.episode import TrialRef, play_trial
+from toolreach_env.benchmark.files import atomic_path
+from toolreach_env.conditions import SUCCESS_DISTANCE
 
 from .bmr import softmax
 from .config import EXT_SOLVER_ALIASES
@@ -130,10 +132,11 @@ def _plt() -> Any:
 
 
 def _key_steps(tr: dict[str, np.ndarray]) -> tuple[int, int]:
-    """(grasp step, first step with the grasped tool's tip within 100 px of the ball), -1 if none."""
+    """(grasp step, first step with the grasped tool's tip within the success distance of the
+    ball, :data:`toolreach_env.conditions.SUCCESS_DISTANCE`), -1 if none."""
     grasped = tr["grasped"] > 0.5
     g = int(np.argmax(grasped)) if grasped.any() else -1
-    hit = grasped & (tr["tip_to_ball"] < 100.0)
+    hit = grasped & (tr["tip_to_ball"] < SUCCESS_DISTANCE)
     s = int(np.argmax(hit)) if hit.any() else -1
     return g, s
 
@@ -462,7 +465,8 @@ def make_figures(
         for key in trace_figs:
             fig = figure_builders()[key](row, meta)
             path = out_dir / f"fig_{key}_{FIGURES[key]}.png"
-            fig.savefig(path, dpi=dpi)
+            with atomic_path(path) as tmp:
+                fig.savefig(tmp, dpi=dpi)
             plt.close(fig)
             written.append(path)
     if "e" in wanted:

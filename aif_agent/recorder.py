@@ -2,12 +2,16 @@
 
 :class:`TraceRecorder` reads an :class:`~aif_agent.agent.AIFAgent`'s state and last
 :class:`~aif_agent.agent.StepRecord` after each ``act`` (read only: the agent's behaviour is
-unchanged) and keeps, for the chosen batch rows,
-one float32 slot per step of preallocated arrays, so memory is fixed when it is created.
+unchanged) and keeps, for the chosen batch rows, one float32 slot per step of preallocated
+arrays, so memory is fixed when it is created.
 
-Per step and row (default config, horizon 3 = 27 policies) it stores 688 float32 values,
-**2752 bytes per step** (8.3 MB for a 3000-step trial; ``TraceRecorder.bytes_per_step``
-computes it for any config):
+Per step and row (default config, horizon 3 = 27 policies) it stores 688 float32 values:
+**2752 bytes per step in memory**, 8.26 MB for a 3000-step trial, allocated when the
+recorder is made (``TraceRecorder.bytes_per_step`` computes it for any config). The file is
+compressed (``numpy.savez_compressed``) and smaller: 3000-step traces of the protocol's
+trials (base seed 0, default config, the sizes ``toolreach trace`` prints) measured 3.0-3.3
+MB with still objects (trial 0 of moving_tool, moving_ball and moving_both) and 4.4 MB with
+moving ones (moving_both trials 4 and 8, at 4 and 8 px/step). The arrays:
 
 ========================  ===================  ====================================================
 key                       shape per step       meaning
@@ -50,12 +54,15 @@ terms is the Euler step taken.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from toolreach_env.benchmark.files import atomic_path
 
 from . import discrete, units
 from .agent import AIFAgent, StepRecord
@@ -178,8 +185,9 @@ class TraceRecorder:
                     d[key][i, t] = np.asarray(item[key], dtype=np.float32)
         self.t += 1
 
-    def save(self, path: str | Path, **meta: Any) -> Path:
-        """Write the recorded steps to a compressed ``.npz`` (meta: JSON-serialisable values)."""
+    def save(self, path: str | os.PathLike[str], **meta: Any) -> Path:
+        """Write the recorded steps to a compressed ``.npz`` at exactly ``path`` (meta:
+        JSON-serialisable values), atomically: a kill leaves the previous file or none."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         cfg = self.agent.config
@@ -195,10 +203,11 @@ class TraceRecorder:
             "config": asdict(cfg),
             **meta,
         }
-        arrays = {k: v[:, : self.t] for k, v in self.data.items()}
-        tmp = path.with_name(path.stem + ".part.npz")
-        np.savez_compressed(tmp, meta=np.array(json.dumps(info)), policies=self._policies, **arrays)
-        tmp.replace(path)
+        payload: dict[str, Any] = {"meta": np.array(json.dumps(info)), "policies": self._policies}
+        payload.update((k, v[:, : self.t]) for k, v in self.data.items())
+        # a file object, not a name: numpy would append ".npz" to a name without it
+        with atomic_path(path) as tmp, tmp.open("wb") as handle:
+            np.savez_compressed(handle, **payload)
         return path
 
 

@@ -176,6 +176,38 @@ def test_recording_does_not_change_the_agent() -> None:
         env.close()
 
 
+def test_a_trace_is_saved_whole_at_exactly_its_path(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Saved at the given name (numpy appends no ".npz"), atomically: a write that fails
+    leaves the previous trace readable and no temporary file beside it."""
+    import toolreach_env
+
+    env = toolreach_env.ToolReachEnv(condition="moving_both")
+    obs = env.reset(seed=5)[0]
+    agent = AIFAgent(batch_size=1)
+    agent.reset(obs)
+    recorder = TraceRecorder(agent, 3)
+    for _ in range(3):
+        obs = env.step(agent.act(obs)[0].astype(np.float32))[0]
+        recorder.record()
+    env.close()
+    for name in ("trace.npz", "trace-without-suffix"):
+        assert recorder.save(tmp_path / name, condition="moving_both") == tmp_path / name
+        arrays, meta = load_trace(tmp_path / name)
+        assert arrays["action"].shape == (1, 3, 4)
+        assert meta["levels"] == {"hand": 3, "virtual": 4} and meta["condition"] == "moving_both"
+
+    def disk_full(handle: object, **arrays: object) -> None:
+        handle.write(b"half a zip file")  # type: ignore[attr-defined]
+        raise OSError("No space left on device")
+
+    monkeypatch.setattr(np, "savez_compressed", disk_full)
+    with pytest.raises(OSError, match="No space"):
+        recorder.save(tmp_path / "trace.npz")
+    monkeypatch.undo()
+    assert load_trace(tmp_path / "trace.npz")[0]["action"].shape == (1, 3, 4)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["trace-without-suffix", "trace.npz"]
+
+
 def test_update_components_sum_to_the_extrinsic_update() -> None:
     rng = np.random.default_rng(0)
     params = make_params(AgentConfig())
