@@ -19,7 +19,8 @@ described in :mod:`aif_agent.dynamics`.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Mapping
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -170,7 +171,7 @@ def accumulate_evidence(state: AgentState, params: Params, dyn: Dynamics) -> Age
         P_e[VIRTUAL_LEVEL, 1:],
         pi_e[VIRTUAL_LEVEL, 1:],
     )
-    if dyn.f4_int is not None:
+    if dyn.f4_int is not None and dyn.f5_int is not None:  # the intrinsic intentions
         d4 = d4 + ev(
             state.mu_int1[:, :N_JOINT, :, :1],
             dyn.eta_int1[:, :N_JOINT, :, :1],
@@ -284,26 +285,28 @@ class AIFAgent:
         self.state: AgentState | None = None
         self.record: StepRecord | None = None
 
-    def _inputs(self, obs: dict) -> Inputs:
+    def _inputs(self, obs: Mapping[str, Any]) -> Inputs:
         return observation_to_inputs(obs, self.config, self.batch_size)
 
-    def reset(self, obs: dict) -> None:
+    def reset(self, obs: Mapping[str, Any]) -> None:
         """Start new trials from their first observations."""
-        self.state = init_state(self.params, self._inputs(obs))
-        self.record = None
+        self._start(obs)
 
-    def act(self, obs: dict) -> np.ndarray:
+    def _start(self, obs: Mapping[str, Any]) -> AgentState:
+        self.state = state = init_state(self.params, self._inputs(obs))
+        self.record = None
+        return state
+
+    def act(self, obs: Mapping[str, Any]) -> np.ndarray:
         """One env step of perception, planning and action; ``(batch, 4)`` actions."""
-        if self.state is None:
-            self.reset(obs)
-        self.state, action, self.record = step(self.state, self._inputs(obs), self.params)
+        state = self.state if self.state is not None else self._start(obs)
+        self.state, action, self.record = step(state, self._inputs(obs), self.params)
         return action
 
-    def perceive(self, obs: dict) -> None:
+    def perceive(self, obs: Mapping[str, Any]) -> None:
         """Update the beliefs from ``obs`` without intentions or action (perception only)."""
-        if self.state is None:
-            self.reset(obs)
-        self.state, self.record = perceive(self.state, self._inputs(obs), self.params)
+        state = self.state if self.state is not None else self._start(obs)
+        self.state, self.record = perceive(state, self._inputs(obs), self.params)
 
     def trace(self) -> dict[str, np.ndarray]:
         """Copies of the current beliefs and discrete variables (for plots).

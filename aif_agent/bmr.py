@@ -28,9 +28,10 @@ def reduced_posterior(
     P: float | np.ndarray,
     Pi: float | np.ndarray,
     Pi_m: float | np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray | float, np.ndarray | float]:
     """Reduced posterior (paper eq. ``mu_m``): ``P_m = P - Pi + Pi_m``,
-    ``mu_m = P_m^-1 (P mu - Pi eta + Pi_m eta_m)``. Elementwise (diagonal precisions)."""
+    ``mu_m = P_m^-1 (P mu - Pi eta + Pi_m eta_m)``. Elementwise (diagonal precisions; floats
+    for floats)."""
     P_m = P - Pi + Pi_m
     return (P * mu - Pi * eta + Pi_m * eta_m) / P_m, P_m
 
@@ -57,7 +58,8 @@ def log_evidence(
     if include_logdet:
         # the precisions carry no batch axis: take the log once, not once per trial
         dl = dl + 0.5 * np.log(Pi_m * P / (P_m * Pi))
-    return dl.reshape(dl.shape[0], dl.shape[1], -1).sum(axis=-1)
+    increment: np.ndarray = dl.reshape(dl.shape[0], dl.shape[1], -1).sum(axis=-1)
+    return increment
 
 
 def log_evidence_shifted_means(
@@ -77,14 +79,16 @@ def log_evidence_shifted_means(
     gap = mu - eta
     delta = eta_m - eta[:, None]
     dl = 0.5 * Pi * delta * (2.0 * gap[:, None] + (Pi / P - 1.0) * delta)
-    return dl.reshape(dl.shape[0], dl.shape[1], -1).sum(axis=-1)
+    increment: np.ndarray = dl.reshape(dl.shape[0], dl.shape[1], -1).sum(axis=-1)
+    return increment
 
 
 def softmax(z: np.ndarray, axis: int = -1) -> np.ndarray:
     """Numerically safe softmax."""
     z = z - z.max(axis=axis, keepdims=True)
     e = np.exp(z)
-    return e / e.sum(axis=axis, keepdims=True)
+    p: np.ndarray = e / e.sum(axis=axis, keepdims=True)
+    return p
 
 
 def hidden_causes(

@@ -127,7 +127,8 @@ def expected_free_energy(s: np.ndarray, model: DiscreteModel) -> np.ndarray:
 def first_action_probabilities(q_pi: np.ndarray, model: DiscreteModel) -> np.ndarray:
     """Marginal probability of each first action under the policy posterior ``(batch, 3)``."""
     onehot = np.eye(3)[model.policies[:, 0]]  # (n_pi, 3)
-    return (q_pi[:, :, None] * onehot[None]).sum(axis=1)
+    p: np.ndarray = (q_pi[:, :, None] * onehot[None]).sum(axis=1)
+    return p
 
 
 def action_probabilities(q_pi: np.ndarray, policies: np.ndarray) -> np.ndarray:
@@ -144,7 +145,8 @@ def action_probabilities(q_pi: np.ndarray, policies: np.ndarray) -> np.ndarray:
 def batched_matvec(M: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``M x`` for every batch row of ``x`` ``(batch, n)``; ``M`` ``(m, n)``. Written as a
     broadcast sum so that a trial's result does not depend on the batch it is in."""
-    return (M[None] * x[:, None, :]).sum(axis=-1)
+    y: np.ndarray = (M[None] * x[:, None, :]).sum(axis=-1)
+    return y
 
 
 def update(

@@ -17,7 +17,7 @@ import numpy as np
 
 from . import intentions
 from .config import AgentConfig
-from .state import HAND_LEVEL, HAND_SLICE, N_JOINT, VIRTUAL_SLICE
+from .state import ARM, HAND_LEVEL, HAND_SLICE, N_JOINT, VIRTUAL_SLICE
 
 __all__ = ["Dynamics", "backward_error_ext", "backward_error_int", "level_dynamics"]
 
@@ -104,7 +104,7 @@ def _extrinsic_potential_dynamics(
         (2,),
     )
     if pre is not None:
-        f4_ext[:, intentions.TOOL, 0, intentions.ARM] += cfg.lambda_ext * pre[0]
+        f4_ext[:, intentions.TOOL, 0, ARM] += cfg.lambda_ext * pre[0]
     return f4_ext, f5_ext
 
 
@@ -124,7 +124,7 @@ def _intrinsic_potential_dynamics(
         mu_int1[:, :N_JOINT, :, :1] if ff else None,
     )
     if pre is not None:
-        f4_int[:, intentions.TOOL, :, intentions.ARM, 0] += cfg.lambda_int * pre[1]
+        f4_int[:, intentions.TOOL, :, ARM, 0] += cfg.lambda_int * pre[1]
     f5_int = intentions.potential_dynamics(
         mu_int[:, VIRTUAL_SLICE],
         k5,

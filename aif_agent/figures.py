@@ -37,7 +37,7 @@ from toolreach_env.conditions import SUCCESS_DISTANCE
 from .bmr import softmax
 from .config import EXT_SOLVER_ALIASES
 from .discrete import POSITION_NAMES, STATE_NAMES
-from .policy import belief_overlay
+from .policy import AIFPolicy, belief_overlay
 from .recorder import TraceRecorder, load_trace
 from .state import ARM, HAND_LEVEL, VIRTUAL_LEVEL
 
@@ -71,6 +71,12 @@ POSITION_COLORS = ("C0", "C1", "C4")
 ENTITIES = ("arm", "tool", "ball")
 
 
+def _rgb(color: Sequence[int]) -> tuple[float, float, float]:
+    """An 8-bit RGB colour (the renderer's) as matplotlib's floats."""
+    r, g, b = color
+    return r / 255, g / 255, b / 255
+
+
 def _legend(ax: Any) -> None:
     ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
 
@@ -102,6 +108,8 @@ def record_trial_trace(
     )
     first = next(playback)
     spec = first.spec
+    if not isinstance(first.policy, AIFPolicy):
+        raise TypeError(f"{POLICY_FACTORY} made a {type(first.policy).__name__}, not an AIFPolicy")
     recorder = TraceRecorder(first.policy.agent, ref.steps)
     for step in itertools.chain([first], playback):
         recorder.record([{**step.env.scene_state(), **step.info}])
@@ -203,14 +211,12 @@ def figure_frames(tr: dict[str, np.ndarray], meta: dict[str, Any], n_frames: int
         ax.set_title(f"step {k + 1}: {STATE_NAMES[int(np.argmax(tr['s'][k]))]}", fontsize=10)
     from matplotlib.lines import Line2D
 
-    handles = [
-        Line2D([], [], color=np.array(c) / 255, lw=4, alpha=0.6, label=lab) for lab, _, c in over["arms"]
-    ]
+    handles = [Line2D([], [], color=_rgb(c), lw=4, alpha=0.6, label=lab) for lab, _, c in over["arms"]]
     handles.append(
         Line2D(
             [],
             [],
-            color=np.array(over["markers"][0][2]) / 255,
+            color=_rgb(over["markers"][0][2]),
             marker="o",
             ls="",
             mfc="none",
@@ -218,7 +224,7 @@ def figure_frames(tr: dict[str, np.ndarray], meta: dict[str, Any], n_frames: int
             label="hand belief (arm pathway)",
         )
     )
-    handles.append(Line2D([], [], color=(40 / 255, 70 / 255, 140 / 255), lw=4, label="real arm"))
+    handles.append(Line2D([], [], color=_rgb((40, 70, 140)), lw=4, label="real arm"))
     fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=9, frameon=False)
     fig.suptitle(_title(meta) + ": frames with the agent's potential configurations", fontsize=11)
     fig.tight_layout(rect=(0, 0.05, 1, 0.96))

@@ -25,6 +25,28 @@ from .state import ARM, HAND_LEVEL, VIRTUAL_LEVEL
 from .state import BALL as BALL_E
 from .state import TOOL as TOOL_E
 
+__all__ = [
+    "ARM",
+    "BALL",
+    "BALL_E",
+    "INTRINSIC_TARGETS",
+    "K_LEVEL4",
+    "K_LEVEL4_INT",
+    "K_LEVEL4_INT_PAPER",
+    "K_LEVEL5_EXT",
+    "K_LEVEL5_INT",
+    "K_LEVEL5_INT_PAPER",
+    "STAY",
+    "TOOL",
+    "TOOL_E",
+    "intention_matrices",
+    "mixture",
+    "mixture_gradient",
+    "potential_dynamics",
+    "pre_grasp_offsets",
+    "pursuit_targets",
+]
+
 STAY, TOOL, BALL = 0, 1, 2
 """The hidden causes (intentions) of the hand level: stay, reach tool, reach ball (the virtual
 level's are stay and reach ball). The entities are :mod:`aif_agent.state`'s ``ARM``, ``TOOL``
@@ -99,7 +121,8 @@ def potential_dynamics(
     f = lam * d
     if mu1 is not None:
         f += mu1[:, :, tgt] * pursues[..., None]
-    return f.transpose(0, 2, 1, 3, 4)
+    f_m: np.ndarray = f.transpose(0, 2, 1, 3, 4)
+    return f_m
 
 
 def mixture(f_m: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -108,7 +131,8 @@ def mixture(f_m: np.ndarray, v: np.ndarray) -> np.ndarray:
     f_m: ``(batch, cause, level, entity, dim)``; v: ``(batch, cause)``.
     Returns ``(batch, level, entity, dim)``.
     """
-    return np.einsum("bm,bmled->bled", v, f_m)
+    eta1: np.ndarray = np.einsum("bm,bmled->bled", v, f_m)
+    return eta1
 
 
 def mixture_gradient(
@@ -124,7 +148,8 @@ def mixture_gradient(
     k_v = (v @ k_m.reshape(k_m.shape[0], -1)).reshape(-1, n, n)  # (B, E, E)
     if not pull_target:
         k_v = k_v * np.eye(n)
-    return lam * np.matmul(k_v.swapaxes(1, 2)[:, None], w_eps)
+    grad: np.ndarray = lam * np.matmul(k_v.swapaxes(1, 2)[:, None], w_eps)
+    return grad
 
 
 def pre_grasp_offsets(

@@ -11,7 +11,8 @@ pathway, the ball at level 5 of the ball pathway.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Mapping
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -50,7 +51,7 @@ class Inputs(NamedTuple):
     touch: np.ndarray
 
 
-def _get(obs: dict, key: str, batch_size: int) -> np.ndarray:
+def _get(obs: Mapping[str, Any], key: str, batch_size: int) -> np.ndarray:
     if key not in obs:
         raise ValueError(
             f"observation is missing key {key!r} (expected shape "
@@ -70,7 +71,7 @@ def _get(obs: dict, key: str, batch_size: int) -> np.ndarray:
     return arr
 
 
-def observation_to_inputs(obs: dict, cfg: AgentConfig, batch_size: int) -> Inputs:
+def observation_to_inputs(obs: Mapping[str, Any], cfg: AgentConfig, batch_size: int) -> Inputs:
     """Env dict observation -> normalised :class:`Inputs`.
 
     Raises ``ValueError`` naming the key and the expected shape on a missing key, a wrong

@@ -10,6 +10,7 @@ fields, and the agent's options override the others. Actions come back as float3
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import fields, replace
 from typing import Any
 
@@ -27,7 +28,7 @@ __all__ = ["AIFPolicy", "belief_overlay", "config_from_env_kwargs", "make_paper_
 
 
 def config_from_env_kwargs(
-    env_kwargs: dict | None, base: AgentConfig | None = None, **overrides: Any
+    env_kwargs: Mapping[str, Any] | None, base: AgentConfig | None = None, **overrides: Any
 ) -> AgentConfig:
     """An :class:`AgentConfig` (``base``, default the tuned one) whose geometry matches the
     env's constructor kwargs, with ``overrides``.
@@ -57,11 +58,11 @@ class AIFPolicy:
     def __init__(self, batch_size: int, config: AgentConfig) -> None:
         self.agent = AIFAgent(config, batch_size)
 
-    def reset(self, obs: dict) -> None:
+    def reset(self, obs: Mapping[str, Any]) -> None:
         """Start a batch of trials."""
         self.agent.reset(obs)
 
-    def act(self, obs: dict) -> np.ndarray:
+    def act(self, obs: Mapping[str, Any]) -> np.ndarray:
         """``(batch, 4)`` float32 actions in [-1, 1]."""
         return self.agent.act(obs).astype(np.float32)
 
@@ -122,13 +123,15 @@ def belief_overlay(mu_ext: np.ndarray, arm_length: float, text: str = "") -> dic
 
 
 @describe(sources=("aif_agent",), demo_priority=10)
-def make_policy(batch_size: int, env_kwargs: dict | None = None, **options: Any) -> AIFPolicy:
+def make_policy(batch_size: int, env_kwargs: Mapping[str, Any] | None = None, **options: Any) -> AIFPolicy:
     """Factory for the runner: ``options`` override :class:`AgentConfig` fields."""
     return AIFPolicy(batch_size, config_from_env_kwargs(env_kwargs, **options))
 
 
 @describe(sources=("aif_agent",), demo_priority=1)
-def make_paper_policy(batch_size: int, env_kwargs: dict | None = None, **options: Any) -> AIFPolicy:
+def make_paper_policy(
+    batch_size: int, env_kwargs: Mapping[str, Any] | None = None, **options: Any
+) -> AIFPolicy:
     """Factory of the paper preset (:data:`aif_agent.presets.PAPER`, agent ``aif-paper``):
     ``options`` override its fields."""
     return AIFPolicy(batch_size, config_from_env_kwargs(env_kwargs, PAPER, **options))

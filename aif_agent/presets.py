@@ -19,11 +19,13 @@ defaults, and no prior on the virtual link's length.
 
 from __future__ import annotations
 
+from typing import Any
+
 from .config import AgentConfig
 
 __all__ = ["PAPER", "PAPER_OVERRIDES"]
 
-PAPER_OVERRIDES: dict[str, object] = {
+PAPER_OVERRIDES: dict[str, Any] = {
     "ext_solver": "jacobi",
     "precondition": False,
     "dt": 0.3,

@@ -153,7 +153,8 @@ def first_order_errors(
         ),
         axis=-1,
     )
-    return mu_ext1 - pred1
+    eps_ext1: np.ndarray = mu_ext1 - pred1
+    return eps_ext1
 
 
 def first_order_update(mu_int: np.ndarray, err: Errors, w_ext1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -166,15 +166,15 @@ def solve(
     v5: np.ndarray,
     n_iter: int,
 ) -> tuple[AgentState, Inference]:
-    """``n_iter`` Euler iterations (:func:`euler_iteration`) on copies of the beliefs.
+    """``n_iter >= 1`` Euler iterations (:func:`euler_iteration`) on copies of the beliefs.
 
     Returns the new state and the :class:`~aif_agent.solvers.base.Inference` of the last
     iteration.
     """
     mu_int, mu_int1 = state.mu_int.copy(), state.mu_int1.copy()
     mu_ext, mu_ext1 = state.mu_ext.copy(), state.mu_ext1.copy()
-    out = None
-    for _ in range(n_iter):
+    out = euler_iteration(mu_int, mu_int1, mu_ext, mu_ext1, inp, params, v4, v5)
+    for _ in range(n_iter - 1):
         out = euler_iteration(mu_int, mu_int1, mu_ext, mu_ext1, inp, params, v4, v5)
     return state._replace(mu_int=mu_int, mu_int1=mu_int1, mu_ext=mu_ext, mu_ext1=mu_ext1), out
 
