@@ -27,9 +27,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aif_agent import make_policy  # noqa: E402
-from toolreach_env import ToolReachEnv  # noqa: E402
-from toolreach_env.benchmark.episode import play_episodes  # noqa: E402
-from toolreach_env.benchmark.protocol import ProtocolConfig, make_trial  # noqa: E402
+from toolreach_env import MAX_EPISODE_STEPS  # noqa: E402
+from toolreach_env.benchmark.episode import DEFAULT_ENV, make_env_batch, play_episodes  # noqa: E402
+from toolreach_env.benchmark.policy import SummarizingPolicy, obs_mode_of  # noqa: E402
+from toolreach_env.benchmark.protocol import FINAL_WINDOW, ProtocolConfig, make_trial  # noqa: E402
+from toolreach_env.conditions import SUCCESS_DISTANCE  # noqa: E402
 
 
 def parse_value(text: str):
@@ -49,7 +51,7 @@ class _Watched:
 
     def __init__(self, policy, n_steps: int, trace_hand: bool) -> None:
         self.policy, self.trace_hand, self.t = policy, trace_hand, 0
-        self.obs_mode = getattr(policy, "obs_mode", "dict")
+        self.obs_mode = obs_mode_of(policy)
         self.nan_seen = False
         self.hand_err: np.ndarray | None = None
         self.n_steps = n_steps
@@ -74,17 +76,17 @@ def run_group(policy_factory, specs, condition, n_steps, window, env_kwargs, tra
     """Run ``specs`` as one batch through the benchmark's episode loop; returns per-trial dicts."""
     b = len(specs)
     policy = _Watched(policy_factory(b), n_steps, trace_hand)
-    envs = [ToolReachEnv(condition=condition, obs_mode=policy.obs_mode, **env_kwargs) for _ in specs]
+    envs = make_env_batch(DEFAULT_ENV, condition, b, policy.obs_mode, env_kwargs)
     tip = np.empty((b, n_steps))
     grasped = np.zeros((b, n_steps), bool)
     grip = np.full((b, n_steps), np.nan)
-    for t, infos in play_episodes(policy, envs, specs, n_steps, label="eval_agent"):
-        tip[:, t] = [info["tip_to_ball"] for info in infos]
-        grasped[:, t] = [info["grasped"] for info in infos]
-        grip[:, t] = [info.get("grip_angle", np.nan) for info in infos]
-    summaries = policy.policy.episode_summary() if hasattr(policy.policy, "episode_summary") else [None] * b
-    for env in envs:
-        env.close()
+    for t, info in play_episodes(policy, envs, specs, n_steps, label="eval_agent"):
+        tip[:, t] = info["tip_to_ball"]
+        grasped[:, t] = info["grasped"]
+        grip[:, t] = info["grip_angle"]
+    inner = policy.policy
+    summaries = inner.episode_summary() if isinstance(inner, SummarizingPolicy) else [None] * b
+    envs.close()
     res = []
     for i, s in enumerate(specs):
         picked = bool(grasped[i, -1])
@@ -96,7 +98,7 @@ def run_group(policy_factory, specs, condition, n_steps, window, env_kwargs, tra
             "picked": picked,
             "pick_step": pick_step,
             "error": err,
-            "success": picked and err < 100.0,
+            "success": picked and err < SUCCESS_DISTANCE,
             "nan": policy.nan_seen,
             "grip_angle": float(grip[i, pick_step]) if picked else None,
         }
@@ -145,8 +147,8 @@ def main(argv=None):
     ap.add_argument("--speeds", nargs="+", type=int, default=[0])
     ap.add_argument("--n", type=int, default=10, help="trials per condition and speed")
     ap.add_argument("--n-static", type=int, default=None, help="trials for static")
-    ap.add_argument("--steps", type=int, default=3000)
-    ap.add_argument("--window", type=int, default=300)
+    ap.add_argument("--steps", type=int, default=MAX_EPISODE_STEPS)
+    ap.add_argument("--window", type=int, default=FINAL_WINDOW)
     ap.add_argument(
         "--seed",
         type=int,

@@ -1,9 +1,9 @@
 """Evaluate your own policy on the ToolReach benchmark through the Python API.
 
-A policy is any object with ``obs_mode``, ``reset(obs)`` and ``act(obs) -> (B, 4)`` acting
-for a batch of envs at once, made by a factory ``make_policy(batch_size, env_kwargs,
-**options)``. The runner finds the factory by its ``"module:function"`` name, so the same
-policy also runs from the command line::
+A policy is any object with ``reset(obs)`` and ``act(obs) -> (B, 4)`` acting for a batch of
+envs at once (and optionally ``obs_mode``, ``"dict"`` when absent), made by a factory
+``make_policy(batch_size, env_kwargs, **options)``. The runner takes the factory itself or
+its ``"module:function"`` name; by name, the same policy also runs from the command line::
 
     cd scripts && toolreach evaluate --agent evaluate_own_policy:make_policy --trials 18
 
@@ -64,13 +64,14 @@ def make_policy(batch_size: int, env_kwargs: Mapping[str, Any], **options: Any) 
 def main() -> None:
     """Evaluate in-process, then through the runner into runs/own-policy."""
     protocol = ProtocolConfig(conditions=("static", "moving_ball"), n_trials=9, n_steps=1000)
-    config = RunConfig(protocol=protocol, agent="evaluate_own_policy:make_policy", workers=1)
 
-    # 1. In-process, no files: a list of per-trial records.
-    records = run_trials(config, make_trials(protocol))
+    # 1. In-process, no files: a list of per-trial records; the factory itself is the agent.
+    records = run_trials(RunConfig(protocol=protocol, agent=make_policy), make_trials(protocol))
     print(summary_markdown(summarize(records), by_speed=False))
 
     # 2. The full runner: resumable run directory with summary.json, summary.md, scores.png.
+    # By name, the run directory records an agent any process can import (and resume).
+    config = RunConfig(protocol=protocol, agent="evaluate_own_policy:make_policy", workers=1)
     result = run(config, "runs/own-policy", resume=True)
     print(f"{len(result.records)} trials in {result.out}/ ({result.new_trials} new)")
 

@@ -74,11 +74,11 @@ def _die() -> None:
 
 
 def _arrange(stage: str) -> None:
-    from toolreach_env.benchmark import rundir
+    from toolreach_env.benchmark import files, rundir
     from toolreach_env.benchmark.episode import BatchRunner
 
     calls = {"batch": 0, "append": 0}
-    run_batch, append, write_atomic = BatchRunner.run_batch, rundir.append_records, rundir.write_atomic
+    run_batch, append, write_atomic = BatchRunner.run_batch, rundir.append_records, files.write_atomic
 
     def dying_batch(self: BatchRunner, specs: Any) -> Any:
         calls["batch"] += 1
@@ -99,10 +99,12 @@ def _arrange(stage: str) -> None:
             _die()
         append(out, records)
 
-    def dying_write(path: Any, data: bytes) -> None:
+    def dying_write(path: Any, data: bytes | str) -> None:
+        path = Path(path)
         if path.name == f"{stage}.json":
-            tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
-            tmp.write_bytes(data[: len(data) // 2])
+            raw = data.encode() if isinstance(data, str) else data
+            tmp = path.with_name(f".{path.stem}{files.TMP_MARK}{os.getpid()}{path.suffix}")
+            tmp.write_bytes(raw[: len(raw) // 2])
             _die()
         write_atomic(path, data)
 
@@ -111,7 +113,7 @@ def _arrange(stage: str) -> None:
     elif stage == "torn-append":
         rundir.append_records = torn_append
     elif stage in ("config", "summary"):
-        rundir.write_atomic = dying_write
+        files.write_atomic = dying_write  # what files.write_json, and so every JSON file of a run, calls
     else:
         raise SystemExit(f"unknown stage {stage!r}")
 

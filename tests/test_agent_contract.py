@@ -14,9 +14,9 @@ import pytest
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
-from toolreach_env import ToolReachEnv  # noqa: E402
-from toolreach_env.benchmark.agents import agent_info, load_factory, registered_agents  # noqa: E402
-from toolreach_env.benchmark.episode import play_episodes  # noqa: E402
+from toolreach_env.benchmark.agents import load_agent, registered_agents  # noqa: E402
+from toolreach_env.benchmark.episode import DEFAULT_ENV, make_env_batch, play_episodes  # noqa: E402
+from toolreach_env.benchmark.policy import obs_mode_of  # noqa: E402
 from toolreach_env.benchmark.protocol import ProtocolConfig, make_trials  # noqa: E402
 from toolreach_env.benchmark.runner import RunConfig, run_trials  # noqa: E402
 
@@ -28,7 +28,7 @@ PROTOCOL = ProtocolConfig(conditions=("moving_both",), n_trials=3, n_steps=80, s
 
 def _config(agent: str, batch_size: int) -> RunConfig:
     options: tuple[tuple[str, object], ...] = ()
-    if agent_info(agent).requires_model:
+    if load_agent(agent).info.requires_model:
         if agent not in MODELS:
             pytest.skip(f"no committed model for {agent!r}")
         options = (("model", str(MODELS[agent])),)
@@ -44,17 +44,14 @@ def agent(request):
 
 def test_agent_acts_in_range_for_a_batch(agent):
     config = _config(agent, 3)
-    policy = load_factory(agent)(3, {"condition": "moving_both"}, **config.options)
-    envs = [
-        ToolReachEnv(condition="moving_both", obs_mode=getattr(policy, "obs_mode", "dict")) for _ in range(3)
-    ]
+    policy = config.resolved_agent.make(3, {"condition": "moving_both"}, **config.options)
+    envs = make_env_batch(DEFAULT_ENV, "moving_both", 3, obs_mode_of(policy), {})
     actions = []
     act = policy.act
     policy.act = lambda obs: actions.append(np.asarray(act(obs))) or actions[-1]
     for _ in play_episodes(policy, envs, make_trials(PROTOCOL), 20, label=agent):
         pass
-    for env in envs:
-        env.close()
+    envs.close()
     stacked = np.stack(actions)
     assert stacked.shape == (20, 3, 4)
     assert np.all(np.isfinite(stacked)) and np.all(np.abs(stacked) <= 1.0)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -206,3 +207,87 @@ def test_results_of_changed_agent_code_are_not_mixed_in(tmp_path):
     (out / "config.json").write_text(json.dumps(stored))
     with pytest.raises(RunError, match="the agent's code"):
         run(_config(workers=1), out, resume=True)
+
+
+def test_a_factory_callable_gives_the_records_of_its_registered_name(tmp_path):
+    from baselines import oracle, random_policy
+
+    specs = make_trials(SMALL)
+    by_name = run_trials(_config("oracle", batch_size=4), specs)
+    assert run_trials(_config(oracle.make_policy, batch_size=4), specs) == by_name
+    # a partial of a module-level factory travels to worker processes
+    seeded = functools.partial(random_policy.make_policy, seed=0)
+    result = run(_config(seeded, workers=2, batch_size=2), tmp_path / "partial")
+    assert _by_key(result.records) == _by_key(run_trials(_config("random", batch_size=4), specs))
+    stored = json.loads((tmp_path / "partial" / "config.json").read_text())
+    assert stored["agent"] == stored["agent_factory"] == "partial(baselines.random_policy:make_policy)"
+
+
+def test_the_agent_is_resolved_once_per_run(tmp_path, monkeypatch):
+    from toolreach_env.benchmark import agents
+
+    imports = []
+    real = agents._import_factory
+    monkeypatch.setattr(agents, "_import_factory", lambda *a: imports.append(a) or real(*a))
+    run(_config("oracle", workers=1), tmp_path / "run")
+    assert len(imports) == 1
+    config = _config("oracle", workers=1)
+    assert (
+        config.resolved_agent.label == "oracle"
+        and config.resolved_agent.spec == "baselines.oracle:make_policy"
+    )
+    assert len(imports) == 2
+
+
+def test_a_factory_that_cannot_be_pickled_with_workers_is_one_clear_error(tmp_path, monkeypatch):
+    from baselines import oracle
+    from toolreach_env.benchmark import runner
+
+    monkeypatch.setattr(runner, "usable_cores", lambda: 2)
+    config = _config(lambda batch_size, env_kwargs: oracle.make_policy(batch_size, env_kwargs), workers=2)
+    with pytest.raises(RunError, match="cannot be sent to 2 worker processes.*workers=1"):
+        run(config, tmp_path / "run")
+    assert not (tmp_path / "run").exists()
+    records = run_trials(config, make_trials(SMALL))  # in-process it runs
+    assert records == run_trials(_config("oracle"), make_trials(SMALL))
+
+
+class _PlainPolicy:
+    """No obs_mode, a summary per trial: the optional hooks, half of them."""
+
+    def __init__(self, batch_size):
+        self.batch_size = batch_size
+        self.keys = None
+
+    def reset(self, obs):
+        self.keys = sorted(obs)
+
+    def act(self, obs):
+        return np.zeros((self.batch_size, 4), dtype=np.float32)
+
+    def episode_summary(self):
+        return [{"row": i, "keys": len(self.keys)} for i in range(self.batch_size)]
+
+
+def make_plain_policy(batch_size, env_kwargs, **options):
+    return _PlainPolicy(batch_size)
+
+
+def test_a_policy_without_obs_mode_gets_dict_observations_and_its_summary_is_stored():
+    protocol = ProtocolConfig(conditions=("static",), n_trials=3, n_steps=5)
+    records = run_trials(_config(make_plain_policy, protocol=protocol, batch_size=3), make_trials(protocol))
+    assert [r["agent_summary"] for r in records] == [{"row": i, "keys": 8} for i in range(3)]
+
+
+def make_odd_policy(batch_size, env_kwargs, **options):
+    policy = _VectorPolicy(batch_size)
+    policy.obs_mode = "pixels"
+    return policy
+
+
+def test_an_unknown_obs_mode_is_a_clear_error(tmp_path):
+    with pytest.raises(
+        RunError,
+        match="could not be created: obs_mode=.pixels. of the policy is invalid: expected one of dict, vector",
+    ):
+        run(_config(make_odd_policy, workers=1), tmp_path / "run")

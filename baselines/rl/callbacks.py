@@ -10,6 +10,7 @@ keeps the same cadence), with :class:`LearningCurve` (``curve.jsonl``),
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sys
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 
-from baselines.rl.policy import ObsNormalizer, replay_buffer_path, stats_path
+from baselines.rl.policy import ObsNormalizer, policy_from_model, replay_buffer_path, stats_path
 from baselines.rl.saving import CHECKPOINT_PREFIX, checkpoints, save_model
 from toolreach_env.conditions import CONDITIONS
 
@@ -139,7 +140,11 @@ def evaluate_on_trials(
     n_steps: int,
     seed: int,
 ) -> dict[str, Any]:
-    """Success, pick rate and final error of ``model`` on a fixed set of protocol trials, overall and per condition."""
+    """Success, pick rate and final error of ``model`` on a fixed set of protocol trials, overall and per condition.
+
+    The in-memory model runs as the agent itself (a partial of
+    :func:`~baselines.rl.policy.policy_from_model`), in this process.
+    """
     from toolreach_env.benchmark.protocol import ProtocolConfig, make_trials
     from toolreach_env.benchmark.runner import RunConfig, run_trials
     from toolreach_env.benchmark.stats import summarize
@@ -153,8 +158,7 @@ def evaluate_on_trials(
     )
     run_config = RunConfig(
         protocol=protocol,
-        agent="baselines.rl.policy:make_policy",
-        agent_options=(("model", (model, normalizer)),),
+        agent=functools.partial(policy_from_model, network=model, normalizer=normalizer),
         batch_size=n_trials,
         workers=1,
         progress=False,
@@ -189,7 +193,7 @@ class ProtocolEvaluation(BaseCallback):
     ) -> None:
         super().__init__()
         self.path = path
-        self.trials = {
+        self.trials: dict[str, Any] = {
             "conditions": tuple(conditions),
             "env_kwargs": dict(env_kwargs),
             "n_trials": n_trials,

@@ -35,6 +35,7 @@ __all__ = [
     "make_sac_policy",
     "model_algo",
     "model_files",
+    "policy_from_model",
     "replay_buffer_path",
     "stats_path",
 ]
@@ -268,7 +269,7 @@ def make_policy(
     batch_size: int,
     env_kwargs: Mapping[str, Any],
     *,
-    model: str | os.PathLike[str] | tuple[Any, ObsNormalizer | None],
+    model: str | os.PathLike[str],
     algo: str = "ppo",
     deterministic: bool = True,
 ) -> RLPolicy:
@@ -277,18 +278,53 @@ def make_policy(
     Args:
         batch_size: envs acted for at once.
         env_kwargs: the env arguments of the trials (checked to give the 35-value vector).
-        model: path of a ``.zip`` written by training (statistics beside it), or an
-            in-memory ``(model, normaliser)`` pair (what the training evaluation uses).
+        model: path of a ``.zip`` written by training (statistics beside it).
         algo: the algorithm of a model file (a key of :data:`baselines.rl.algos.ALGOS`).
         deterministic: mean actions (default True).
 
     Raises:
         ModelError: see :func:`load_model`.
     """
-    if isinstance(model, tuple):
-        network, normalizer = model
-    else:
-        network, normalizer = load_model(model, algo)
+    network, normalizer = load_model(model, algo)
+    return policy_from_model(
+        batch_size, env_kwargs, network=network, normalizer=normalizer, deterministic=deterministic
+    )
+
+
+@_describe_rl
+def make_sac_policy(
+    batch_size: int,
+    env_kwargs: Mapping[str, Any],
+    *,
+    model: str | os.PathLike[str],
+    deterministic: bool = True,
+) -> RLPolicy:
+    """Registry factory of the ``sac`` agent: :func:`make_policy` for a SAC model."""
+    return make_policy(batch_size, env_kwargs, model=model, algo="sac", deterministic=deterministic)
+
+
+def policy_from_model(
+    batch_size: int,
+    env_kwargs: Mapping[str, Any],
+    *,
+    network: Any,
+    normalizer: ObsNormalizer | None,
+    deterministic: bool = True,
+) -> RLPolicy:
+    """A policy factory for a model in memory (e.g. the one training): bind it with
+    ``functools.partial(policy_from_model, network=model, normalizer=...)`` and give the
+    partial to the benchmark as the agent.
+
+    Args:
+        batch_size: envs acted for at once.
+        env_kwargs: the env arguments of the trials (checked to give the model's observation).
+        network: a stable-baselines3 model (only its policy network is used).
+        normalizer: the observation normalisation it was trained with, or None.
+        deterministic: mean actions (default True).
+
+    Raises:
+        ModelError: the env's vector observation does not have the model's shape.
+    """
     kwargs = {k: v for k, v in dict(env_kwargs).items() if k not in ("obs_mode", "render_mode")}
     env = ToolReachEnv(obs_mode="vector", **kwargs)
     try:
@@ -300,15 +336,3 @@ def make_policy(
             f"model expects observations of shape {network.observation_space.shape}, the env gives {size}"
         )
     return RLPolicy(network, normalizer, batch_size, deterministic=deterministic)
-
-
-@_describe_rl
-def make_sac_policy(
-    batch_size: int,
-    env_kwargs: Mapping[str, Any],
-    *,
-    model: str | os.PathLike[str] | tuple[Any, ObsNormalizer | None],
-    deterministic: bool = True,
-) -> RLPolicy:
-    """Registry factory of the ``sac`` agent: :func:`make_policy` for a SAC model."""
-    return make_policy(batch_size, env_kwargs, model=model, algo="sac", deterministic=deterministic)

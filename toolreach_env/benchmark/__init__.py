@@ -1,22 +1,35 @@
 """The benchmark harness: agent-agnostic evaluation of any policy on the ToolReach world.
 
-Layers, each module one concept: :mod:`~.policy` (what is driven) and :mod:`~.agents`
-(finding agents by name), :mod:`~.protocol` (trials and metrics), :mod:`~.stats` and
-:mod:`~.report` (summaries, tables, the score figure), :mod:`~.episode` (the one episode
-loop), :mod:`~.backends` (where batches run), :mod:`~.rundir` (run directories and
-resume), :mod:`~.runner` (a whole run), :mod:`~.video`, and the ``toolreach`` command
-(:mod:`~.cli`, :mod:`~.arguments`). It imports the world (:mod:`toolreach_env`) and never an
-agent.
+Layers, each module one concept: :mod:`~.policy` (what is driven, its optional hooks) and
+:mod:`~.agents` (finding agents: one :class:`~.agents.Agent` value per run),
+:mod:`~.protocol` (trials and metrics), :mod:`~.stats` and :mod:`~.report` (summaries,
+tables, the score figure), :mod:`~.episode` (the one episode loop), :mod:`~.backends`
+(where batches run), :mod:`~.files` (atomic files, appends, locks, signals),
+:mod:`~.rundir` (run directories and resume), :mod:`~.runner` (a whole run),
+:mod:`~.video`, and the ``toolreach`` command (:mod:`~.cli`, :mod:`~.arguments`). It
+imports the world (:mod:`toolreach_env`) and never an agent.
 """
 
+from toolreach_env.benchmark.agents import Agent, load_agent
 from toolreach_env.benchmark.errors import AgentNotFoundError, RunError, RunInterrupted
-from toolreach_env.benchmark.policy import Policy, SeedablePolicy, scale_to_action, stack_observations
+from toolreach_env.benchmark.policy import (
+    ObservationModePolicy,
+    OverlayPolicy,
+    Policy,
+    SeedablePolicy,
+    SummarizingPolicy,
+    scale_to_action,
+    stack_observations,
+)
 from toolreach_env.benchmark.protocol import ProtocolConfig, TrialSpec, make_trials
 from toolreach_env.benchmark.runner import RunConfig, RunResult, run, run_trials
 from toolreach_env.benchmark.stats import summarize
 
 __all__ = [
+    "Agent",
     "AgentNotFoundError",
+    "ObservationModePolicy",
+    "OverlayPolicy",
     "Policy",
     "ProtocolConfig",
     "RunConfig",
@@ -24,7 +37,9 @@ __all__ = [
     "RunInterrupted",
     "RunResult",
     "SeedablePolicy",
+    "SummarizingPolicy",
     "TrialSpec",
+    "load_agent",
     "make_trials",
     "run",
     "run_trials",

@@ -6,10 +6,12 @@ A package contributes agents through the ``toolreach.agents`` entry-point group 
     [project.entry-points."toolreach.agents"]
     my-agent = "my_package.policy:make_policy"
 
-The module is imported only when the agent is asked for (:func:`load_factory`), so listing
+The module is imported only when the agent is asked for (:func:`load_agent`), so listing
 agents and importing the benchmark import no agent code. A ``"module:factory"`` string works
 without registering anything (the module must be importable, e.g. a file in the working
-directory).
+directory), and so does the factory itself (a function, a class, a ``functools.partial``).
+:func:`load_agent` resolves any of them once into an :class:`Agent`, the value a run, its
+workers and its fingerprint use.
 
 A factory may say more about itself with :func:`describe`: the code whose change changes
 its results (hashed into each run's configuration), whether it needs a ``model`` file, and
@@ -19,25 +21,30 @@ its rank as the demo's agent.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import importlib.util
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, TypeVar
+from typing import Any, TypeVar, cast
 
 from toolreach_env.benchmark.errors import AgentNotFoundError
-from toolreach_env.benchmark.policy import PolicyFactory
+from toolreach_env.benchmark.policy import Policy, PolicyFactory
 
 __all__ = [
     "ENTRY_POINT_GROUP",
+    "Agent",
     "AgentInfo",
+    "AgentLike",
     "agent_available",
     "agent_info",
     "agent_problem",
     "describe",
+    "load_agent",
     "load_factory",
     "model_alone",
     "registered_agents",
@@ -114,7 +121,10 @@ def resolve_agent(agent: str) -> str:
     Raises:
         AgentNotFoundError: ``agent`` is neither a registered name nor ``"module:factory"``.
     """
-    agents = registered_agents()
+    return _resolve(agent, registered_agents())
+
+
+def _resolve(agent: str, agents: Mapping[str, str]) -> str:
     if agent in agents:
         return agents[agent]
     module, sep, attr = agent.partition(":")
@@ -124,15 +134,82 @@ def resolve_agent(agent: str) -> str:
     raise AgentNotFoundError(f"unknown agent {agent!r}: use one of {known} or a 'module:factory' string")
 
 
-def load_factory(agent: str) -> PolicyFactory:
-    """Import and return the policy factory of ``agent`` (a name or ``"module:factory"``).
+@dataclass(frozen=True)
+class Agent:
+    """One agent, resolved once: what a run, its workers, Ray tasks and its fingerprint use.
+
+    Build it with :func:`load_agent` from a registered name, a ``"module:factory"`` string
+    or a factory callable.
+
+    Attributes:
+        label: what runs, records and messages call the agent: the registered name, the
+            ``"module:factory"`` string, or the factory's ``"module:qualname"``.
+        factory: ``factory(batch_size, env_kwargs, **options) -> Policy``.
+        info: the factory's :class:`AgentInfo`, with ``sources`` filled in.
+        spec: the importable ``"module:attr"`` of the factory (the run's ``agent_factory``),
+            None for a factory that cannot be imported by name (a ``functools.partial``, a
+            closure, a lambda).
+        registered: ``label`` is a name of the ``toolreach.agents`` entry points.
+
+    Worker processes receive the Agent pickled (Ray: cloudpickled): a factory defined at a
+    module's top level, a class, or a ``functools.partial`` of one with picklable
+    arguments runs with any number of workers; a lambda or a closure runs with
+    ``workers=1`` (or on Ray) only.
+    """
+
+    label: str
+    factory: PolicyFactory
+    info: AgentInfo
+    spec: str | None = None
+    registered: bool = False
+
+    @property
+    def module(self) -> str:
+        """The module holding the factory's code (where a working-directory agent lives)."""
+        if self.spec is not None:
+            return self.spec.partition(":")[0]
+        return _callable_module(self.factory)
+
+    def make(self, batch_size: int, env_kwargs: Mapping[str, Any], **options: Any) -> Policy:
+        """A policy of this agent for ``batch_size`` envs of ``env_kwargs``."""
+        return self.factory(batch_size, env_kwargs, **options)
+
+
+AgentLike = str | PolicyFactory | Agent
+"""What the harness accepts as an agent: a name, ``"module:factory"``, a factory or an :class:`Agent`."""
+
+
+def load_agent(agent: AgentLike) -> Agent:
+    """Resolve ``agent`` (a registered name, ``"module:factory"``, a factory or an Agent) once.
+
+    An :class:`Agent` is returned as it is. A name or string is looked up and its module
+    imported; a callable is taken as the factory.
 
     Raises:
         AgentNotFoundError: the name is unknown, its module cannot be imported, the module
-            has no such callable, or a module the factory ``requires`` is not installed (the
-            message names the extra that installs it).
+            has no such callable, a module the factory ``requires`` is not installed (the
+            message names the extra that installs it), or ``agent`` is of another type.
     """
-    spec = resolve_agent(agent)
+    if isinstance(agent, Agent):
+        return agent
+    if isinstance(agent, str):
+        agents = registered_agents()
+        spec = _resolve(agent, agents)
+        factory = _import_factory(agent, spec)
+        return Agent(agent, factory, _filled_info(factory, spec), spec, agent in agents)
+    if callable(agent):
+        importable = _importable_spec(agent)
+        label = importable or _callable_label(agent)
+        _check_requires(label, _declared_info(agent))
+        return Agent(label, agent, _filled_info(agent, importable), importable)
+    raise AgentNotFoundError(
+        f"agent={agent!r} is invalid: expected a registered name, a 'module:factory' string,"
+        " a factory callable or an Agent"
+    )
+
+
+def _import_factory(agent: str, spec: str) -> PolicyFactory:
+    """Import the factory ``spec`` names (``agent`` as the user wrote it, for messages)."""
     module_name, _, attr = spec.partition(":")
     try:
         module = importlib.import_module(module_name)
@@ -147,43 +224,94 @@ def load_factory(agent: str) -> PolicyFactory:
     factory = getattr(module, attr, None)
     if not callable(factory):
         raise AgentNotFoundError(f"agent {agent!r}: {module_name!r} has no callable {attr!r}")
+    _check_requires(agent, _declared_info(factory))
+    return cast(PolicyFactory, factory)
+
+
+def _declared_info(factory: Callable[..., Any]) -> AgentInfo | None:
+    """The :class:`AgentInfo` :func:`describe` attached (to the function a partial wraps too)."""
+    while isinstance(factory, functools.partial):
+        factory = factory.func
     info = getattr(factory, "agent_info", None)
-    if isinstance(info, AgentInfo):
-        missing = [name for name in info.requires if importlib.util.find_spec(name) is None]
-        if missing:
-            needs = f"the {info.extra!r} extra" if info.extra else "more packages"
-            install = f": pip install 'toolreach[{info.extra}]'" if info.extra else ""
-            raise AgentNotFoundError(
-                f"agent {agent!r} is not available: it needs {needs} (missing module"
-                f"{'s' if len(missing) > 1 else ''} {', '.join(map(repr, missing))}){install}"
-            )
-    return factory
+    return info if isinstance(info, AgentInfo) else None
+
+
+def _check_requires(agent: str, info: AgentInfo | None) -> None:
+    if info is None:
+        return
+    missing = [name for name in info.requires if importlib.util.find_spec(name) is None]
+    if missing:
+        needs = f"the {info.extra!r} extra" if info.extra else "more packages"
+        install = f": pip install 'toolreach[{info.extra}]'" if info.extra else ""
+        raise AgentNotFoundError(
+            f"agent {agent!r} is not available: it needs {needs} (missing module"
+            f"{'s' if len(missing) > 1 else ''} {', '.join(map(repr, missing))}){install}"
+        )
+
+
+def _filled_info(factory: Callable[..., Any], spec: str | None) -> AgentInfo:
+    info = _declared_info(factory) or AgentInfo()
+    if not info.sources:
+        module = spec.partition(":")[0] if spec else _callable_module(factory)
+        info = dataclasses.replace(info, sources=(module,))
+    return info
+
+
+def _callable_module(factory: Callable[..., Any]) -> str:
+    while isinstance(factory, functools.partial):
+        factory = factory.func
+    module = getattr(factory, "__module__", None) or type(factory).__module__
+    return str(module)
+
+
+def _callable_label(factory: Callable[..., Any]) -> str:
+    """``"module:qualname"`` of a factory; a partial as ``partial(<its function's label>)``."""
+    if isinstance(factory, functools.partial):
+        return f"partial({_callable_label(factory.func)})"
+    qualname = getattr(factory, "__qualname__", None) or type(factory).__qualname__
+    return f"{_callable_module(factory)}:{qualname}"
+
+
+def _importable_spec(factory: Callable[..., Any]) -> str | None:
+    """``"module:qualname"`` if importing it gives back ``factory`` itself, else None."""
+    module_name = getattr(factory, "__module__", None)
+    qualname = getattr(factory, "__qualname__", None)
+    module = sys.modules.get(module_name) if isinstance(module_name, str) else None
+    if module is None or module_name == "__main__" or not isinstance(qualname, str) or "<" in qualname:
+        return None  # a script's own module is importable by that name only in its own process
+    found: Any = module
+    for part in qualname.split("."):
+        found = getattr(found, part, None)
+    return f"{module_name}:{qualname}" if found is factory else None
+
+
+def load_factory(agent: str) -> PolicyFactory:
+    """Import and return the policy factory of ``agent`` (a name or ``"module:factory"``).
+
+    Raises:
+        AgentNotFoundError: as :func:`load_agent`.
+    """
+    return load_agent(agent).factory
 
 
 def agent_info(agent: str) -> AgentInfo:
     """The :class:`AgentInfo` of ``agent``, with ``sources`` filled in.
 
     Raises:
-        AgentNotFoundError: as :func:`load_factory`.
+        AgentNotFoundError: as :func:`load_agent`.
     """
-    factory = load_factory(agent)
-    info = getattr(factory, "agent_info", None)
-    if not isinstance(info, AgentInfo):
-        info = AgentInfo()
-    if not info.sources:
-        info = dataclasses.replace(info, sources=(resolve_agent(agent).partition(":")[0],))
-    return info
+    return load_agent(agent).info
 
 
 def agent_problem(agent: str) -> str | None:
-    """Why ``agent`` cannot be loaded here (the :func:`load_factory` message), None if it can."""
+    """Why ``agent`` cannot be loaded here (the :func:`load_agent` message), None if it can."""
     try:
-        load_factory(agent)
+        load_agent(agent)
     except AgentNotFoundError as exc:
         return str(exc)
     return None
 
 
 def agent_available(agent: str) -> bool:
-    """True if :func:`load_factory` would succeed for ``agent``."""
+    """True if :func:`load_agent` would succeed for ``agent``."""
     return agent_problem(agent) is None

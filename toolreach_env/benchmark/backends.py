@@ -4,7 +4,9 @@ A backend takes batches of :class:`~toolreach_env.benchmark.protocol.TrialSpec` 
 each batch's records as it finishes (in any order); the runner appends them to the run
 directory. ``make_runner(stop_check=...)`` builds the
 :class:`~toolreach_env.benchmark.episode.BatchRunner` that runs the batches; it must be
-picklable for worker processes (e.g. a ``functools.partial`` of ``BatchRunner``).
+picklable for worker processes (e.g. ``RunConfig.batch_runner``, which carries the run's
+:class:`~toolreach_env.benchmark.agents.Agent`: the runner checks it with
+:func:`~toolreach_env.benchmark.runner.check_picklable` before any worker starts).
 """
 
 from __future__ import annotations
@@ -16,7 +18,6 @@ import multiprocessing.connection as mp_connection
 import os
 import signal
 import sys
-import threading
 import traceback
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -25,7 +26,7 @@ from toolreach_env.benchmark.episode import BatchRunner
 from toolreach_env.benchmark.errors import RunError, RunInterrupted
 from toolreach_env.benchmark.protocol import TrialSpec
 
-__all__ = ["check_main_guard", "run_local", "run_serial", "signals_raise"]
+__all__ = ["Records", "check_main_guard", "run_local", "run_serial"]
 
 RunnerFactory = Callable[..., BatchRunner]
 Records = list[dict[str, Any]]
@@ -108,6 +109,88 @@ def _batch_name(batch: list[TrialSpec]) -> str:
     return f"{batch[0].condition} trials {batch[0].index}-{batch[-1].index}"
 
 
+class _Workers:
+    """``n`` spawned worker processes, each with its own pipe, and the batch each one runs."""
+
+    def __init__(self) -> None:
+        self.procs: list[Any] = []
+        self.conns: list[Any] = []
+        self.running: dict[int, list[TrialSpec]] = {}
+
+    def start(self, make_runner: RunnerFactory, n: int) -> None:
+        """Spawn ``n`` workers, each building its runner with ``make_runner``."""
+        context = mp.get_context("spawn")
+        for _ in range(n):
+            parent_end, child_end = context.Pipe()
+            proc = context.Process(
+                target=_worker_main, args=(make_runner, child_end, os.getpid()), daemon=True
+            )
+            proc.start()
+            child_end.close()  # so that the worker's death is an EOF here
+            self.procs.append(proc)
+            self.conns.append(parent_end)
+
+    def give(self, i: int, batch: list[TrialSpec]) -> None:
+        """Send worker ``i`` its next batch."""
+        self.running[i] = batch
+        try:
+            self.conns[i].send(batch)
+        except OSError:
+            raise self.dead(i) from None
+
+    def finished(self) -> Iterator[tuple[int, Records]]:
+        """Wait for the next workers to answer; yield ``(worker, records)`` of each.
+
+        Raises:
+            RunError: a worker died or its batch raised.
+        """
+        running = list(self.running)
+        ready = mp_connection.wait(
+            [self.conns[i] for i in running] + [self.procs[i].sentinel for i in running]
+        )
+        for i in running:
+            if self.conns[i] not in ready and self.procs[i].sentinel not in ready:
+                continue
+            try:
+                message = self.conns[i].recv() if self.conns[i].poll() else None
+            except (EOFError, OSError):
+                message = None
+            if message is None:
+                raise self.dead(i)
+            if message[0] == "error":
+                raise RunError(
+                    f"the policy or env failed on {_batch_name(self.running[i])} in a worker process:"
+                    f" {message[1]} (rerun with --workers 1 for the traceback); the finished trials are kept"
+                )
+            yield i, message[1]
+
+    def retire(self, i: int) -> None:
+        """Worker ``i`` has no more work: tell it to exit."""
+        del self.running[i]
+        with contextlib.suppress(OSError):
+            self.conns[i].send(None)
+
+    def dead(self, i: int) -> RunError:
+        """The error of worker ``i`` gone (killed, out of memory) while running its batch."""
+        self.procs[i].join(timeout=5)
+        code = self.procs[i].exitcode
+        how = f"was killed by signal {-code}" if code is not None and code < 0 else f"exited (code {code})"
+        return RunError(
+            f"worker process {self.procs[i].pid} {how} while running {_batch_name(self.running[i])};"
+            " the finished trials are kept: rerun with --resume"
+        )
+
+    def stop(self) -> None:
+        """Terminate the workers still alive and close the pipes."""
+        for proc in self.procs:
+            if proc.is_alive():
+                proc.terminate()
+        for proc in self.procs:
+            proc.join(timeout=5)
+        for conn in self.conns:
+            conn.close()
+
+
 def run_local(make_runner: RunnerFactory, batches: list[list[TrialSpec]], workers: int) -> Iterator[Records]:
     """Yield the records of each batch as ``workers`` spawned processes finish them.
 
@@ -120,88 +203,18 @@ def run_local(make_runner: RunnerFactory, batches: list[list[TrialSpec]], worker
             the main script lacks an ``if __name__ == "__main__":`` guard (:func:`check_main_guard`).
     """
     check_main_guard(workers)
-    context = mp.get_context("spawn")
     todo = list(reversed(batches))
-    n_procs = min(workers, len(batches))
-    procs, conns = [], []
+    pool = _Workers()
     try:
-        for _ in range(n_procs):
-            parent_end, child_end = context.Pipe()
-            proc = context.Process(
-                target=_worker_main, args=(make_runner, child_end, os.getpid()), daemon=True
-            )
-            proc.start()
-            child_end.close()  # so that the worker's death is an EOF here
-            procs.append(proc)
-            conns.append(parent_end)
-        running: dict[int, list[TrialSpec]] = {}
-
-        def dead(i: int) -> RunError:
-            procs[i].join(timeout=5)
-            code = procs[i].exitcode
-            how = (
-                f"was killed by signal {-code}" if code is not None and code < 0 else f"exited (code {code})"
-            )
-            return RunError(
-                f"worker process {procs[i].pid} {how} while running {_batch_name(running[i])};"
-                " the finished trials are kept: rerun with --resume"
-            )
-
-        def give(i: int) -> None:
-            running[i] = todo.pop()
-            try:
-                conns[i].send(running[i])
-            except OSError:
-                raise dead(i) from None
-
-        for i in range(n_procs):
-            give(i)
-        while running:
-            ready = mp_connection.wait([conns[i] for i in running] + [procs[i].sentinel for i in running])
-            for i in list(running):
-                if conns[i] not in ready and procs[i].sentinel not in ready:
-                    continue
-                try:
-                    message = conns[i].recv() if conns[i].poll() else None
-                except (EOFError, OSError):
-                    message = None
-                if message is None:
-                    raise dead(i)
-                if message[0] == "error":
-                    raise RunError(
-                        f"the policy or env failed on {_batch_name(running[i])} in a worker process:"
-                        f" {message[1]} (rerun with --workers 1 for the traceback); the finished trials are kept"
-                    )
-                yield message[1]
+        pool.start(make_runner, min(workers, len(batches)))
+        for i in range(len(pool.procs)):
+            pool.give(i, todo.pop())
+        while pool.running:
+            for i, records in pool.finished():
+                yield records
                 if todo:
-                    give(i)
+                    pool.give(i, todo.pop())
                 else:
-                    del running[i]
-                    with contextlib.suppress(OSError):
-                        conns[i].send(None)
+                    pool.retire(i)
     finally:
-        for proc in procs:
-            if proc.is_alive():
-                proc.terminate()
-        for proc in procs:
-            proc.join(timeout=5)
-        for conn in conns:
-            conn.close()
-
-
-@contextlib.contextmanager
-def signals_raise() -> Iterator[None]:
-    """Turn SIGTERM (and SIGINT) into :class:`RunInterrupted` while the run goes on."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum: int, frame: Any) -> None:
-        raise RunInterrupted(f"interrupted by signal {signum}")
-
-    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGTERM, signal.SIGINT)}
-    try:
-        yield
-    finally:
-        for sig, old in previous.items():
-            signal.signal(sig, old)
+        pool.stop()

@@ -20,7 +20,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, NoReturn
 
-from toolreach_env import __version__
+from toolreach_env import MAX_EPISODE_STEPS, __version__
 from toolreach_env.benchmark.agents import agent_info, agent_problem, registered_agents
 from toolreach_env.benchmark.arguments import (
     COMMANDS_GROUP,
@@ -33,10 +33,11 @@ from toolreach_env.benchmark.arguments import (
 )
 from toolreach_env.benchmark.episode import TrialRef
 from toolreach_env.benchmark.errors import AgentNotFoundError, RunError, RunInterrupted
+from toolreach_env.benchmark.files import write_atomic
 from toolreach_env.benchmark.paired import paired_markdown
-from toolreach_env.benchmark.protocol import ProtocolConfig
+from toolreach_env.benchmark.protocol import DEFAULT_N_TRIALS, ProtocolConfig
 from toolreach_env.benchmark.report import comparison_table, plot_scores, summary_markdown
-from toolreach_env.benchmark.rundir import PLOT_FILE, TABLE_FILE, atomic_path, read_run, write_atomic
+from toolreach_env.benchmark.rundir import PLOT_FILE, TABLE_FILE, read_run
 from toolreach_env.benchmark.runner import RunConfig, run
 from toolreach_env.benchmark.stats import summarize
 from toolreach_env.conditions import CONDITIONS
@@ -45,7 +46,7 @@ __all__ = ["build_parser", "main"]
 
 EXIT_USAGE = 2
 DEMO_TRIALS = 18
-DEMO_STEPS = 3000
+DEMO_STEPS = MAX_EPISODE_STEPS
 DEMO_FALLBACK = "oracle"
 """The demo's agent when no installed agent asks for the demo (the scripted controller)."""
 
@@ -64,7 +65,22 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"toolreach {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     names = ", ".join(registered_agents())
+    _add_evaluate(commands, names)
+    _add_compare(commands)
+    _add_demo(commands)
+    _add_video(commands, names)
+    agents = commands.add_parser(
+        "agents",
+        help="list the installed agents and whether they can be loaded",
+        description="List the agents installed packages register, and whether each can be loaded here.",
+    )
+    agents.set_defaults(handler=_agents)
+    for entry in sorted(metadata.entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
+        entry.load()(commands)
+    return parser
 
+
+def _add_evaluate(commands: Any, names: str) -> None:
     evaluate = commands.add_parser(
         "evaluate",
         help="run an agent through the benchmark protocol",
@@ -77,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument(
         "--agent", required=True, help=f"agent name ({names}) or 'module:factory' for your own policy"
     )
-    add_protocol_arguments(evaluate, trials=150, steps=3000)
+    add_protocol_arguments(evaluate, trials=DEFAULT_N_TRIALS, steps=MAX_EPISODE_STEPS)
     add_backend_arguments(evaluate)
     evaluate.add_argument(
         "--out", type=Path, help="run directory (default: runs/AGENT-<hash of the configuration and code>)"
@@ -92,6 +108,8 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--by-speed", action="store_true", help="also print the per-speed table")
     evaluate.set_defaults(handler=_evaluate)
 
+
+def _add_compare(commands: Any) -> None:
     compare = commands.add_parser(
         "compare",
         help="one table and one figure for several runs",
@@ -112,6 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--by-speed", action="store_true", help="include the per-speed rows")
     compare.set_defaults(handler=_compare)
 
+
+def _add_demo(commands: Any) -> None:
     demo = commands.add_parser(
         "demo",
         help="a small protocol with the best agent installed",
@@ -131,6 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.set_defaults(handler=_demo)
 
+
+def _add_video(commands: Any, names: str) -> None:
     video = commands.add_parser(
         "video",
         help="film one benchmark trial (mp4 or gif), with the agent's beliefs drawn on top",
@@ -143,8 +165,18 @@ def build_parser() -> argparse.ArgumentParser:
     video.add_argument("--agent", required=True, help=f"agent name ({names}) or 'module:factory'")
     video.add_argument("--condition", required=True, help=f"one of {', '.join(CONDITIONS)}")
     video.add_argument("--trial", type=non_negative_int, default=0, help="trial index (default 0)")
-    video.add_argument("--trials", type=positive_int, default=150, help="trials per condition (default 150)")
-    video.add_argument("--steps", type=positive_int, default=3000, help="env steps (default 3000)")
+    video.add_argument(
+        "--trials",
+        type=positive_int,
+        default=DEFAULT_N_TRIALS,
+        help=f"trials per condition (default {DEFAULT_N_TRIALS})",
+    )
+    video.add_argument(
+        "--steps",
+        type=positive_int,
+        default=MAX_EPISODE_STEPS,
+        help=f"env steps (default {MAX_EPISODE_STEPS})",
+    )
     video.add_argument("--seed", type=non_negative_int, default=0, help="base seed of the trials (default 0)")
     video.add_argument(
         "--every", type=positive_int, default=3, help="keep one frame every N steps (default 3)"
@@ -155,17 +187,6 @@ def build_parser() -> argparse.ArgumentParser:
     video.add_argument("--out", type=Path, required=True, help="output file, .mp4 or .gif")
     video.add_argument("--no-progress", action="store_true", help="no progress bar")
     video.set_defaults(handler=_video)
-
-    agents = commands.add_parser(
-        "agents",
-        help="list the installed agents and whether they can be loaded",
-        description="List the agents installed packages register, and whether each can be loaded here.",
-    )
-    agents.set_defaults(handler=_agents)
-
-    for entry in sorted(metadata.entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
-        entry.load()(commands)
-    return parser
 
 
 def _run_config(args: argparse.Namespace, agent: str) -> RunConfig:
@@ -252,9 +273,8 @@ def _compare(args: argparse.Namespace) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     md_path, png_path = args.out.with_suffix(".md"), args.out.with_suffix(".png")
     try:
-        write_atomic(md_path, table.encode())
-        with atomic_path(png_path) as tmp:
-            plot_scores(summaries, tmp)
+        write_atomic(md_path, table)
+        plot_scores(summaries, png_path)
     except OSError as exc:
         raise RunError(f"cannot write {args.out}.md/.png: {exc.strerror or exc}") from None
     print(table, end="")

@@ -27,12 +27,22 @@ from typing import Any
 
 import numpy as np
 
-from toolreach_env.conditions import BENCHMARK_CONDITIONS, CONDITIONS, DEFAULT_GEOMETRY, moving
+from toolreach_env import MAX_EPISODE_STEPS
+from toolreach_env.conditions import (
+    BENCHMARK_CONDITIONS,
+    CONDITIONS,
+    DEFAULT_GEOMETRY,
+    SUCCESS_DISTANCE,
+    moving,
+)
 from toolreach_env.layout import sample_start
 
 __all__ = [
     "CONDITIONS",
+    "CURVE_BINS",
     "DEFAULT_CONDITIONS",
+    "DEFAULT_N_TRIALS",
+    "FINAL_WINDOW",
     "MAX_STEPS",
     "MAX_TRIALS",
     "ProtocolConfig",
@@ -47,6 +57,12 @@ __all__ = [
 
 DEFAULT_CONDITIONS: tuple[str, ...] = BENCHMARK_CONDITIONS
 """The paper's three conditions (``static`` is a sanity condition, on request)."""
+DEFAULT_N_TRIALS = 150
+"""Trials per condition of the paper's protocol (the steps per trial: ``MAX_EPISODE_STEPS``)."""
+FINAL_WINDOW = 300
+"""The last steps of a trial over which success and error are averaged."""
+CURVE_BINS = 30
+"""Bins of a record's tip-ball distance curve."""
 MAX_TRIALS = 100_000
 """Largest ``n_trials``: every trial of a run is laid out before the first one runs."""
 MAX_STEPS = 100_000
@@ -81,14 +97,14 @@ class ProtocolConfig:
     """
 
     conditions: tuple[str, ...] = DEFAULT_CONDITIONS
-    n_trials: int = 150
-    n_steps: int = 3000
+    n_trials: int = DEFAULT_N_TRIALS
+    n_steps: int = MAX_EPISODE_STEPS
     seed: int = 0
     env_kwargs: tuple[tuple[str, Any], ...] = ()
     speed_levels: int = 9
-    success_distance: float = 100.0
-    final_window: int = 300
-    curve_bins: int = 30
+    success_distance: float = SUCCESS_DISTANCE
+    final_window: int = FINAL_WINDOW
+    curve_bins: int = CURVE_BINS
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "conditions", tuple(self.conditions))
@@ -208,7 +224,7 @@ class TrialSpec:
 def make_trial(config: ProtocolConfig, condition: str, index: int) -> TrialSpec:
     """The trial ``index`` of ``condition`` (independent of every other trial).
 
-    The layout is drawn by the env's own :func:`toolreach_env.env.sample_start` from a
+    The layout is drawn by the world's :func:`toolreach_env.layout.sample_start` from a
     generator seeded by ``(base seed, condition, index)``, so the protocol and the env agree
     on where objects may start.
     """
@@ -299,9 +315,9 @@ def trial_metrics(
     tip_to_ball: Sequence[float] | np.ndarray,
     grasped: Sequence[bool] | np.ndarray,
     *,
-    success_distance: float = 100.0,
-    final_window: int = 300,
-    curve_bins: int = 30,
+    success_distance: float = SUCCESS_DISTANCE,
+    final_window: int = FINAL_WINDOW,
+    curve_bins: int = CURVE_BINS,
     grip_angle: Sequence[float] | np.ndarray | None = None,
 ) -> TrialMetrics:
     """Metrics of one trial from its per-step ``info["tip_to_ball"]`` and ``info["grasped"]``.
@@ -330,7 +346,7 @@ def trial_metrics(
     bins = np.array_split(distance, min(curve_bins, distance.size))
     curve = tuple(round(float(b.mean()), 3) for b in bins)
     grip = None
-    if picked and grip_angle is not None:
+    if pick_step is not None and grip_angle is not None:  # picked
         value = float(np.asarray(grip_angle, dtype=np.float64)[pick_step - 1])
         grip = round(value, 3) if np.isfinite(value) else None
     return TrialMetrics(

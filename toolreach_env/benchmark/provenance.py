@@ -11,7 +11,7 @@ import importlib.util
 from collections.abc import Sequence
 from pathlib import Path
 
-from toolreach_env.benchmark.agents import agent_info
+from toolreach_env.benchmark.agents import Agent
 
 __all__ = ["ENV_SOURCES", "code_digests", "env_code_digest", "file_sha256", "source_digest"]
 
@@ -72,13 +72,12 @@ def file_sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def code_digests(agent: str, env: str) -> dict[str, str | None]:
+def code_digests(agent: Agent, env: str) -> dict[str, str | None]:
     """The ``code`` entry of a run's fingerprint: digests of the env's and the agent's code.
 
-    Raises:
-        AgentNotFoundError: the agent cannot be loaded.
+    The agent's code is that of its :attr:`~toolreach_env.benchmark.agents.AgentInfo.sources`.
     """
-    sources = agent_info(agent).sources
+    sources = agent.info.sources
     return {
         "env": env_code_digest(env),
         "agent": "+".join(source_digest(module) or "-" for module in sources),

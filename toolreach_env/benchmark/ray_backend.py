@@ -14,9 +14,10 @@ What reaches a task without a shared file system:
 * model files: the ``model`` option's file and its companions
   (:attr:`~toolreach_env.benchmark.agents.AgentInfo.model_files`) travel as bytes through
   Ray's object store and are written to a temporary directory on the worker;
-* a ``module:factory`` policy that lives in the working directory (not installed): its
-  module or package is copied into a staging directory that Ray ships as the tasks'
-  runtime environment (``working_dir``).
+* the agent itself: the run's :class:`~toolreach_env.benchmark.agents.Agent` travels
+  (cloudpickled) with its config; a factory whose module lives in the working directory
+  (not installed) has its module or package copied into a staging directory that Ray ships
+  as the tasks' runtime environment (``working_dir``).
 
 The run directory stays on the driver's machine: only the driver writes it.
 """
@@ -29,7 +30,6 @@ import hashlib
 import importlib.util
 import os
 import shutil
-import signal
 import sys
 import tempfile
 import threading
@@ -37,8 +37,9 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from toolreach_env.benchmark.agents import agent_info, resolve_agent
+from toolreach_env.benchmark.agents import Agent, AgentLike, load_agent
 from toolreach_env.benchmark.errors import RunError, RunInterrupted
+from toolreach_env.benchmark.files import keep_signal_handlers
 from toolreach_env.benchmark.protocol import TrialSpec
 from toolreach_env.benchmark.provenance import code_digests
 
@@ -106,21 +107,21 @@ def ray_session(
     address: str | None = None,
     num_cpus: int | None = None,
     *,
-    agent: str | None = None,
+    agent: AgentLike | None = None,
     worker_logs: bool = True,
 ) -> Iterator[Any]:
     """Ray, connected: to the cluster at ``address``, or to a new local instance of ``num_cpus``.
 
-    ``agent``: a ``module:factory`` agent of the working directory is shipped to the
-    workers as the job's ``working_dir`` (:func:`stage_user_code`; Ray takes local folders
-    only for a whole job). ``worker_logs=False`` keeps the workers' output off the
-    driver's terminal (their errors still reach it as exceptions). Already connected (e.g. inside a Ray Tune trial): that
-    connection, and its runtime environment, is used and left open.
-    Otherwise the connection (and a local instance started here) ends with the block. The
-    local instance is given 127.0.0.1 as its node address (Ray's servers still listen on
-    every interface: Ray has no setting against it), has no dashboard, and its workers run
-    at the driver's priority. The driver's SIGTERM and SIGINT handlers are kept
-    (``ray.init`` replaces them), so an interrupted run still stops cleanly.
+    ``agent``: an agent whose code lives in the working directory is shipped to the workers
+    as the job's ``working_dir`` (:func:`stage_user_code`; Ray takes local folders only for
+    a whole job). ``worker_logs=False`` keeps the workers' output off the driver's terminal
+    (their errors still reach it as exceptions). Already connected (e.g. inside a Ray Tune
+    trial): that connection, and its runtime environment, is used and left open. Otherwise
+    the connection (and a local instance started here) ends with the block. The local
+    instance is given 127.0.0.1 as its node address (Ray's servers still listen on every
+    interface: Ray has no setting against it), has no dashboard, and its workers run at the
+    driver's priority. The driver's SIGTERM and SIGINT handlers are kept (``ray.init``
+    replaces them), so an interrupted run still stops cleanly.
 
     Raises:
         RunError: Ray is missing, or no cluster answers at ``address``.
@@ -132,41 +133,7 @@ def ray_session(
     if ray.is_initialized():
         yield ray
         return
-    main_thread = threading.current_thread() is threading.main_thread()
-    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)} if main_thread else {}
-    import logging
-
-    options: dict[str, Any] = {
-        "include_dashboard": False,
-        "logging_level": logging.WARNING,
-        "log_to_driver": worker_logs,
-    }
-    staging = tempfile.TemporaryDirectory(prefix="toolreach-ray-")
-    staged = stage_user_code(agent, Path(staging.name) / "code") if agent else None
-    if staged is not None:
-        options["runtime_env"] = {"working_dir": str(staged)}
-    try:
-        if address:
-            ray.init(address=address, **options)
-        else:
-            # "local": never attach to some other Ray instance found on the machine. Ray lowers
-            # its workers' priority (nice 15) by default: on a busy machine they would then lose
-            # to every other process, unlike the local backend's workers. Metrics need Ray's
-            # dashboard extra, which is not installed; without them the raylet does not wait
-            # for a metrics agent (about 0.8 s of every start).
-            ray.init(
-                address="local",
-                num_cpus=num_cpus,
-                _node_ip_address="127.0.0.1",
-                _system_config={"worker_niceness": 0, "enable_metrics_collection": False},
-                **options,
-            )
-    except (ConnectionError, RuntimeError, ValueError) as exc:
-        raise RunError(f"--address {address}: could not connect to a Ray cluster ({exc})") from None
-    finally:
-        staging.cleanup()  # ray.init has uploaded it
-        for sig, handler in saved.items():
-            signal.signal(sig, handler)
+    _connect(ray, address, num_cpus, load_agent(agent) if agent is not None else None, worker_logs)
     try:
         yield ray
     finally:
@@ -179,7 +146,47 @@ def ray_session(
             threading.Thread(target=ray.shutdown, name=SHUTDOWN_THREAD).start()
 
 
-def check_node_code(agent: str, env: str, expected: Mapping[str, Any]) -> None:
+def _connect(
+    ray: Any, address: str | None, num_cpus: int | None, agent: Agent | None, worker_logs: bool
+) -> None:
+    """``ray.init`` as :func:`ray_session` describes it (the driver's signal handlers kept).
+
+    Raises:
+        RunError: no cluster answers at ``address``.
+    """
+    import logging
+
+    options: dict[str, Any] = {
+        "include_dashboard": False,
+        "logging_level": logging.WARNING,
+        "log_to_driver": worker_logs,
+    }
+    with tempfile.TemporaryDirectory(prefix="toolreach-ray-") as staging, keep_signal_handlers():
+        staged = stage_user_code(agent, Path(staging) / "code") if agent is not None else None
+        if staged is not None:
+            options["runtime_env"] = {"working_dir": str(staged)}
+        try:
+            if address:
+                ray.init(address=address, **options)
+            else:
+                # "local": never attach to some other Ray instance found on the machine. Ray lowers
+                # its workers' priority (nice 15) by default: on a busy machine they would then lose
+                # to every other process, unlike the local backend's workers. Metrics need Ray's
+                # dashboard extra, which is not installed; without them the raylet does not wait
+                # for a metrics agent (about 0.8 s of every start).
+                ray.init(
+                    address="local",
+                    num_cpus=num_cpus,
+                    _node_ip_address="127.0.0.1",
+                    _system_config={"worker_niceness": 0, "enable_metrics_collection": False},
+                    **options,
+                )
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise RunError(f"--address {address}: could not connect to a Ray cluster ({exc})") from None
+        # leaving the block removes the staging folder: ray.init has uploaded it
+
+
+def check_node_code(agent: Agent, env: str, expected: Mapping[str, Any]) -> None:
     """Fail unless this process runs the env and agent code of ``expected`` (a run's ``code``).
 
     Raises:
@@ -205,7 +212,7 @@ def _model_payload(config: RunConfig, fingerprint: Mapping[str, Any]) -> dict[st
     if "model" not in config.options:
         return None
     model = Path(config.options["model"])
-    files = agent_info(config.agent).model_files(model)
+    files = config.resolved_agent.info.model_files(model)
     payload: dict[str, bytes] = {}
     for path in files:
         path = Path(path)
@@ -236,7 +243,7 @@ def _run_batch(
     config: RunConfig, code: Mapping[str, Any], model_refs: Sequence[Any], batch: Sequence[TrialSpec]
 ) -> Records:  # pragma: no cover - runs in a Ray worker
     """A Ray task: check this node's code, put the models on its disk, run one batch."""
-    check_node_code(config.agent, config.env, code)
+    check_node_code(config.resolved_agent, config.env, code)
     folder = None
     try:
         if model_refs:
@@ -248,7 +255,8 @@ def _run_batch(
             config = dataclasses.replace(config, agent_options=tuple(options.items()))
         runner = config.batch_runner()
         try:
-            return runner.run_batch(batch)
+            records: Records = runner.run_batch(batch)
+            return records
         finally:
             runner.close()
     finally:
@@ -256,17 +264,15 @@ def _run_batch(
             shutil.rmtree(folder, ignore_errors=True)
 
 
-def stage_user_code(agent: str, into: Path) -> Path | None:
-    """Copy the top-level module or package of a ``module:factory`` agent that lives in the
-    working directory into ``into`` (to ship as Ray's ``working_dir``); None if there is none.
+def stage_user_code(agent: Agent, into: Path) -> Path | None:
+    """Copy the top-level module or package of an agent's factory that lives in the working
+    directory into ``into`` (to ship as Ray's ``working_dir``); None if there is none.
 
     Registered agents and modules installed elsewhere are expected on every node already.
     """
-    from toolreach_env.benchmark.agents import registered_agents
-
-    if agent in registered_agents():
+    if agent.registered:
         return None
-    top = resolve_agent(agent).partition(":")[0].split(".")[0]
+    top = agent.module.split(".")[0]
     spec = importlib.util.find_spec(top)
     if spec is None or spec.origin in (None, "built-in", "frozen"):
         return None
@@ -304,7 +310,7 @@ def run_ray(
     if not make_batches(1):  # nothing left to run: no need to start Ray
         return
     local_cpus = config.ray_cpus or config.n_workers()
-    with ray_session(config.address, local_cpus, agent=config.agent) as ray:
+    with ray_session(config.address, local_cpus, agent=config.resolved_agent) as ray:
         cpus = config.ray_cpus or max(1, int(ray.cluster_resources().get("CPU", 1)))
         batches = make_batches(cpus)
         # "DEFAULT": the tasks may use the whole cluster, also when a sweep's Tune trial (which
@@ -338,7 +344,8 @@ def run_ray(
 def _result(ray: Any, ref: Any) -> Records:
     """The records of a finished task, or its error as the driver should see it."""
     try:
-        return ray.get(ref)
+        records: Records = ray.get(ref)
+        return records
     except ray.exceptions.RayTaskError as exc:
         cause = getattr(exc, "cause", None)
         if isinstance(cause, CodeMismatchError):

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from toolreach_env.benchmark.files import atomic_path
 from toolreach_env.benchmark.stats import SPEED_BANDS
 from toolreach_env.conditions import CONDITIONS
 
@@ -175,7 +176,7 @@ def _set_limits(ax: Any, key: str, peak: float) -> None:
 def plot_scores(
     summaries: Mapping[str, Mapping[str, Any] | Sequence[Mapping[str, Any]]], path: str | os.PathLike[str]
 ) -> None:
-    """Accuracy, time and error against speed (the paper's score figure) as a PNG.
+    """Accuracy, time and error against speed (the paper's score figure) as a PNG, written atomically.
 
     One run: three panels, one line per condition. Several runs (``label -> summary``): a
     grid of metric rows by condition columns, one line per run. Shaded bands: 95 % intervals.
@@ -190,60 +191,90 @@ def plot_scores(
 
     runs = [s for v in summaries.values() for s in (v if isinstance(v, Sequence) else [v])]
     conditions = [c for c in CONDITIONS if any(c in s for s in runs)]
-    single = len(summaries) == 1 and not isinstance(next(iter(summaries.values())), Sequence)
     pooled = pools_speeds(runs)
-    if single:
-        fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), squeeze=False)
-        (summary,) = summaries.values()
-        for column, (key, ci_key, label, scale) in enumerate(_METRICS):
-            ax = axes[0, column]
-            peak = 0.0
-            for condition in conditions:
-                speeds, values, low, high = _series(summary[condition], key, ci_key, scale, pooled)
-                (line,) = ax.plot(speeds, values, marker="o", label=condition)
-                ax.fill_between(speeds, low, high, color=line.get_color(), alpha=0.2)
-                peak = np.nanmax([peak, *values]) if column else peak
-            _set_limits(ax, key, peak)
-            _speed_axis(ax, pooled)
-            ax.set_ylabel(label)
-            ax.grid(alpha=0.3)
-        axes[0, 0].legend(fontsize="small")
-        fig.suptitle(next(iter(summaries)))
+    first = next(iter(summaries.values()), None)
+    if len(summaries) == 1 and first is not None and not isinstance(first, Sequence):
+        fig = _plot_single(plt, next(iter(summaries)), first, conditions, pooled)
     else:
-        fig, axes = plt.subplots(
-            3, len(conditions), figsize=(4.2 * len(conditions), 9), squeeze=False, sharex=True
-        )
-        handles: dict[str, Any] = {}
-        for column, condition in enumerate(conditions):
-            for row, (key, ci_key, label, scale) in enumerate(_METRICS):
-                ax = axes[row, column]
-                peak = 0.0
-                for name, summary in summaries.items():
-                    if isinstance(summary, Sequence):
-                        blocks = [s[condition] for s in summary if condition in s]
-                        if not blocks:
-                            continue
-                        speeds, values, low, high = _seed_series(blocks, key, scale, pooled)
-                    elif condition in summary:
-                        speeds, values, low, high = _series(summary[condition], key, ci_key, scale, pooled)
-                    else:
-                        continue
-                    color = f"C{list(summaries).index(name)}"
-                    (line,) = ax.plot(speeds, values, marker="o", label=name, color=color)
-                    ax.fill_between(speeds, low, high, color=color, alpha=0.2)
-                    handles.setdefault(name, line)
-                    peak = np.nanmax([peak, *values])
-                _set_limits(ax, key, peak)
-                ax.grid(alpha=0.3)
-                if column == 0:
-                    ax.set_ylabel(label)
-                if row == 0:
-                    ax.set_title(condition)
-                if row == 2:
-                    _speed_axis(ax, pooled)
-        fig.legend(list(handles.values()), list(handles), loc="upper center", ncol=len(handles))
-        fig.tight_layout(rect=(0, 0, 1, 0.96))
-    if single:
-        fig.tight_layout()
-    fig.savefig(path, dpi=110)
+        fig = _plot_grid(plt, summaries, conditions, pooled)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
+
+
+def _plot_single(
+    plt: Any, title: str, summary: Mapping[str, Any], conditions: Sequence[str], pooled: bool
+) -> Any:
+    """The figure of one run: a panel per metric, a line per condition."""
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), squeeze=False)
+    for column, (key, ci_key, label, scale) in enumerate(_METRICS):
+        ax = axes[0, column]
+        peak = 0.0
+        for condition in conditions:
+            speeds, values, low, high = _series(summary[condition], key, ci_key, scale, pooled)
+            (line,) = ax.plot(speeds, values, marker="o", label=condition)
+            ax.fill_between(speeds, low, high, color=line.get_color(), alpha=0.2)
+            peak = np.nanmax([peak, *values]) if column else peak
+        _set_limits(ax, key, peak)
+        _speed_axis(ax, pooled)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize="small")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def _plot_grid(
+    plt: Any,
+    summaries: Mapping[str, Mapping[str, Any] | Sequence[Mapping[str, Any]]],
+    conditions: Sequence[str],
+    pooled: bool,
+) -> Any:
+    """The figure of several runs: metric rows by condition columns, a line per run."""
+    fig, axes = plt.subplots(
+        3, len(conditions), figsize=(4.2 * len(conditions), 9), squeeze=False, sharex=True
+    )
+    handles: dict[str, Any] = {}
+    for column, condition in enumerate(conditions):
+        for row, (key, ci_key, label, scale) in enumerate(_METRICS):
+            ax = axes[row, column]
+            peak = 0.0
+            for name, summary in summaries.items():
+                series = _run_series(summary, condition, key, ci_key, scale, pooled)
+                if series is None:
+                    continue
+                speeds, values, low, high = series
+                color = f"C{list(summaries).index(name)}"
+                (line,) = ax.plot(speeds, values, marker="o", label=name, color=color)
+                ax.fill_between(speeds, low, high, color=color, alpha=0.2)
+                handles.setdefault(name, line)
+                peak = np.nanmax([peak, *values])
+            _set_limits(ax, key, peak)
+            ax.grid(alpha=0.3)
+            if column == 0:
+                ax.set_ylabel(label)
+            if row == 0:
+                ax.set_title(condition)
+            if row == 2:
+                _speed_axis(ax, pooled)
+    fig.legend(list(handles.values()), list(handles), loc="upper center", ncol=len(handles))
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    return fig
+
+
+def _run_series(
+    summary: Mapping[str, Any] | Sequence[Mapping[str, Any]],
+    condition: str,
+    key: str,
+    ci_key: str,
+    scale: float,
+    pooled: bool,
+) -> tuple[np.ndarray, ...] | None:
+    """One run's (or one group of seeds') series of ``condition``; None if it lacks the condition."""
+    if isinstance(summary, Sequence):
+        blocks = [s[condition] for s in summary if condition in s]
+        return _seed_series(blocks, key, scale, pooled) if blocks else None
+    if condition in summary:
+        return _series(summary[condition], key, ci_key, scale, pooled)
+    return None

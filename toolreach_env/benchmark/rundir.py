@@ -8,7 +8,7 @@ A run directory holds
 * ``summary.md``, ``scores.png`` and, last, ``summary.json``: written when the run completes.
 
 Every file but ``trials.jsonl`` is written atomically (a temporary file, flushed to the
-disk, renamed over the old one), so a killed run or a full disk leaves either the old file
+disk, renamed over the old one: :mod:`toolreach_env.benchmark.files`), so a killed run or a full disk leaves either the old file
 or the new one, never a part. ``trials.jsonl`` only grows, one whole batch of lines per
 write; a write that fails is cut back to the lines before it, and a torn last line (what
 a killed process can leave) is dropped on resume and its trial rerun.
@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import fcntl
 import json
 import os
 import sys
@@ -33,7 +32,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from toolreach_env.benchmark import files
 from toolreach_env.benchmark.errors import RunError
+from toolreach_env.benchmark.files import (
+    DirectoryLocked,
+    append_jsonl,
+    directory_lock,
+    remove_stale_temporaries,
+    write_json,
+)
 from toolreach_env.benchmark.report import plot_scores, summary_markdown
 from toolreach_env.benchmark.stats import summarize
 from toolreach_env.conditions import CONDITIONS
@@ -67,6 +74,10 @@ RECORD_KEYS = ("condition", "trial", "speed", "picked", "success", "time", "erro
 """Keys every trial record holds (what the statistics read)."""
 _CONFIG_KEYS = ("protocol", "agent", "agent_options", "env", "code")
 
+# re-exported for callers of earlier versions (import them from benchmark.files)
+atomic_path = files.atomic_path
+write_atomic = files.write_atomic
+
 
 def _write_error(path: Path, exc: OSError, kept: str) -> RunError:
     """The one-line error of a failed write (full disk, read-only or missing directory)."""
@@ -79,43 +90,6 @@ def _write_error(path: Path, exc: OSError, kept: str) -> RunError:
         errno.EPERM: "choose an --out you may write to",
     }.get(exc.errno or 0, "fix the cause")
     return RunError(f"cannot write {path}: {reason}; {kept}; {hint} and rerun with --resume")
-
-
-def _fsync_dir(directory: Path) -> None:
-    fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-@contextlib.contextmanager
-def atomic_path(path: Path) -> Iterator[Path]:
-    """A temporary path beside ``path`` to write; on success it is synced and renamed onto ``path``.
-
-    The temporary name keeps ``path``'s suffix (writers such as matplotlib pick the format from
-    it). On an error the temporary file is removed and ``path`` is left as it was.
-    """
-    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}{path.suffix}")
-    try:
-        yield tmp
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-        _fsync_dir(path.parent)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Replace ``path`` by ``data`` atomically (temporary file, fsync, rename)."""
-    with atomic_path(path) as tmp:
-        with tmp.open("wb") as handle:
-            handle.write(data)
 
 
 def _damaged(path: Path, number: int, what: str) -> RunError:
@@ -269,7 +243,7 @@ def write_config(out: Path, fingerprint: Mapping[str, Any]) -> None:
     """
     path = out / CONFIG_FILE
     try:
-        write_atomic(path, (json.dumps(fingerprint, indent=2) + "\n").encode())
+        write_json(path, fingerprint)
     except OSError as exc:
         raise _write_error(path, exc, "no trial result was lost") from None
 
@@ -294,58 +268,34 @@ def locked(out: Path) -> Iterator[Path]:
         raise RunError(
             f"cannot create the run directory {out}: {os.strerror(exc.errno or 0) or exc}"
         ) from None
-    fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY)
-    try:
+    with contextlib.ExitStack() as held:
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+            held.enter_context(directory_lock(out))
+        except DirectoryLocked:
             raise RunError(
                 f"another run is using {out} (it holds the directory's lock): wait until it ends or choose another --out"
             ) from None
-        for leftover in out.glob(".*.tmp-*"):  # temporary files of a killed writer
-            with contextlib.suppress(OSError):
-                leftover.unlink()
+        remove_stale_temporaries(out)  # of a killed writer: no live one while we hold the lock
         try:
             yield out
         finally:
             if created:
                 with contextlib.suppress(OSError):
                     out.rmdir()  # only if empty
-    finally:
-        os.close(fd)
 
 
 def append_records(out: Path, records: list[dict[str, Any]]) -> None:
-    """Append ``records`` to ``out/trials.jsonl`` in one write and flush them to the disk.
-
-    A write that fails (e.g. a full disk) is cut back, so the file keeps whole lines only.
+    """Append ``records`` to ``out/trials.jsonl`` in one write, flushed to the disk
+    (:func:`~toolreach_env.benchmark.files.append_jsonl`: a failed write is cut back).
 
     Raises:
-        RunError: the records cannot be written.
+        RunError: the records cannot be written (the trials written before are kept).
     """
     path = out / TRIALS_FILE
-    data = b"".join(json.dumps(r).encode() + b"\n" for r in records)
-    created = not path.exists()
     try:
-        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        append_jsonl(path, records)
     except OSError as exc:
-        raise _write_error(path, exc, "the trials already written are kept") from None
-    try:
-        start = os.fstat(fd).st_size
-        try:
-            view = memoryview(data)
-            while view:
-                view = view[os.write(fd, view) :]
-            os.fsync(fd)
-            if created:
-                _fsync_dir(out)
-        except OSError as exc:
-            with contextlib.suppress(OSError):
-                os.ftruncate(fd, start)
-                os.fsync(fd)
-            raise _write_error(path, exc, "the trials written before are kept") from None
-    finally:
-        os.close(fd)
+        raise _write_error(path, exc, "the trials written before are kept") from None
 
 
 def write_outputs(out: Path, fingerprint: Mapping[str, Any], summary: Mapping[str, Any], label: str) -> None:
@@ -358,14 +308,11 @@ def write_outputs(out: Path, fingerprint: Mapping[str, Any], summary: Mapping[st
     title = f"{label}: {protocol['n_trials']} trials x {protocol['n_steps']} steps per condition, seed {protocol['seed']}"
     path = out / TABLE_FILE
     try:
-        write_atomic(path, summary_markdown(summary, title=title).encode())
+        files.write_atomic(path, summary_markdown(summary, title=title))
         path = out / PLOT_FILE
-        with atomic_path(path) as tmp:
-            plot_scores({label: summary}, tmp)
+        plot_scores({label: summary}, path)
         path = out / SUMMARY_FILE
-        write_atomic(
-            path, (json.dumps({"config": fingerprint, "summary": summary}, indent=2) + "\n").encode()
-        )
+        write_json(path, {"config": fingerprint, "summary": summary})
     except OSError as exc:
         raise _write_error(path, exc, "every trial result is kept") from None
 

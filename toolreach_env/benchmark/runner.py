@@ -15,27 +15,30 @@ of a batch independently (stochastic policies get per-trial seeds through the op
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import inspect
 import json
 import math
 import os
+import pickle
 import sys
 import time
 import types
 import typing
-from collections.abc import Sequence
+from collections.abc import Generator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import Any, cast
 
 from toolreach_env.benchmark import rundir
-from toolreach_env.benchmark.agents import agent_info, load_factory, resolve_agent
-from toolreach_env.benchmark.backends import run_local, run_serial, signals_raise
-from toolreach_env.benchmark.episode import DEFAULT_ENV, BatchRunner, import_attribute, play_episodes
-from toolreach_env.benchmark.errors import AgentNotFoundError, RunError, RunInterrupted
-from toolreach_env.benchmark.policy import PolicyFactory
+from toolreach_env.benchmark.agents import Agent, AgentLike, load_agent
+from toolreach_env.benchmark.backends import Records, run_local, run_serial
+from toolreach_env.benchmark.episode import DEFAULT_ENV, BatchRunner, make_env_batch, play_episodes
+from toolreach_env.benchmark.errors import RunError, RunInterrupted
+from toolreach_env.benchmark.files import raise_on_signals
+from toolreach_env.benchmark.policy import PolicyFactory, obs_mode_of
 from toolreach_env.benchmark.progress import progress
 from toolreach_env.benchmark.protocol import ProtocolConfig, TrialSpec, make_trial, make_trials
 from toolreach_env.benchmark.provenance import code_digests, file_sha256
@@ -51,6 +54,7 @@ __all__ = [
     "RunInterrupted",
     "RunResult",
     "check_agent",
+    "check_picklable",
     "run",
     "run_trials",
     "validate",
@@ -75,13 +79,18 @@ class RunConfig:
     """How to run one agent through a protocol.
 
     Attributes:
-        agent: a registered agent name or ``"module:factory"``.
+        agent: a registered agent name, a ``"module:factory"`` string, a factory callable or
+            an :class:`~toolreach_env.benchmark.agents.Agent`; resolved once, when the config
+            is made, into the Agent this field then holds (:attr:`resolved_agent`). With
+            ``workers > 1`` the factory must be picklable (a module-level function or class,
+            or a ``functools.partial`` of one).
         protocol: the trials and metrics (what is measured).
         agent_options: keyword options for the factory as ``(name, value)`` pairs (e.g.
             ``(("model", "models/ppo.zip"),)``); a ``model`` path must exist.
         batch_size: envs per policy instance; None picks one that balances the workers.
         workers: worker processes; None = the number of CPU cores; 1 runs in-process.
-        env: the env class as ``"module:attribute"``.
+        env: the env as ``"module:attribute"``: the default is the ToolReach world, stepped
+            as one batched env per batch; another env class runs as a batch of single envs.
         progress: report progress on stderr (:mod:`~toolreach_env.benchmark.progress`: a bar
             on a terminal, plain periodic lines otherwise).
         backend: ``"local"`` (this process or ``workers`` local processes) or ``"ray"``
@@ -89,9 +98,12 @@ class RunConfig:
         address: the Ray cluster to run on (``host:port``); None starts a local Ray instance.
         ray_cpus: CPUs of that local instance, or at most this many tasks at once on a
             cluster (default: ``workers`` / the cluster's CPUs).
+
+    Raises:
+        RunError: a bad value; AgentNotFoundError (a RunError) for an agent that cannot be loaded.
     """
 
-    agent: str
+    agent: AgentLike
     protocol: ProtocolConfig = field(default_factory=ProtocolConfig)
     agent_options: tuple[tuple[str, Any], ...] = ()
     batch_size: int | None = None
@@ -112,6 +124,17 @@ class RunConfig:
             raise RunError(f"backend={self.backend!r} is invalid: expected one of {', '.join(BACKENDS)}")
         if self.backend != "ray" and (self.address is not None or self.ray_cpus is not None):
             raise RunError("address and ray_cpus need backend='ray' (--backend ray)")
+        object.__setattr__(self, "agent", load_agent(self.agent))
+
+    @property
+    def resolved_agent(self) -> Agent:
+        """The agent, resolved (what ``agent`` holds once the config is made)."""
+        return cast(Agent, self.agent)
+
+    @property
+    def label(self) -> str:
+        """The agent's name in records, messages and plots."""
+        return self.resolved_agent.label
 
     @property
     def options(self) -> dict[str, Any]:
@@ -129,33 +152,39 @@ class RunConfig:
     def fingerprint(self) -> dict[str, Any]:
         """Everything that determines the results (not workers, batch size, progress or backend).
 
+        Plain JSON: ``protocol``, ``agent`` (the label), ``agent_factory`` (the importable
+        ``"module:attr"``, else the label), ``agent_options``, ``env``, ``model_sha256`` and
+        ``model_companions_sha256`` with a model, and ``code`` (the digests of
+        :func:`~toolreach_env.benchmark.provenance.code_digests`).
+
         Raises:
-            RunError: the agent is unknown or cannot be loaded, or its model file is missing.
+            RunError: the model file is missing or the options do not fit the factory.
         """
-        check_agent(self)
+        agent = check_agent(self)
         options = {}
         for key, value in self.agent_options:
             options[key] = str(value) if isinstance(value, os.PathLike) else value
         data: dict[str, Any] = {
             "protocol": self.protocol.to_dict(),
-            "agent": self.agent,
-            "agent_factory": resolve_agent(self.agent),
+            "agent": agent.label,
+            "agent_factory": agent.spec or agent.label,
             "agent_options": options,
             "env": self.env,
         }
         if "model" in options:
             data["model_sha256"] = file_sha256(Path(options["model"]))
-            companions = agent_info(self.agent).model_files(Path(options["model"]))[1:]
+            companions = agent.info.model_files(Path(options["model"]))[1:]
             if companions:  # files read with the model (e.g. its normalisation statistics)
                 data["model_companions_sha256"] = {
                     Path(f).name: file_sha256(Path(f)) if Path(f).is_file() else None for f in companions
                 }
-        data["code"] = code_digests(self.agent, self.env)
-        return json.loads(json.dumps(data))  # tuples -> lists: compares equal to the stored JSON
+        data["code"] = code_digests(agent, self.env)
+        plain: dict[str, Any] = json.loads(json.dumps(data))  # tuples -> lists: equal to the stored JSON
+        return plain
 
     def batch_runner(self, **kwargs: Any) -> BatchRunner:
         """A :class:`BatchRunner` for this run's protocol and agent (``kwargs``: ``stop_check``)."""
-        return BatchRunner(self.protocol, self.agent, self.options, self.env, **kwargs)
+        return BatchRunner(self.protocol, self.resolved_agent, self.options, self.env, **kwargs)
 
 
 @dataclass(frozen=True)
@@ -206,23 +235,37 @@ def _batches(specs: Sequence[TrialSpec], batch_size: int | None, workers: int) -
     return batches
 
 
-def check_agent(config: RunConfig) -> PolicyFactory:
-    """The agent's factory, after checking its ``model`` option (given when needed, a file).
+def check_agent(config: RunConfig) -> Agent:
+    """The run's agent, after checking its ``model`` option (given when needed, a file) and options.
 
     Raises:
-        RunError: the agent is unknown or cannot be imported, or the model is missing.
+        RunError: the model is missing, or an option is unknown or of the wrong type.
     """
-    options = config.options
-    try:
-        factory = load_factory(config.agent)
-    except AgentNotFoundError as exc:
-        raise RunError(str(exc)) from exc
-    if agent_info(config.agent).requires_model and "model" not in options:
-        raise RunError(f"agent {config.agent!r} needs --model PATH (a trained model file)")
+    agent, options = config.resolved_agent, config.options
+    if agent.info.requires_model and "model" not in options:
+        raise RunError(f"agent {agent.label!r} needs --model PATH (a trained model file)")
     if "model" in options and not Path(options["model"]).is_file():
         raise RunError(f"model file {options['model']} does not exist")
-    _check_options(config.agent, factory, options)
-    return factory
+    _check_options(agent.label, agent.factory, options)
+    return agent
+
+
+def check_picklable(config: RunConfig) -> None:
+    """Fail unless the agent can be sent to the run's worker processes (with more than one).
+
+    Raises:
+        RunError: ``workers > 1`` with a factory that cannot be pickled (a lambda, a closure).
+    """
+    workers = config.n_workers()
+    if config.backend != "local" or workers == 1:
+        return  # in-process, or Ray (which cloudpickles functions by value)
+    try:
+        pickle.dumps(config.resolved_agent)
+    except (pickle.PicklingError, AttributeError, TypeError) as exc:
+        raise RunError(
+            f"agent {config.label!r} cannot be sent to {workers} worker processes ({exc}): use a factory"
+            " defined at the top level of a module (or a functools.partial of one), or workers=1"
+        ) from None
 
 
 _TYPE_NAMES = MappingProxyType(
@@ -261,7 +304,7 @@ def _matches(value: Any, allowed: tuple[type, ...]) -> bool:
     return False
 
 
-def _check_options(agent: str, factory: PolicyFactory, options: dict[str, Any]) -> None:
+def _check_options(agent: str, factory: PolicyFactory, options: Mapping[str, Any]) -> None:
     """Check the options against the factory's signature: known names, values of the annotated type.
 
     Only plain annotations (bool, int, float, str, optionally None) are checked; a factory
@@ -291,36 +334,37 @@ def _check_options(agent: str, factory: PolicyFactory, options: dict[str, Any]) 
 def validate(config: RunConfig) -> None:
     """Fail early, with one clear message, on what would make the run fail later.
 
-    Checks the agent (:func:`check_agent`), that env and policy can be built with the
-    protocol's env arguments, and that the policy takes one step of the first trial (bad
-    option values often show only then).
+    Checks the agent (:func:`check_agent`, :func:`check_picklable`), that env and policy can
+    be built with the protocol's env arguments, and that the policy takes one step of the
+    first trial (bad option values often show only then).
 
     Raises:
         RunError: with the message to show the user.
     """
-    options = config.options
-    factory = check_agent(config)
+    agent, options = check_agent(config), config.options
+    check_picklable(config)
     condition = config.protocol.conditions[0]
-    env_kwargs = {"condition": condition, **config.protocol.env_kwargs_dict}
+    env_kwargs = config.protocol.env_kwargs_dict
     try:
-        policy = factory(1, env_kwargs, **options)
+        policy = agent.make(1, {"condition": condition, **env_kwargs}, **options)
+        obs_mode = obs_mode_of(policy)
     except (TypeError, ValueError, OSError) as exc:
-        raise RunError(f"agent {config.agent!r} could not be created: {exc}") from exc
+        raise RunError(f"agent {agent.label!r} could not be created: {exc}") from exc
     try:
-        env = import_attribute(config.env)(obs_mode=getattr(policy, "obs_mode", "dict"), **env_kwargs)
+        batch = make_env_batch(config.env, condition, 1, obs_mode, env_kwargs)
     except (TypeError, ValueError) as exc:
         raise RunError(f"the env rejected its arguments: {exc}") from exc
     try:
         spec = make_trial(config.protocol, condition, 0)
-        for _ in play_episodes(policy, [env], [spec], 1, label=config.agent):
+        for _ in play_episodes(policy, batch, [spec], 1, label=agent.label):
             pass
     except (TypeError, ValueError, ArithmeticError) as exc:
         given = ", ".join(f"{k}={v!r}" for k, v in options.items() if k != "model") or "no options"
         raise RunError(
-            f"agent {config.agent!r} ({given}) failed on its first step: {type(exc).__name__}: {exc}"
+            f"agent {agent.label!r} ({given}) failed on its first step: {type(exc).__name__}: {exc}"
         ) from exc
     finally:
-        env.close()
+        batch.close()
 
 
 def run(config: RunConfig, out: str | os.PathLike[str], *, resume: bool = False) -> RunResult:
@@ -350,60 +394,26 @@ def run(config: RunConfig, out: str | os.PathLike[str], *, resume: bool = False)
         specs = make_trials(config.protocol)
     except ValueError as exc:
         raise RunError(str(exc)) from None
-    by_key = {spec.key: spec for spec in specs}
-    workers = config.n_workers()
-    if config.workers is not None and workers < config.workers:
-        print(
-            f"toolreach: note: {workers} worker processes instead of {config.workers}: this machine"
-            f" has {workers} usable cores, more workers would only add memory",
-            file=sys.stderr,
-        )
+    workers = _note_workers(config)
     # The lock comes before the first look at the directory: two runs of one --out never
     # both read it as it was and then both write the missing trials.
     with rundir.locked(out):
-        existing = rundir.check_run_dir(out, fingerprint, resume)
-        for record in existing:
-            key = (record["condition"], record["trial"])
-            if key not in by_key:
-                raise RunError(f"{out}/{rundir.TRIALS_FILE} holds a trial {key} outside this protocol")
-            if record["spec"] != by_key[key].to_dict():
-                raise RunError(
-                    f"{out}/{rundir.TRIALS_FILE} holds trial {key} laid out differently from this protocol's:"
-                    " the directory mixes runs; choose another --out"
-                )
-        done = {(r["condition"], r["trial"]) for r in existing}
+        records = _existing_records(out, fingerprint, resume, {spec.key: spec for spec in specs})
+        done = {(r["condition"], r["trial"]) for r in records}
         pending = [spec for spec in specs if spec.key not in done]
-        records = list(existing)
-        config_written = False
-        batches = _batches(pending, config.batch_size, workers)
-        with (
-            signals_raise(),
-            progress(
-                len(specs), initial=len(done), unit="trial", desc=config.agent, enabled=config.progress
-            ) as bar,
-        ):
-            if config.backend == "ray":
-                from toolreach_env.benchmark.ray_backend import run_ray
-
-                stream = run_ray(config, fingerprint, functools.partial(_batches, pending, config.batch_size))
-            elif workers == 1 or len(batches) <= 1:
-                stream = run_serial(config.batch_runner, batches)
-            else:
-                stream = run_local(config.batch_runner, batches, workers)
-            try:
-                for batch_records in stream:
-                    if not config_written:  # config.json only beside results: a failed start leaves none
-                        rundir.write_config(out, fingerprint)
-                        config_written = True
-                    rundir.append_records(out, batch_records)
-                    records += batch_records
-                    bar.update(len(batch_records))
-            finally:
-                close = getattr(stream, "close", None)
-                if close is not None:
-                    close()
+        shown = progress(
+            len(specs), initial=len(done), unit="trial", desc=config.label, enabled=config.progress
+        )
+        stream = contextlib.closing(_record_stream(config, fingerprint, pending, workers))
+        with raise_on_signals(_interrupted), shown as bar, stream as batches:
+            for number, batch_records in enumerate(batches):
+                if number == 0:  # config.json only beside results: a failed start leaves none
+                    rundir.write_config(out, fingerprint)
+                rundir.append_records(out, batch_records)
+                records += batch_records
+                bar.update(len(batch_records))
         summary = summarize(records)
-        rundir.write_outputs(out, fingerprint, summary, config.agent)
+        rundir.write_outputs(out, fingerprint, summary, config.label)
     return RunResult(
         out=out,
         records=tuple(records),
@@ -411,3 +421,60 @@ def run(config: RunConfig, out: str | os.PathLike[str], *, resume: bool = False)
         wall_time=time.perf_counter() - start,
         new_trials=len(pending),
     )
+
+
+def _interrupted(signum: int) -> RunInterrupted:
+    return RunInterrupted(f"interrupted by signal {signum}")
+
+
+def _note_workers(config: RunConfig) -> int:
+    """The run's worker count, with a note on stderr when it is fewer than asked for."""
+    workers = config.n_workers()
+    if config.workers is not None and workers < config.workers:
+        print(
+            f"toolreach: note: {workers} worker processes instead of {config.workers}: this machine"
+            f" has {workers} usable cores, more workers would only add memory",
+            file=sys.stderr,
+        )
+    return workers
+
+
+def _existing_records(
+    out: Path, fingerprint: Mapping[str, Any], resume: bool, by_key: Mapping[tuple[str, int], TrialSpec]
+) -> list[dict[str, Any]]:
+    """The records already in ``out``, checked against the run's configuration and trials.
+
+    Raises:
+        RunError: as :func:`~toolreach_env.benchmark.rundir.check_run_dir`, or a record of a
+            trial outside the protocol or laid out differently.
+    """
+    existing = rundir.check_run_dir(out, fingerprint, resume)
+    for record in existing:
+        key = (record["condition"], record["trial"])
+        if key not in by_key:
+            raise RunError(f"{out}/{rundir.TRIALS_FILE} holds a trial {key} outside this protocol")
+        if record["spec"] != by_key[key].to_dict():
+            raise RunError(
+                f"{out}/{rundir.TRIALS_FILE} holds trial {key} laid out differently from this protocol's:"
+                " the directory mixes runs; choose another --out"
+            )
+    return existing
+
+
+def _record_stream(
+    config: RunConfig, fingerprint: Mapping[str, Any], pending: Sequence[TrialSpec], workers: int
+) -> Generator[Records, None, None]:
+    """The records of the ``pending`` trials, batch by batch as the run's backend finishes them.
+
+    Closing it closes the backend's stream (stops the workers, cancels the Ray tasks).
+    """
+    if config.backend == "ray":
+        from toolreach_env.benchmark.ray_backend import run_ray
+
+        yield from run_ray(config, fingerprint, functools.partial(_batches, pending, config.batch_size))
+        return
+    batches = _batches(pending, config.batch_size, workers)
+    if workers == 1 or len(batches) <= 1:
+        yield from run_serial(config.batch_runner, batches)
+    else:
+        yield from run_local(config.batch_runner, batches, workers)
