@@ -100,7 +100,7 @@ def record_trial_trace(
     spec = first.spec
     recorder = TraceRecorder(first.policy.agent, ref.steps)
     for step in itertools.chain([first], playback):
-        recorder.record([{**step.env.scene_state(), **step.info}])
+        recorder.record([{**step.scene_state(), **step.info}])
     info = step.info
     return recorder.save(
         out,

@@ -13,8 +13,7 @@ import numpy as np
 
 from aif_agent import make_policy
 from aif_agent.discrete import N_STATES, state_index, state_name
-from toolreach_env import ToolReachEnv
-from toolreach_env.benchmark.episode import play_episodes
+from toolreach_env.benchmark.episode import DEFAULT_ENV, make_env_batch, play_episodes
 from toolreach_env.benchmark.protocol import ProtocolConfig, make_trial
 
 N_STEPS = 900
@@ -29,18 +28,17 @@ def _run(indices: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     protocol = ProtocolConfig.create(seed=100, n_steps=N_STEPS)
     specs = [make_trial(protocol, "static", i) for i in indices]
     policy = make_policy(len(specs), {})
-    envs = [ToolReachEnv(condition="static") for _ in specs]
+    envs = make_env_batch(DEFAULT_ENV, "static", len(specs), "dict", {})
     n_tau = policy.agent.config.n_tau
     s = np.zeros((N_STEPS // n_tau, len(specs), N_STATES))
     tip = np.zeros((N_STEPS, len(specs)))
     grasped = np.zeros((N_STEPS, len(specs)), bool)
-    for t, infos in play_episodes(policy, envs, specs, N_STEPS, label="test"):
+    for t, info in play_episodes(policy, envs, specs, N_STEPS, label="test"):
         if t % n_tau == n_tau - 1:
             s[t // n_tau] = policy.agent.state.s
-        tip[t] = [info["tip_to_ball"] for info in infos]
-        grasped[t] = [info["grasped"] for info in infos]
-    for env in envs:
-        env.close()
+        tip[t] = info["tip_to_ball"]
+        grasped[t] = info["grasped"]
+    envs.close()
     return s, tip, grasped
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import pickle
 import shutil
@@ -154,7 +155,9 @@ def test_loaded_model_acts_exactly_as_before_saving(tmp_path: Path) -> None:
     # ... and the in-memory and the file model give the same protocol records.
     specs = make_trials(protocol)
     live = RunConfig(
-        protocol=protocol, agent="ppo", agent_options=(("model", (model, normalizer)),), workers=1
+        protocol=protocol,
+        agent=functools.partial(policy.policy_from_model, network=model, normalizer=normalizer),
+        workers=1,
     )
     saved = RunConfig(protocol=protocol, agent="ppo", agent_options=(("model", str(path)),), workers=1)
     assert run_trials(live, specs) == run_trials(saved, specs)
