@@ -2,23 +2,15 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
+from gymnasium.vector import AutoresetMode
 
 from toolreach_env import ToolReachEnv
 from toolreach_env.vector import SingleView, ToolReachVectorEnv
 from toolreach_env.wrappers import vector_observation
-
-INFO_KEYS = (
-    "grasped",
-    "grasp_step",
-    "hand_to_origin",
-    "tip_to_ball",
-    "success_now",
-    "tool_speed",
-    "ball_speed",
-)
 
 
 def _towards_tool(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -41,7 +33,9 @@ def _assert_same_step(single: tuple, batched: tuple, i: int) -> None:
     else:
         np.testing.assert_array_equal(b_obs[i], obs)
     assert b_reward[i] == reward
-    for key in INFO_KEYS:
+    batched_keys = {key for key in b_info if not key.startswith(("_", "final_"))}
+    assert batched_keys == {*info, "condition"}
+    for key in info:
         assert b_info[key][i] == info[key], key
 
 
@@ -181,3 +175,50 @@ def test_sb3_adapter_steps_exactly_like_dummy_vec_env_of_the_mixed_condition_env
     for _ in range(20):
         _, _, dones, infos = wrapped.step(np.zeros((2, 4), dtype=np.float32))
     assert dones.all() and all("episode" in info for info in infos)
+
+
+def test_condition_keyword_and_autoreset_strings_are_accepted() -> None:
+    vec = ToolReachVectorEnv(2, condition="static", autoreset_mode="Disabled", max_episode_steps=3)
+    assert vec.conditions == ("static",) and vec.autoreset_mode == AutoresetMode.DISABLED
+    assert ToolReachVectorEnv(1, autoreset_mode="same_step").autoreset_mode == AutoresetMode.SAME_STEP
+    with pytest.raises(ValueError, match="autoreset_mode='NextStep' is invalid"):
+        ToolReachVectorEnv(1, autoreset_mode="NextStep")
+    with pytest.raises(ValueError, match="both given"):
+        ToolReachVectorEnv(1, "static", condition="static")
+
+
+def test_scene_state_and_config_of_a_sub_env_are_the_single_envs() -> None:
+    kwargs = {"arena_size": 1400.0, "max_joint_speed": 0.04, "obs_mode": "vector"}
+    vec = ToolReachVectorEnv(3, "moving_both", **kwargs)
+    vec.reset(seed=5)
+    singles = [ToolReachEnv(condition="moving_both", **kwargs) for _ in range(3)]
+    for i, env in enumerate(singles):
+        env.reset(seed=5 + i)
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(20, 3, 4)).astype(np.float32)
+    for step in actions:
+        vec.step(step)
+        for i, env in enumerate(singles):
+            env.step(step[i])
+    for i, env in enumerate(singles):
+        expected, got = env.scene_state(), vec.scene_state(i)
+        assert expected.keys() == got.keys()
+        for key in expected:
+            assert got[key].dtype == expected[key].dtype and got[key].tobytes() == expected[key].tobytes(), (
+                key
+            )
+    assert vec.config == singles[0].config
+    assert (vec.config.arena_size, vec.config.max_joint_speed, vec.config.obs_mode) == (
+        1400.0,
+        0.04,
+        "vector",
+    )
+
+
+def test_start_state_is_what_reset_plays() -> None:
+    env, other = ToolReachEnv(condition="moving_ball"), ToolReachEnv(condition="moving_ball")
+    options = {"ball_speed": 3.0}
+    gym.Env.reset(env, seed=9)
+    start = env.start_state(options)
+    obs, info = other.reset(seed=9, options=options)
+    np.testing.assert_array_equal(obs["ball"], start.ball_pos.astype(np.float32))
+    assert info["ball_speed"] == start.ball_speed == 3.0

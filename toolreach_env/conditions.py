@@ -67,7 +67,7 @@ class Geometry:
         tool_length: the tool stick, origin to tip.
         ball_radius: the ball.
         arena_size: side of the square arena; the arm's base sits at its centre.
-        start_angles: relative joint angles at reset, degrees.
+        start_angles: relative joint angles at reset, degrees, or ``"random"`` (uniform per reset).
         grasp_radius: hand-to-origin distance at which the tool sticks to the hand.
         max_joint_speed: rad per env step at action 1.
     """
@@ -76,7 +76,7 @@ class Geometry:
     tool_length: float = 150.0
     ball_radius: float = 24.0
     arena_size: float = 1300.0
-    start_angles: tuple[float, ...] = (-40.0, 0.0, 0.0, 0.0)
+    start_angles: tuple[float, ...] | str = (-40.0, 0.0, 0.0, 0.0)
     grasp_radius: float = 15.0
     max_joint_speed: float = 0.05
 

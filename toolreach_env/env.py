@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -10,6 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from toolreach_env.conditions import CONDITIONS, DEFAULT_GEOMETRY, MAX_SPEED, SUCCESS_DISTANCE, moving
+from toolreach_env.config import EnvConfig
 from toolreach_env.layout import MIN_TOOL_START_RADIUS, StartState, sample_start
 from toolreach_env.physics import DEFAULT_FRAME_SKIP, STEP_DT, Scene, SceneConfig, scene_from_start
 from toolreach_env.wrappers import VECTOR_OBS_SIZE, vector_observation
@@ -26,6 +28,26 @@ RESET_OPTION_KEYS = (
     "ball_speed",
     "start_angles",
 )
+
+
+def drawing_state(
+    state: Sequence[float] | np.ndarray, ball_radius: float, grasped: bool, step: int
+) -> dict[str, np.ndarray]:
+    """What :meth:`ToolReachEnv.scene_state` returns, from a scene's 26-float ``state``."""
+    return {
+        "joints": np.vstack([np.zeros((1, 2)), np.array(state[8:16]).reshape(4, 2)]),
+        "tool": np.array(state[16:20]).reshape(2, 2),
+        "ball": np.array(state[22:24]),
+        "ball_radius": np.array(ball_radius),
+        "grasped": np.array(grasped),
+        "step": np.array(step),
+    }
+
+
+def grip_angle(tool_dx: float, tool_dy: float, last_link_angle: float) -> float:
+    """The tool's direction (origin to tip, ``tool_dx``, ``tool_dy`` px) relative to the last link's (rad), degrees in [-180, 180)."""
+    pi, two_pi = math.pi, 2.0 * math.pi
+    return math.degrees((math.atan2(tool_dy, tool_dx) - last_link_angle + pi) % two_pi - pi)
 
 
 def _is_bool(value: Any) -> bool:
@@ -300,6 +322,28 @@ class ToolReachEnv(gym.Env):
             joint_limits=limits,
         )
         self._half = self._arena_size / 2.0
+        self._config = EnvConfig(
+            condition=self._condition,
+            tool_speed=self._tool_speed,
+            ball_speed=self._ball_speed,
+            link_lengths=self._scene_config.link_lengths,
+            tool_length=self._tool_length,
+            arena_size=self._arena_size,
+            start_angles=start_angles
+            if isinstance(start_angles, str)
+            else tuple(float(a) for a in np.asarray(start_angles, dtype=float)),
+            grasp_radius=self._grasp_radius,
+            max_joint_speed=self._max_joint_speed,
+            frame_skip=self._frame_skip,
+            vision_noise_std=self._vision_noise,
+            proprio_noise_std=self._proprio_noise,
+            reward_mode=self._reward_mode,
+            obs_mode=self._obs_mode,
+            joint_limits=None
+            if joint_limits is None
+            else tuple((float(lo), float(hi)) for lo, hi in np.asarray(joint_limits, dtype=float)),
+            render_size=self._render_size,
+        )
 
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         if self._obs_mode == "dict":
@@ -342,7 +386,7 @@ class ToolReachEnv(gym.Env):
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
         super().reset(seed=seed)
-        start = self._start_state(options or {})
+        start = self.start_state(options or {})
         self._scene = scene_from_start(self._scene_config, start)
         self._start = start
         self._step_count = 0
@@ -392,6 +436,11 @@ class ToolReachEnv(gym.Env):
 
     # ------------------------------------------------------------------ helpers
     @property
+    def config(self) -> EnvConfig:
+        """The env's validated settings (read-only)."""
+        return self._config
+
+    @property
     def condition(self) -> str:
         return self._condition
 
@@ -407,15 +456,7 @@ class ToolReachEnv(gym.Env):
         """True (noise-free) positions for drawing: joints (5, 2) from the base, tool, ball."""
         s = self._scene
         assert s is not None
-        links = s.link_positions()
-        return {
-            "joints": np.vstack([np.zeros((1, 2)), links]),
-            "tool": s.tool_points(),
-            "ball": s.ball(),
-            "ball_radius": np.array(self._scene_config.ball_radius),
-            "grasped": np.array(s.grasped),
-            "step": np.array(self._step_count),
-        }
+        return drawing_state(s.state, self._scene_config.ball_radius, s.grasped, self._step_count)
 
     def _check_action(self, action: Any) -> list[float]:
         try:
@@ -433,7 +474,13 @@ class ToolReachEnv(gym.Env):
             )
         return [min(1.0, max(-1.0, v)) for v in values]  # out-of-range values are clipped
 
-    def _start_state(self, options: dict[str, Any]) -> StartState:
+    def start_state(self, options: Mapping[str, Any]) -> StartState:
+        """The start of the next episode: drawn from ``np_random`` by the placement rules, ``options`` fixing any part.
+
+        What ``reset(options=options)`` plays (the batched env draws its sub-envs' starts with
+        it); ``options`` as ``reset``'s (see Starting State). Raises ``ValueError`` on an
+        unknown key or a value outside the arena or the condition.
+        """
         unknown = set(options) - set(RESET_OPTION_KEYS)
         if unknown:
             raise ValueError(
@@ -527,9 +574,7 @@ class ToolReachEnv(gym.Env):
             "is_success": success,
             "tool_speed": self._start.tool_speed,
             "ball_speed": self._start.ball_speed,
-            "grip_angle": math.degrees(
-                (math.atan2(st[19] - st[17], st[18] - st[16]) - a3 + pi) % two_pi - pi
-            ),
+            "grip_angle": grip_angle(st[18] - st[16], st[19] - st[17], a3),
         }
         if self._vision_noise > 0.0 or self._proprio_noise > 0.0:
             arr = np.array(flat)

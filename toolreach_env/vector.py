@@ -33,7 +33,8 @@ from gymnasium.vector.utils import batch_space
 from pymunk._chipmunk import lib as _chipmunk
 
 from toolreach_env.conditions import SUCCESS_DISTANCE, moving
-from toolreach_env.env import ToolReachEnv
+from toolreach_env.config import EnvConfig
+from toolreach_env.env import ToolReachEnv, drawing_state, grip_angle
 from toolreach_env.layout import StartState
 from toolreach_env.physics import _HAND_TRAVEL_SAFETY, Scene, SceneConfig, add_walls, scene_from_start
 from toolreach_env.wrappers import vector_observation
@@ -260,6 +261,32 @@ class BatchedScenes:
             self._read()
 
 
+def _conditions(conditions: str | Sequence[str] | None, condition: str | None) -> tuple[str, ...]:
+    """The batch's conditions from ``conditions`` or (as ``gym.make_vec`` passes it) ``condition``."""
+    if conditions is not None and condition is not None:
+        raise ValueError(
+            f"condition={condition!r} and conditions={conditions!r} are both given: expected one of them"
+        )
+    chosen = condition if conditions is None else conditions
+    if chosen is None:
+        return ("moving_both",)
+    names = (chosen,) if isinstance(chosen, str) else tuple(chosen)
+    if not names:
+        raise ValueError("conditions=() is invalid: expected at least one condition")
+    return names
+
+
+def _autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:
+    """``SAME_STEP`` or ``DISABLED``, given as the enum, its value (``"SameStep"``) or its name."""
+    for mode in (AutoresetMode.SAME_STEP, AutoresetMode.DISABLED):
+        if value is mode or value in (mode.value, mode.name, mode.name.lower()):
+            return mode
+    raise ValueError(
+        f"autoreset_mode={value!r} is invalid: expected AutoresetMode.SAME_STEP or DISABLED"
+        " (or 'SameStep', 'SAME_STEP', 'same_step', 'Disabled', 'DISABLED', 'disabled')"
+    )
+
+
 def _off_nominal(velocity: np.ndarray, speed: np.ndarray, k: float) -> np.ndarray:
     """Whether a moving body's speed (``velocity`` px/step, nominal ``speed`` px/s) left its value."""
     n = np.hypot(velocity[:, 0], velocity[:, 1]) / k
@@ -298,7 +325,7 @@ class ToolReachVectorEnv(VectorEnv):
     def __init__(
         self,
         num_envs: int,
-        conditions: str | Sequence[str] = "moving_both",
+        conditions: str | Sequence[str] | None = None,
         *,
         max_episode_steps: int | None = 3000,
         autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
@@ -308,11 +335,10 @@ class ToolReachVectorEnv(VectorEnv):
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs <= 0:
             raise ValueError(f"num_envs={num_envs!r} is invalid: expected an int > 0")
-        if "render_mode" in env_kwargs:
+        if env_kwargs.pop("render_mode", None) is not None:
             raise ValueError("render_mode is invalid here: the batched env does not render")
-        mode = AutoresetMode(autoreset_mode)
-        if mode not in (AutoresetMode.SAME_STEP, AutoresetMode.DISABLED):
-            raise ValueError(f"autoreset_mode={autoreset_mode!r} is invalid: expected SAME_STEP or DISABLED")
+        conditions = _conditions(conditions, env_kwargs.pop("condition", None))
+        mode = _autoreset_mode(autoreset_mode)
         if max_episode_steps is not None and (
             isinstance(max_episode_steps, bool)
             or not isinstance(max_episode_steps, int)
@@ -327,9 +353,7 @@ class ToolReachVectorEnv(VectorEnv):
             raise ValueError(f"speed_levels={speed_levels!r} is invalid: expected an int > 0 or None")
         self._speed_levels = speed_levels
         self._mix_single = bool(mix_single)
-        self.conditions = (conditions,) if isinstance(conditions, str) else tuple(conditions)
-        if not self.conditions:
-            raise ValueError("conditions=() is invalid: expected at least one condition")
+        self.conditions = conditions
         self.num_envs = int(num_envs)
         self.autoreset_mode = mode
         self.metadata = {**self.metadata, "autoreset_mode": mode}
@@ -433,6 +457,20 @@ class ToolReachVectorEnv(VectorEnv):
             for env in templates:
                 env.close()
 
+    @property
+    def config(self) -> EnvConfig:
+        """The sub-envs' settings: those of the first condition (the others differ only in ``condition``)."""
+        return self._templates[0][0].config
+
+    def scene_state(self, index: int) -> dict[str, np.ndarray]:
+        """Sub-env ``index``'s :meth:`ToolReachEnv.scene_state`: true positions for drawing."""
+        return drawing_state(
+            self._scenes.state[index],
+            self.config.ball_radius,
+            bool(self._scenes.grasped[index]),
+            int(self._steps[index]),
+        )
+
     def scene(self, index: int) -> Scene:
         """The live scene of sub-env ``index`` (read-only use: its bodies and ``grasped``)."""
         scene = self._scenes.scenes[index]
@@ -464,7 +502,7 @@ class ToolReachVectorEnv(VectorEnv):
         gym.Env.reset(env, seed=sub_seed)  # seeds the template's np_random as ToolReachEnv.reset does
         if self._speed_levels is not None and not options:
             options = speed_options(self.conditions[active], int(env.np_random.integers(self._speed_levels)))
-        start = env._start_state(dict(options or {}))
+        start = env.start_state(options or {})
         env._start = start
         self._active[i] = active
         self._scenes.replace(i, start)
@@ -531,15 +569,26 @@ class ToolReachVectorEnv(VectorEnv):
             "ball_velocity": buf[:, 24:26],
             "touch": buf[:, 26:27],
         }
+        grip = list(
+            map(
+                grip_angle,
+                (st[:, 18] - st[:, 16]).tolist(),
+                (st[:, 19] - st[:, 17]).tolist(),
+                st[:, 3].tolist(),
+            )
+        )
         every = np.ones(n, dtype=bool)
+        success = grasped & (tip_to_ball < SUCCESS_DISTANCE)
         values = {
             "grasped": grasped.copy(),
             "grasp_step": self._grasp_step.copy(),
             "hand_to_origin": hand_to_origin,
             "tip_to_ball": tip_to_ball,
-            "success_now": grasped & (tip_to_ball < SUCCESS_DISTANCE),
+            "success_now": success,
+            "is_success": success.copy(),
             "tool_speed": self._tool_speed.copy(),
             "ball_speed": self._ball_speed.copy(),
+            "grip_angle": np.array(grip),
             "condition": self._condition_names[self._active],
         }
         info: dict[str, Any] = {}
