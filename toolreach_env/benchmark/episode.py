@@ -151,6 +151,18 @@ def make_env_batch(
     Raises:
         ValueError, TypeError: the env rejects its arguments.
     """
+    if env == DEFAULT_ENV:
+        from toolreach_env.vector import ToolReachVectorEnv
+
+        batch: EnvBatch = ToolReachVectorEnv(
+            size,
+            condition=condition,
+            max_episode_steps=None,
+            autoreset_mode="disabled",
+            obs_mode=obs_mode,
+            **env_kwargs,
+        )
+        return batch
     env_class = import_attribute(env)
     return SyncEnvBatch(
         [env_class(condition=condition, obs_mode=obs_mode, **env_kwargs) for _ in range(size)]
