@@ -291,3 +291,13 @@ def test_an_unknown_obs_mode_is_a_clear_error(tmp_path):
         match="could not be created: obs_mode=.pixels. of the policy is invalid: expected one of dict, vector",
     ):
         run(_config(make_odd_policy, workers=1), tmp_path / "run")
+
+
+def test_an_env_class_of_ones_own_runs_as_a_batch_of_single_envs_with_the_same_records():
+    # the same class named by another path is "one's own": stepped one env at a time, not batched
+    specs = make_trials(SMALL)
+    batched = run_trials(_config("oracle", batch_size=4), specs)
+    single = run_trials(_config("oracle", batch_size=4, env="toolreach_env:ToolReachEnv"), specs)
+    assert single == batched
+    stored = _config("oracle", env="toolreach_env:ToolReachEnv").fingerprint()
+    assert stored["env"] == "toolreach_env:ToolReachEnv"
