@@ -112,7 +112,7 @@ def record_trial_trace(
         raise TypeError(f"{POLICY_FACTORY} made a {type(first.policy).__name__}, not an AIFPolicy")
     recorder = TraceRecorder(first.policy.agent, ref.steps)
     for step in itertools.chain([first], playback):
-        recorder.record([{**step.env.scene_state(), **step.info}])
+        recorder.record([{**step.scene_state(), **step.info}])
     info = step.info
     return recorder.save(
         out,

@@ -11,15 +11,28 @@ import importlib.util
 from collections.abc import Sequence
 from pathlib import Path
 
-from toolreach_env.benchmark.agents import agent_info
+from toolreach_env.benchmark.agents import Agent
 
 __all__ = ["ENV_SOURCES", "code_digests", "env_code_digest", "file_sha256", "source_digest"]
 
 ENV_SOURCES: tuple[tuple[str, tuple[str, ...] | None], ...] = (
-    ("toolreach_env", ("conditions.py", "planar.py", "layout.py", "env.py", "physics.py", "wrappers.py")),
+    (
+        "toolreach_env",
+        (
+            "conditions.py",
+            "config.py",
+            "planar.py",
+            "layout.py",
+            "env.py",
+            "physics.py",
+            "wrappers.py",
+            "vector.py",
+        ),
+    ),
     ("toolreach_env.benchmark", ("protocol.py", "episode.py")),
 )
-"""(package, files) whose code determines every agent's results: the world and the loop."""
+"""(package, files) whose code determines every agent's results: the world (the single env and
+the batched one the loop steps) and the loop."""
 
 
 def source_digest(module_name: str, names: Sequence[str] | None = None) -> str | None:
@@ -72,13 +85,12 @@ def file_sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def code_digests(agent: str, env: str) -> dict[str, str | None]:
+def code_digests(agent: Agent, env: str) -> dict[str, str | None]:
     """The ``code`` entry of a run's fingerprint: digests of the env's and the agent's code.
 
-    Raises:
-        AgentNotFoundError: the agent cannot be loaded.
+    The agent's code is that of its :attr:`~toolreach_env.benchmark.agents.AgentInfo.sources`.
     """
-    sources = agent_info(agent).sources
+    sources = agent.info.sources
     return {
         "env": env_code_digest(env),
         "agent": "+".join(source_digest(module) or "-" for module in sources),
