@@ -38,7 +38,8 @@ RAY_TOKEN = secrets.token_hex(32)
 ENV = {
     **os.environ,
     "SDL_VIDEODRIVER": "dummy",
-    "PYTHONPATH": str(Path(__file__).parent),
+    # this checkout's code first, for the head's workers too (not a copy installed elsewhere)
+    "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent), str(REPO)]),
     "RAY_AUTH_TOKEN": RAY_TOKEN,
 }
 
@@ -311,7 +312,8 @@ def test_ray_commands_without_ray_installed_are_one_clear_error(tmp_path, args, 
 def test_a_two_point_grid_sweep_writes_run_directories_reruns_the_best_and_reuses_them(head, tmp_path):
     from toolreach_env.benchmark.rundir import load_run
     from toolreach_env.benchmark.stats import summarize
-    from toolreach_env.benchmark.sweep import SweepSpec, run_sweep
+    from toolreach_env.benchmark.sweep_run import run_sweep
+    from toolreach_env.benchmark.sweep_spec import SweepSpec
 
     protocol = ProtocolConfig(conditions=("static", "moving_ball"), n_trials=2, n_steps=200, seed=100)
     spec = SweepSpec(
@@ -323,6 +325,9 @@ def test_a_two_point_grid_sweep_writes_run_directories_reruns_the_best_and_reuse
     cli = subprocess.run(_cli(*args), cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
     assert cli.returncode == 0, cli.stderr
     assert "best: gain=0.7" in cli.stdout
+    progress = sorted(line for line in cli.stderr.splitlines() if line.startswith("sweep: point "))
+    assert [line.split(" gain=")[0] for line in progress] == ["sweep: point 1/2", "sweep: point 2/2"]
+    assert all(line.endswith("(ran)") for line in progress), cli.stderr
     stored = json.loads((tmp_path / "sweep" / "results.json").read_text())
     assert stored["sweep"] == spec.to_dict()
     trial_files = sorted((tmp_path / "sweep").glob("*/*/trials.jsonl"))
@@ -330,22 +335,60 @@ def test_a_two_point_grid_sweep_writes_run_directories_reruns_the_best_and_reuse
     before = {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in trial_files}
     result = run_sweep(spec, tmp_path / "sweep", address=head, resume=True)  # reuses every point
     assert {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in trial_files} == before
-    assert [p["params"] for p in result.points] == [{"gain": 0.7}, {"gain": 0.05}]  # lower error first
+    assert [p.params for p in result.points] == [{"gain": 0.7}, {"gain": 0.05}]  # lower error first
     for point in result.points:
-        config, summary = load_run(point["run"])  # an ordinary run directory
-        assert (
-            config["agent_options"]["gain"] == point["params"]["gain"] and config["protocol"]["seed"] == 100
-        )
-        records = run_trials(_config("oracle", protocol=protocol, agent_options=tuple(point["params"].items())),
+        config, summary = load_run(point.run)  # an ordinary run directory
+        assert config["agent_options"]["gain"] == point.params["gain"] and config["protocol"]["seed"] == 100
+        records = run_trials(_config("oracle", protocol=protocol, agent_options=tuple(point.params.items())),
                              make_trials(protocol))  # fmt: skip
         errors = [summarize(records)[c]["overall"]["error_mean"] for c in protocol.conditions]
-        assert point["objective"] == pytest.approx(sum(errors) / 2)
+        assert point.objective == pytest.approx(sum(errors) / 2)
     best = result.points[0]
-    rerun_config, _ = load_run(best["confirm_run"])
-    assert rerun_config["protocol"]["seed"] == 1100 and "confirm_objective" not in result.points[1]
+    rerun_config, _ = load_run(best.confirm_run)
+    assert rerun_config["protocol"]["seed"] == 1100 and result.points[1].confirm_run is None
+    assert [sorted(p) for p in stored["points"]] == [
+        ["confirm_objective", "confirm_run", "objective", "params", "run"], ["objective", "params", "run"]
+    ]  # fmt: skip
     table = (tmp_path / "sweep" / "sweep.md").read_text()
     assert "| 1 | 0.7 |" in table and "| 2 | 0.05 |" in table
     assert (tmp_path / "sweep" / "sweep.png").stat().st_size > 0
+
+
+def _counted_trial(config, *, marks, refuse):
+    """A Tune trial that leaves a mark per run, reports ``value = x`` and fails on ``x == refuse``."""
+    from ray import tune
+
+    Path(marks, f"{config['x']}-{time.monotonic_ns()}").touch()
+    if config["x"] == refuse:
+        raise ValueError(f"x={refuse} is refused")
+    tune.report({"value": float(config["x"])})
+
+
+def test_the_tune_driver_makes_a_failed_trial_one_error_and_resume_reruns_only_that_trial(head, tmp_path):
+    from toolreach_env.benchmark.errors import RunError
+    from toolreach_env.benchmark.ray_backend import ray_session
+    from toolreach_env.benchmark.search_space import SearchSpace
+    from toolreach_env.benchmark.tuning import TuneSpec, run_tune
+
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    spec = TuneSpec(
+        trainable=_counted_trial, parameters={"marks": str(marks), "refuse": 2}, space=SearchSpace(grid=(("x", (1, 2)),)),
+        metric="value", folder=tmp_path / "tune" / "exp", trial_noun="test trial",
+    )  # fmt: skip
+    with ray_session(head, worker_logs=False):
+        with pytest.raises(RunError) as failed:
+            run_tune(spec)
+        outcomes = run_tune(
+            dataclasses.replace(spec, parameters={"marks": str(marks), "refuse": None}), resume=True
+        )
+    assert (
+        str(failed.value)
+        == "a test trial failed (ValueError): x=2 is refused; fix it and continue with --resume"
+    )
+    assert sorted((o.config["x"], o.metrics["value"]) for o in outcomes) == [(1, 1.0), (2, 2.0)]
+    runs = sorted(path.name.split("-")[0] for path in marks.iterdir())
+    assert runs == ["1", "2", "2"], "the finished trial ran again"
 
 
 TINY_PPO = {"n_envs": 1, "n_steps": 256, "batch_size": 64, "n_epochs": 1, "policy_kwargs.net_arch": [16, 16],
@@ -383,6 +426,35 @@ def test_two_training_seeds_on_ray_tune_report_their_evaluations_and_resume(head
             "--address", head, "--out", str(tmp_path / "exp"), "--resume", *sets]  # fmt: skip
     assert main(args) == 0
     assert {r["run"]: (Path(r["run"]) / "model.zip").read_bytes() for r in rows} == models
+
+
+def test_an_optuna_search_of_training_hyperparameters_ranks_its_trials_by_the_tuning_score(head, tmp_path):
+    pytest.importorskip("stable_baselines3")
+    tiny = {**TINY_PPO, "eval_freq": 512, "checkpoint_freq": 512, "curve_freq": 512, "eval_seed": 100}
+    sets = [arg for key, value in tiny.items() if key != "policy_kwargs.net_arch"
+            for arg in ("--set", f"{key}={json.dumps(value)}")]  # fmt: skip
+    args = ["tune-rl", "--algo", "ppo", "--seeds", "3", "--timesteps", "1024", *sets,
+            "--search", "learning_rate=loguniform:1e-4:1e-3", "--search", "policy_kwargs.net_arch=choice:[8],[16,16]",
+            "--samples", "2", "--objective", "score", "--address", head, "--out", "exp"]  # fmt: skip
+    proc = subprocess.run(_cli(*args), cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    stored = json.loads((tmp_path / "exp" / "results.json").read_text())
+    trials = stored["trials"]
+    assert stored["objective"] == "score" and len(trials) == 2
+    assert [t["score"] for t in trials] == sorted((t["score"] for t in trials), reverse=True)
+    for trial in trials:
+        assert 1e-4 <= trial["params"]["learning_rate"] <= 1e-3
+        assert trial["params"]["policy_kwargs.net_arch"] in ([8], [16, 16]) and trial["seed"] == 3
+        evaluations = [
+            json.loads(line) for line in (Path(trial["run"]) / "eval.jsonl").read_text().splitlines()
+        ]
+        assert [e["steps"] for e in evaluations] == [512, 1024]
+        last = evaluations[-1]
+        assert trial["score"] == pytest.approx(
+            last["success"] + 0.1 * last["picked"] - last["error"] / 10_000
+        )
+    assert (tmp_path / "exp" / "results.md").read_text() in proc.stdout
+    assert sum(line.startswith("tune-rl: ") and ", score " in line for line in proc.stderr.splitlines()) == 4
 
 
 def test_train_refuses_ray_options_without_the_ray_backend(tmp_path, capsys):
