@@ -354,6 +354,31 @@ def test_a_two_point_grid_sweep_writes_run_directories_reruns_the_best_and_reuse
     assert (tmp_path / "sweep" / "sweep.png").stat().st_size > 0
 
 
+def test_an_interrupted_sweep_says_so_and_resume_evaluates_the_points_left(head, tmp_path):
+    args = ["sweep", "--agent", "test_ray:make_scripted", "--grid", "delay=0,0.02,0.03", "--conditions", "static",
+            "--trials", "2", "--steps", "200", "--confirm", "0", "--max-concurrent", "1", "--address", head,
+            "--out", "sweep"]  # fmt: skip
+    proc = subprocess.Popen(_cli(*args), cwd=tmp_path, env=ENV, stderr=subprocess.PIPE, text=True)
+    seen = []
+    for line in proc.stderr:  # the first point is quick, the second slow: stop the sweep between them
+        seen.append(line)
+        if line.startswith("sweep: point 1/3"):
+            proc.send_signal(signal.SIGINT)
+            break
+    rest = proc.communicate(timeout=180)[1]
+    assert proc.returncode == 130, "".join(seen) + rest
+    assert rest.strip().splitlines()[-1] == (
+        "toolreach: the sweep was interrupted; finished trials are kept, rerun with --resume to continue"
+    )
+    assert not (tmp_path / "sweep" / "sweep.md").exists()
+    resumed = subprocess.run(
+        _cli(*args, "--resume"), cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    points = json.loads((tmp_path / "sweep" / "results.json").read_text())["points"]
+    assert sorted(p["params"]["delay"] for p in points) == [0, 0.02, 0.03]
+
+
 def _counted_trial(config, *, marks, refuse):
     """A Tune trial that leaves a mark per run, reports ``value = x`` and fails on ``x == refuse``."""
     from ray import tune

@@ -146,7 +146,7 @@ def _tune_points(spec: SweepSpec, out: Path, resume: bool, max_concurrent: int) 
             max_concurrent=max_concurrent,
             sampler_seed=spec.protocol.seed,
             progress=functools.partial(_point_line, total=spec.space.size),
-            interrupted="the sweep was interrupted; finished points are kept",
+            interrupted="the sweep was interrupted",
             trial_noun="sweep point",
         ),
         resume=resume,

@@ -100,7 +100,7 @@ class TuneSpec:
         max_concurrent: trials at once (0: as many as the resources allow).
         sampler_seed: seed of Optuna's TPE sampler (a search only).
         progress: the stderr line of each report (None: no lines).
-        interrupted: what an interruption message says before "; continue with --resume".
+        interrupted: the message of an interruption (the command adds how to continue).
         trial_noun: what a trial is to the user, for the message of a failed one.
     """
 
@@ -154,14 +154,18 @@ def run_tune(spec: TuneSpec, *, resume: bool = False) -> list[TrialOutcome]:
     with _quiet_console():
         results = _tuner(spec, resume).fit()
     outcomes = [results[i] for i in range(len(results))]
-    if results.num_terminated + results.num_errors < len(results):  # Tune stopped on a signal
-        raise RunInterrupted(f"{spec.interrupted}; continue with --resume")
-    for result in outcomes:
-        if result.error is not None:
-            cause = getattr(result.error, "cause", None) or result.error
-            raise RunError(
-                f"a {spec.trial_noun} failed ({type(cause).__name__}): {cause}; fix it and continue with --resume"
-            )
+    failed = [r for r in outcomes if r.error is not None]
+    # Tune stops on SIGINT without an error: the trials it stopped count as terminated, those
+    # it had not created yet are missing; a finished trial's last report (or one stopped by
+    # the scheduler) is marked done
+    done = [r for r in outcomes if r.error is None and (r.metrics or {}).get("done")]
+    if len(done) + len(failed) < spec.space.size:
+        raise RunInterrupted(spec.interrupted)
+    for result in failed:
+        cause = getattr(result.error, "cause", None) or result.error
+        raise RunError(
+            f"a {spec.trial_noun} failed ({type(cause).__name__}): {cause}; fix it and continue with --resume"
+        )
     return [TrialOutcome(dict(r.config or {}), dict(r.metrics or {})) for r in outcomes]
 
 
