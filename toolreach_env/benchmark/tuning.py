@@ -148,21 +148,21 @@ def run_tune(spec: TuneSpec, *, resume: bool = False) -> list[TrialOutcome]:
     """Run (or, with ``resume``, continue) the experiment of ``spec``; every trial's outcome.
 
     Raises:
-        RunInterrupted: Tune stopped on SIGINT or SIGTERM (finished trials are kept).
+        RunInterrupted: Tune stopped on SIGINT, Ctrl-C (its state is saved for ``resume``).
         RunError: a trial failed (its exception's type and message in one line).
     """
     with _quiet_console():
         results = _tuner(spec, resume).fit()
     outcomes = [results[i] for i in range(len(results))]
     failed = [r for r in outcomes if r.error is not None]
-    # Tune stops on SIGINT without an error: the trials it stopped count as terminated, those
+    # Tune stops on SIGINT without an error; the trials it stopped count as terminated, those
     # it had not created yet are missing; a finished trial's last report (or one stopped by
     # the scheduler) is marked done
     done = [r for r in outcomes if r.error is None and (r.metrics or {}).get("done")]
     if len(done) + len(failed) < spec.space.size:
         raise RunInterrupted(spec.interrupted)
-    for result in failed:
-        cause = getattr(result.error, "cause", None) or result.error
+    if failed:
+        cause = getattr(failed[0].error, "cause", None) or failed[0].error
         raise RunError(
             f"a {spec.trial_noun} failed ({type(cause).__name__}): {cause}; fix it and continue with --resume"
         )
