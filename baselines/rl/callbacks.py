@@ -23,6 +23,7 @@ from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 
 from baselines.rl.policy import ObsNormalizer, replay_buffer_path, stats_path
 from baselines.rl.saving import CHECKPOINT_PREFIX, checkpoints, save_model
+from toolreach_env.benchmark import files
 from toolreach_env.conditions import CONDITIONS
 
 __all__ = [
@@ -203,7 +204,7 @@ class ProtocolEvaluation(BaseCallback):
         for key, value in result.items():
             if value is not None:
                 self.logger.record(f"eval/{key}", value)
-        append_jsonl(self.path, {"steps": int(self.model.num_timesteps), **result})
+        files.append_jsonl(self.path, [{"steps": int(self.model.num_timesteps), **result}])
         return True
 
 
