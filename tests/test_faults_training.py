@@ -23,6 +23,7 @@ pytest.importorskip("stable_baselines3")
 
 from baselines.rl import policy, saving  # noqa: E402
 from toolreach_env.benchmark import cli  # noqa: E402
+from toolreach_env.benchmark.files import TMP_MARK  # noqa: E402
 
 TINY = [
     "--set", "n_envs=1", "--set", "max_episode_steps=200", "--set", "n_steps=64", "--set", "batch_size=64",
@@ -31,30 +32,31 @@ TINY = [
 ]  # fmt: skip
 BUDGET = 256
 
-# Runs `toolreach train` with saving.atomic_write replaced: at the chosen save of the chosen
-# file it SIGKILLs its own process at the chosen stage.
+# Runs `toolreach train` with saving.atomic_path (benchmark.files') replaced: at the chosen
+# save of the chosen file it SIGKILLs its own process at the chosen stage.
 KILLER = r"""
-import os, signal, sys
+import contextlib, os, signal, sys
 from pathlib import Path
 from baselines.rl import saving
+from toolreach_env.benchmark.files import TMP_MARK
 target, stage = sys.argv[1], sys.argv[2]
-real = saving.atomic_write
+real = saving.atomic_path
 
-def atomic_write(path, write):
-    if Path(path).name != target:
-        return real(path, write)
-    if stage == "mid-write":
-        tmp = Path(path).with_name("." + Path(path).name + ".killed.tmp")
-        write(tmp)
-        written = tmp if tmp.exists() else Path(str(tmp) + ".zip")
-        data = written.read_bytes()
-        written.write_bytes(data[: len(data) // 2])  # torn, as a kill halfway through would leave it
+@contextlib.contextmanager
+def atomic_path(path):
+    path = Path(path)
+    if path.name == target and stage == "mid-write":
+        tmp = path.with_name(f".{path.stem}{TMP_MARK}killed{path.suffix}")
+        yield tmp
+        data = tmp.read_bytes()
+        tmp.write_bytes(data[: len(data) // 2])  # torn, as a kill halfway through would leave it
         os.kill(os.getpid(), signal.SIGKILL)
-    real(path, write)
-    if stage == "after-write":
+    with real(path) as tmp:
+        yield tmp
+    if path.name == target and stage == "after-write":
         os.kill(os.getpid(), signal.SIGKILL)
 
-saving.atomic_write = atomic_write
+saving.atomic_path = atomic_path
 from toolreach_env.benchmark.cli import main
 sys.exit(main(sys.argv[3:]))
 """
@@ -99,7 +101,8 @@ def test_kill_9_while_saving_a_model_then_resume_finishes_the_run(
     assert policy.make_policy(1, {}, model=final).act([[0.0] * 35]).shape == (1, 4)
     curve = [json.loads(line)["steps"] for line in (out / "curve.jsonl").read_text().splitlines()]
     assert curve == sorted(set(curve)) and curve[-1] == BUDGET  # no duplicated line, none torn
-    assert not list(out.rglob("*.tmp")) or all("killed" in p.name for p in out.rglob("*.tmp"))
+    # every atomic write renamed its temporary file, but the one the kill tore
+    assert all("killed" in p.name for p in out.rglob(f"*{TMP_MARK}*"))
 
 
 def test_sigterm_saves_the_state_in_one_line_and_resume_continues_from_it(tmp_path: Path) -> None:

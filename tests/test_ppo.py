@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import pickle
 import shutil
 import sys
@@ -15,7 +16,7 @@ pytest.importorskip("stable_baselines3")
 
 from baselines.rl import callbacks, hyperparams, policy, saving, train  # noqa: E402
 from baselines.rl.envs import ENV_ID, MixedConditionEnv  # noqa: E402
-from toolreach_env.benchmark import cli  # noqa: E402
+from toolreach_env.benchmark import cli, files  # noqa: E402
 from toolreach_env.benchmark.agents import agent_info, registered_agents  # noqa: E402
 from toolreach_env.benchmark.errors import RunError  # noqa: E402
 from toolreach_env.benchmark.protocol import ProtocolConfig, make_trials  # noqa: E402
@@ -434,14 +435,11 @@ def test_a_half_saved_final_model_is_never_used_resume_republishes_the_newest_ch
 def test_a_second_training_in_the_same_directory_is_refused_while_the_first_holds_the_lock(
     tmp_path: Path, capsys
 ) -> None:
-    import fcntl
-
     run = tmp_path / "run"
     _train(run, 64)
     before = _snapshot(run)
-    with (run / train.LOCK_FILE).open("a") as handle:
-        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)  # as a running training holds it
-        with pytest.raises(RunError, match="being trained"):
+    with files.directory_lock(run):  # as a running training holds it
+        with pytest.raises(RunError, match=f"being trained by pid {os.getpid()}"):
             _train(run, 128, resume=True)
         assert _exit_code(["train", "--out", str(run), "--resume", "--timesteps", "128"]) == 2
     err = capsys.readouterr().err

@@ -10,8 +10,6 @@ keeps the same cadence), with :class:`LearningCurve` (``curve.jsonl``),
 
 from __future__ import annotations
 
-import json
-import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -33,24 +31,9 @@ __all__ = [
     "ProgressReport",
     "ProtocolEvaluation",
     "RotatingCheckpoints",
-    "append_jsonl",
     "checkpoints",
     "evaluate_on_trials",
 ]
-
-
-def append_jsonl(path: Path, record: Mapping[str, Any]) -> None:
-    """Append ``record`` as one JSON line, in one ``write`` and fsynced.
-
-    A kill can at worst leave a torn last line, which readers skip and a resumed run
-    removes (it rewrites the file atomically up to its checkpoint).
-    """
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-    try:
-        os.write(fd, (json.dumps(record) + "\n").encode())
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class LearningCurve(BaseCallback):
@@ -72,7 +55,7 @@ class LearningCurve(BaseCallback):
             "episodes": len(returns),
             "time": time.time(),
         }
-        append_jsonl(self.path, row)
+        files.append_jsonl(self.path, [row])
         return True
 
 
@@ -95,7 +78,7 @@ class AtRolloutEnd(EventCallback):
 
 
 class RotatingCheckpoints(BaseCallback):
-    """At each call, a checkpoint (:func:`~baselines.rl.train.save_model`: atomic, model before statistics); keep the newest ``keep``.
+    """At each call, a checkpoint (:func:`~baselines.rl.saving.save_model`: atomic, model before statistics); keep the newest ``keep``.
 
     Files: ``<dir>/model_<N>_steps.zip``, ``model_vecnormalize_<N>_steps.pkl`` and, with
     ``replay_buffer``, ``model_replay_buffer_<N>_steps.pkl`` (only the newest checkpoint

@@ -1,10 +1,12 @@
-"""Saving a training directory's files: atomically, a model before its statistics, digests last.
+"""Saving a training directory's models: checkpoints, a model before its statistics, digests last.
 
-Every write goes through :func:`atomic_write` (a temporary file, fsync, rename, fsync of
-the folder), so a kill leaves either the old or the new file, never a torn one. A model is
-written before its statistics, so statistics that exist belong to a complete model of the
-same save; ``train_state.json`` is written last and names the sha256 of the final model
-and statistics it describes (:func:`final_model_intact` checks them).
+Every file is replaced atomically through :mod:`toolreach_env.benchmark.files`
+(:func:`~toolreach_env.benchmark.files.atomic_path`: a temporary file that keeps the
+target's suffix, fsync, rename, fsync of the folder), so a kill leaves either the old or
+the new file, never a torn one. A model is written before its statistics, so statistics
+that exist belong to a complete model of the same save; ``train_state.json`` is written
+last and names the sha256 of the final model and statistics it describes
+(:func:`final_model_intact` checks them).
 """
 
 from __future__ import annotations
@@ -12,11 +14,12 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from baselines.rl.policy import replay_buffer_path, stats_path
+from toolreach_env.benchmark.files import atomic_path, write_json
 from toolreach_env.benchmark.provenance import file_sha256
 
 __all__ = [
@@ -24,7 +27,6 @@ __all__ = [
     "MODEL_FILE",
     "STATE_FILE",
     "CHECKPOINT_PREFIX",
-    "atomic_write",
     "checkpoints",
     "file_sha256",
     "final_model_intact",
@@ -33,7 +35,6 @@ __all__ = [
     "read_state",
     "save_model",
     "write_state",
-    "write_text",
 ]
 
 MODEL_FILE = "model.zip"
@@ -54,28 +55,6 @@ def checkpoints(folder: Path) -> list[tuple[int, Path]]:
         if stats_path(path).is_file():
             found.append((steps, path))
     return sorted(found)
-
-
-def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Write ``path`` through ``write(temporary path)``, fsync it, rename it over ``path``, fsync the folder."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        write(tmp)
-        written = tmp if tmp.exists() else Path(str(tmp) + ".zip")  # SB3 appends .zip to a name without it
-        with written.open("rb+") as handle:
-            os.fsync(handle.fileno())
-        os.replace(written, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    folder = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(folder)
-    finally:
-        os.close(folder)
-
-
-def write_text(path: Path, text: str) -> None:
-    atomic_write(path, lambda tmp: tmp.write_text(text))
 
 
 def read_state(out: Path) -> dict[str, Any]:
@@ -131,10 +110,15 @@ def save_model(model: Any, path: str | os.PathLike[str], replay_buffer: bool = F
     before both (:func:`~baselines.rl.policy.replay_buffer_path`).
     """
     target = Path(path)
+    if not target.suffix:
+        raise ValueError(f"path={str(path)!r} has no suffix: name the model file <name>.zip")
     if replay_buffer and hasattr(model, "save_replay_buffer"):
-        atomic_write(replay_buffer_path(target), lambda tmp: model.save_replay_buffer(tmp))
-    atomic_write(target, lambda tmp: model.save(tmp))
-    atomic_write(stats_path(target), lambda tmp: model.get_vec_normalize_env().save(str(tmp)))
+        with atomic_path(replay_buffer_path(target)) as tmp:
+            model.save_replay_buffer(tmp)
+    with atomic_path(target) as tmp:
+        model.save(tmp)
+    with atomic_path(stats_path(target)) as tmp:
+        model.get_vec_normalize_env().save(str(tmp))
     return target
 
 
@@ -145,8 +129,9 @@ def publish_final(out: Path, source: Path | None, model: Any | None, record: Map
         save_model(model, final)
     else:
         assert source is not None
-        atomic_write(final, lambda tmp: shutil.copyfile(source, tmp))
-        atomic_write(stats_path(final), lambda tmp: shutil.copyfile(stats_path(source), tmp))
+        for copy_from, copy_to in ((source, final), (stats_path(source), stats_path(final))):
+            with atomic_path(copy_to) as tmp:
+                shutil.copyfile(copy_from, tmp)
     write_state(
         out, {**record, "model_sha256": file_sha256(final), "stats_sha256": file_sha256(stats_path(final))}
     )
@@ -154,4 +139,4 @@ def publish_final(out: Path, source: Path | None, model: Any | None, record: Map
 
 def write_state(out: Path, fields: Mapping[str, Any]) -> None:
     previous = read_state(out)
-    write_text(out / STATE_FILE, json.dumps({**previous, **fields}, indent=2) + "\n")
+    write_json(out / STATE_FILE, {**previous, **fields})

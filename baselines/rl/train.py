@@ -33,13 +33,10 @@ episodes. An interruption (Ctrl-C, SIGTERM) saves a checkpoint of the current st
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import json
 import os
 import shutil
-import signal
 import sys
-import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
@@ -60,15 +57,20 @@ from baselines.rl.saving import (
     CHECKPOINT_DIR,
     MODEL_FILE,
     STATE_FILE,
-    atomic_write,
     latest_checkpoint,
     publish_final,
     read_state,
     save_model,
     write_state,
-    write_text,
 )
 from toolreach_env.benchmark.errors import RunError
+from toolreach_env.benchmark.files import (
+    DirectoryLocked,
+    directory_lock,
+    raise_on_signals,
+    shield_signals,
+    write_atomic,
+)
 
 __all__ = [
     "CHECKPOINT_DIR",
@@ -80,7 +82,6 @@ __all__ = [
     "STATE_FILE",
     "TrainResult",
     "TrainingInterrupted",
-    "atomic_write",
     "build_model",
     "latest_checkpoint",
     "save_model",
@@ -124,24 +125,28 @@ class TrainResult:
 
 @contextlib.contextmanager
 def training_lock(out: Path) -> Iterator[None]:
-    """Hold ``out/train.lock`` (flock) for the block; another holder is a clear error."""
-    handle = (out / LOCK_FILE).open("a+")
-    try:
+    """Hold the lock of run directory ``out`` for the block; another holder is a clear error.
+
+    The lock is the directory's own (:func:`~toolreach_env.benchmark.files.directory_lock`);
+    ``train.lock`` only names its holder (``pid N``) for the message the next one gets.
+    """
+    with contextlib.ExitStack() as held:
         try:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            handle.seek(0)
-            holder = handle.read().strip() or "another process"
+            held.enter_context(directory_lock(out))
+        except DirectoryLocked:
             raise RunError(
-                f"out_dir={str(out)!r} is being trained by {holder}; wait for it to finish or choose another out_dir"
+                f"out_dir={str(out)!r} is being trained by {_lock_holder(out)}; wait for it to finish"
+                " or choose another out_dir"
             ) from None
-        handle.seek(0)
-        handle.truncate()
-        handle.write(f"pid {os.getpid()}")
-        handle.flush()
+        write_atomic(out / LOCK_FILE, f"pid {os.getpid()}")
         yield
-    finally:
-        handle.close()
+
+
+def _lock_holder(out: Path) -> str:
+    try:
+        return (out / LOCK_FILE).read_text().strip() or "another process"
+    except OSError:
+        return "another process"
 
 
 def _vec_env(hyperparams: Mapping[str, Any]) -> Any:
@@ -236,7 +241,7 @@ def _read_yaml(path: Path) -> dict[str, Any]:
 def _write_yaml(path: Path, data: Mapping[str, Any]) -> None:
     import yaml
 
-    write_text(path, yaml.safe_dump(dict(data), sort_keys=False))
+    write_atomic(path, yaml.safe_dump(dict(data), sort_keys=False))
 
 
 def _truncate_jsonl(path: Path, max_steps: int) -> None:
@@ -250,7 +255,7 @@ def _truncate_jsonl(path: Path, max_steps: int) -> None:
                 kept.append(line)
         except (json.JSONDecodeError, KeyError, TypeError):
             continue
-    write_text(path, "".join(line + "\n" for line in kept))
+    write_atomic(path, "".join(line + "\n" for line in kept))
 
 
 def _callbacks(hyperparams: Mapping[str, Any], out: Path, on_checkpoint: Callable[[int], None]) -> Any:
@@ -428,21 +433,18 @@ def _train_locked(
         callback = _callbacks(hyperparams, out, on_checkpoint)
         callback.callbacks.append(ProgressReport(timesteps, progress, log))
         interrupted = None
-        # explicit handlers: a background job inherits SIGINT ignored, and SIGTERM would kill unsaved
-        previous = _set_handlers(_raise_interrupt)
-        try:
-            if timesteps > before:
-                model.learn(
-                    total_timesteps=timesteps - before,
-                    callback=callback,
-                    tb_log_name=TB_LOG_NAME,
-                    reset_num_timesteps=False,
-                    progress_bar=False,
-                )
-        except KeyboardInterrupt:
-            interrupted = int(model.num_timesteps)
-        finally:
-            _restore_handlers(previous)
+        with raise_on_signals(lambda signum: KeyboardInterrupt()):
+            try:
+                if timesteps > before:
+                    model.learn(
+                        total_timesteps=timesteps - before,
+                        callback=callback,
+                        tb_log_name=TB_LOG_NAME,
+                        reset_num_timesteps=False,
+                        progress_bar=False,
+                    )
+            except KeyboardInterrupt:
+                interrupted = int(model.num_timesteps)
         wall = time.perf_counter() - began
         done = int(model.num_timesteps) - before
         session = {
@@ -455,7 +457,7 @@ def _train_locked(
         }
         sessions = [*read_state(out).get("sessions", []), session]
         if interrupted is not None:
-            with _ignoring_interrupts():
+            with shield_signals():
                 path = out / CHECKPOINT_DIR / f"model_{interrupted}_steps.zip"
                 path.parent.mkdir(exist_ok=True)
                 save_model(model, path, replay_buffer=bool(hyperparams["save_replay_buffer"]))
@@ -467,7 +469,7 @@ def _train_locked(
                 f"training interrupted at {interrupted} of {timesteps} env steps; the state is saved"
                 f" ({out / MODEL_FILE} and {path.parent}), continue with --resume (same --out {str(out)!r})"
             )
-        with _ignoring_interrupts():
+        with shield_signals():
             publish_final(out, None, model, {**session, "sessions": sessions})
     finally:
         venv.close()
@@ -475,33 +477,3 @@ def _train_locked(
         out, out / MODEL_FILE, int(model.num_timesteps), done, wall, done / wall if wall > 0 else float("nan")
     )
 
-
-def _raise_interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
-
-
-def _set_handlers(handler: Callable[[int, Any], Any]) -> dict[int, Any]:
-    """Handle SIGINT and SIGTERM with ``handler``; return the previous handlers.
-
-    Only the main thread may set handlers: training in another thread (a Ray Tune trial runs
-    its function in one) keeps the process's handlers, and whoever started it stops it.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        return {}
-    return {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
-
-
-def _restore_handlers(previous: dict[int, Any]) -> None:
-    for sig, handler in previous.items():
-        signal.signal(sig, handler)
-
-
-@contextlib.contextmanager
-def _ignoring_interrupts() -> Iterator[None]:
-    """Let a save finish before a second Ctrl-C or SIGTERM takes effect."""
-    caught: list[int] = []
-    handlers = _set_handlers(lambda signum, _: caught.append(signum))
-    try:
-        yield
-    finally:
-        _restore_handlers(handlers)
