@@ -6,11 +6,12 @@ One model is trained for the whole benchmark: each episode draws its condition f
 uniform in 0..8 px/step (0 included: the object then starts within reach, as in the
 protocol's speed-0 trials), so the same model is evaluated on every condition. Training
 episodes are drawn from generators seeded through :func:`training_seed`, a stream of its
-own, disjoint from the benchmark's trial seeds. :func:`make_training_vec_env` builds what
-the algorithm steps: the batched in-process env (:class:`~baselines.rl.batched.BatchedVecEnv`,
-the default), or a ``SubprocVecEnv`` (``torch.set_num_threads(1)`` in every worker; for one
-env an in-process ``DummyVecEnv``), wrapped in ``VecMonitor``; :mod:`baselines.rl.train`
-adds ``VecNormalize`` on top.
+own, disjoint from the benchmark's trial seeds. :func:`make_training_vec_env` (or
+:func:`training_vec_env`, from a hyperparameter section) builds what the algorithm steps:
+the batched in-process env (:class:`~baselines.rl.batched.BatchedVecEnv`, the default), or
+a ``SubprocVecEnv`` (``torch.set_num_threads(1)`` in every worker; for one env an
+in-process ``DummyVecEnv``), wrapped in ``VecMonitor``; :mod:`baselines.rl.train` adds
+``VecNormalize`` on top.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ __all__ = [
     "make_training_env",
     "make_training_vec_env",
     "training_seed",
+    "training_vec_env",
 ]
 
 ENV_ID = "ToolReachMixed-v0"
@@ -152,3 +154,15 @@ def make_training_vec_env(
     else:
         venv = SubprocVecEnv([make] * n_envs, start_method="spawn")
     return VecMonitor(venv)
+
+
+def training_vec_env(hyperparams: Mapping[str, Any]) -> Any:
+    """:func:`make_training_vec_env` as a hyperparameter section (:mod:`baselines.rl.hyperparams`) describes it."""
+    return make_training_vec_env(
+        hyperparams["n_envs"],
+        hyperparams["conditions"],
+        hyperparams["env_kwargs"],
+        hyperparams["max_episode_steps"],
+        hyperparams["speed_levels"],
+        hyperparams["vec_env"],
+    )

@@ -1,12 +1,19 @@
-"""Training an RL baseline into a run directory, and resuming it.
+"""Training an RL baseline into a run directory, and resuming it: the experiment object.
 
-:func:`train` builds the algorithm on ``VecNormalize(VecMonitor(...))`` of the
-mixed-condition training env (:mod:`baselines.rl.envs`: batched in one process by default,
-or subprocess workers) from a hyperparameter section (:mod:`baselines.rl.hyperparams`) and
-learns for the step budget, with the callbacks of :mod:`baselines.rl.callbacks`. A run
-directory holds::
+As rl-baselines3-zoo's ``ExperimentManager`` (``setup_experiment``, ``learn``,
+``save_trained_model``), an :class:`Experiment` holds what one run is (algorithm,
+hyperparameter section of :mod:`baselines.rl.hyperparams`, run directory, budget, seed,
+options) and does it in three steps: :meth:`~Experiment.setup` builds the algorithm on
+``VecNormalize(VecMonitor(...))`` of the mixed-condition training env
+(:func:`baselines.rl.envs.training_vec_env`: batched in one process by default, or
+subprocess workers), or resumes the newest complete saved state; :meth:`~Experiment.learn`
+trains to the step budget with the callbacks of :mod:`baselines.rl.callbacks`;
+:meth:`~Experiment.save` publishes the final model and the state (:mod:`baselines.rl.saving`).
+:meth:`~Experiment.run` does the three holding the directory's lock; :func:`train` is that
+call. A run directory holds::
 
-    train.lock                           held (flock) by the one process training here
+    train.lock                           the pid of the one process training here (the lock
+                                         is the directory's own flock)
     config.yaml                          algorithm, seed, hyperparameters, system info
     model.zip                            the final model
     model.vecnormalize.pkl               its VecNormalize statistics
@@ -20,7 +27,7 @@ directory holds::
                                          statistics, wall time and throughput of each session
 
 Safety. The lock is taken before anything in the directory is read, so two trainings never
-share one. Every file is written atomically (a temporary file, fsync, rename), a model
+share one. Every file is written atomically (:mod:`toolreach_env.benchmark.files`), a model
 before its statistics, and ``train_state.json`` last, naming the sha256 of the model and
 statistics it describes: a final model counts only if its files have those digests, a
 checkpoint only if its statistics (written after it) exist. ``resume=True`` continues from
@@ -44,7 +51,7 @@ from pathlib import Path
 from typing import Any
 
 from baselines.rl.algos import algo_class
-from baselines.rl.envs import ENV_ID, make_training_vec_env
+from baselines.rl.envs import ENV_ID, training_vec_env
 from baselines.rl.hyperparams import (
     HyperparameterError,
     algo_kwargs,
@@ -80,12 +87,15 @@ __all__ = [
     "LOCK_FILE",
     "MODEL_FILE",
     "STATE_FILE",
+    "Experiment",
+    "Session",
     "TrainResult",
     "TrainingInterrupted",
     "build_model",
     "latest_checkpoint",
     "save_model",
     "train",
+    "training_lock",
 ]
 
 CONFIG_FILE = "config.yaml"
@@ -149,17 +159,6 @@ def _lock_holder(out: Path) -> str:
         return "another process"
 
 
-def _vec_env(hyperparams: Mapping[str, Any]) -> Any:
-    return make_training_vec_env(
-        hyperparams["n_envs"],
-        hyperparams["conditions"],
-        hyperparams["env_kwargs"],
-        hyperparams["max_episode_steps"],
-        hyperparams["speed_levels"],
-        hyperparams["vec_env"],
-    )
-
-
 def build_model(
     algo: str,
     hyperparams: Mapping[str, Any],
@@ -170,7 +169,7 @@ def build_model(
 ) -> Any:
     """A fresh model of ``algo`` on a new ``VecNormalize(VecMonitor(...))`` of the training env.
 
-    The caller owns the env (``model.get_env().close()``); :func:`train` uses this.
+    The caller owns the env (``model.get_env().close()``); :meth:`Experiment.setup` uses this.
 
     Raises:
         HyperparameterError: SB3 rejected a value (the env is closed then).
@@ -178,7 +177,7 @@ def build_model(
     from stable_baselines3.common.vec_env import VecNormalize
 
     kwargs = algo_kwargs(hyperparams)
-    venv = VecNormalize(_vec_env(hyperparams), **normalize_kwargs(hyperparams))
+    venv = VecNormalize(training_vec_env(hyperparams), **normalize_kwargs(hyperparams))
     cls = algo_class(algo)
     try:
         return cls(
@@ -191,37 +190,17 @@ def build_model(
         ) from exc
 
 
-def _load_checkpoint(
-    algo: str,
-    hyperparams: Mapping[str, Any],
-    path: Path,
-    seed: int,
-    steps_done: int,
-    *,
-    verbose: int,
-    tensorboard_log: str,
-) -> Any:
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    venv = VecNormalize.load(str(stats_path(path)), _vec_env(hyperparams))
-    venv.training = True
-    venv.norm_reward = normalize_kwargs(hyperparams).get("norm_reward", True)
-    try:
-        model = algo_class(algo).load(
-            path, env=venv, device="cpu", verbose=verbose, tensorboard_log=tensorboard_log
-        )
-    except Exception:
-        venv.close()
-        raise
-    buffer = replay_buffer_path(path)
-    if hasattr(model, "load_replay_buffer"):
-        if buffer.is_file():
-            model.load_replay_buffer(buffer)
-        else:
-            # no saved buffer: refill it for learning_starts steps before updates resume
-            model.learning_starts = int(model.num_timesteps) + int(model.learning_starts)
-    model.set_random_seed(seed + 7919 * (steps_done // 1000 + 1))  # fresh episodes
-    return model
+def _restore_replay_buffer(model: Any, start: Path) -> None:
+    """Load the replay buffer saved beside ``start`` into an off-policy ``model``; without one, refill it."""
+    if not hasattr(model, "load_replay_buffer"):
+        return
+    # KNOWN BUG, fixed by a later issue: after SIGTERM, start is model.zip (no buffer), not its checkpoint
+    buffer = replay_buffer_path(start)
+    if buffer.is_file():
+        model.load_replay_buffer(buffer)
+    else:
+        # no saved buffer: refill it for learning_starts steps before updates resume
+        model.learning_starts = int(model.num_timesteps) + int(model.learning_starts)
 
 
 def _system_info() -> dict[str, str]:
@@ -232,7 +211,7 @@ def _system_info() -> dict[str, str]:
     return {key: str(value) for key, value in info.items()}
 
 
-def _read_yaml(path: Path) -> dict[str, Any]:
+def _read_yaml(path: Path) -> Any:
     import yaml
 
     return yaml.safe_load(path.read_text()) or {}
@@ -258,33 +237,8 @@ def _truncate_jsonl(path: Path, max_steps: int) -> None:
     write_atomic(path, "".join(line + "\n" for line in kept))
 
 
-def _callbacks(hyperparams: Mapping[str, Any], out: Path, on_checkpoint: Callable[[int], None]) -> Any:
-    from stable_baselines3.common.callbacks import CallbackList
-
-    from baselines.rl.callbacks import AtRolloutEnd, LearningCurve, ProtocolEvaluation, RotatingCheckpoints
-
-    callbacks = [AtRolloutEnd(hyperparams.get("curve_freq", 10_000), LearningCurve(out / CURVE_FILE))]
-    if hyperparams["eval_freq"]:
-        evaluation = ProtocolEvaluation(
-            out / EVAL_FILE,
-            hyperparams["conditions"],
-            hyperparams["env_kwargs"],
-            hyperparams["eval_trials"],
-            hyperparams["eval_steps"],
-            hyperparams["eval_seed"],
-        )
-        callbacks.append(AtRolloutEnd(hyperparams["eval_freq"], evaluation))
-    saving = RotatingCheckpoints(
-        out / CHECKPOINT_DIR,
-        hyperparams["keep_checkpoints"],
-        hyperparams["save_replay_buffer"],
-        on_checkpoint,
-    )
-    callbacks.append(AtRolloutEnd(hyperparams["checkpoint_freq"], saving))
-    return CallbackList(callbacks)
-
-
-def _check_resumable(out: Path, record: Mapping[str, Any]) -> None:
+def _stored_config(out: Path) -> Mapping[str, Any]:
+    """``out``'s ``config.yaml``, once it is known to be one this version can resume."""
     config_path = out / CONFIG_FILE
     if not config_path.is_file():
         raise HyperparameterError(f"resume: out_dir={str(out)!r} holds no training run (no {CONFIG_FILE})")
@@ -303,18 +257,308 @@ def _check_resumable(out: Path, record: Mapping[str, Any]) -> None:
             f" {CONFIG_FILE} has 'train' and 'ppo' sections) and cannot be resumed; its model still"
             " evaluates, or train a new run"
         )
+    return stored
 
-    def comparable(data: Mapping[str, Any]) -> Any:
-        subset = {k: data.get(k) for k in _RESUME_KEYS}
-        subset["hyperparams"] = {
-            k: v for k, v in dict(subset["hyperparams"] or {}).items() if k not in _FREE_ON_RESUME
-        }
-        return json.loads(json.dumps(subset))
 
-    if comparable(stored) != comparable(record):
+def _comparable(config: Mapping[str, Any]) -> Any:
+    """What must not change between sessions: the :data:`_RESUME_KEYS` without :data:`_FREE_ON_RESUME`."""
+    subset = {k: config.get(k) for k in _RESUME_KEYS}
+    subset["hyperparams"] = {
+        k: v for k, v in dict(subset["hyperparams"] or {}).items() if k not in _FREE_ON_RESUME
+    }
+    return json.loads(json.dumps(subset))
+
+
+def _check_resumable(out: Path, record: Mapping[str, Any]) -> None:
+    if _comparable(_stored_config(out)) != _comparable(record):
         raise HyperparameterError(
             f"resume: out_dir={str(out)!r} was trained with another config or seed; resume with"
             " the same ones or choose another out_dir"
+        )
+
+
+@dataclass(frozen=True)
+class Session:
+    """One :meth:`Experiment.learn` call: where it ended, what it trained, whether it was interrupted.
+
+    Attributes:
+        num_timesteps: the model's env steps in total at the end.
+        steps: env steps trained in this session.
+        wall_time: seconds of the session (callbacks and evaluations included).
+        finished: local time of its end, ``YYYY-mm-ddTHH:MM:SS``.
+        interrupted: stopped by Ctrl-C or SIGTERM before the budget.
+    """
+
+    num_timesteps: int
+    steps: int
+    wall_time: float
+    finished: str
+    interrupted: bool
+
+    def state(self, budget: int) -> dict[str, Any]:
+        """Its entry in ``train_state.json`` (and its ``sessions`` list)."""
+        return {
+            "num_timesteps": self.num_timesteps,
+            "budget": budget,
+            "session_steps": self.steps,
+            "session_wall_time_s": round(self.wall_time, 2),
+            "session_steps_per_s": round(self.steps / self.wall_time, 1) if self.wall_time > 0 else None,
+            "finished": self.finished,
+        }
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One training run in ``out_dir``, as rl-baselines3-zoo's ``ExperimentManager``: set up, learn, save.
+
+    :meth:`run` does the three holding the directory's lock (:func:`train` is that call);
+    :meth:`setup` builds a new model or resumes the newest complete saved state,
+    :meth:`learn` trains to the budget, :meth:`save` publishes the final model and the state.
+
+    Attributes:
+        algo: a key of :data:`~baselines.rl.algos.ALGOS`.
+        hyperparams: a section from :func:`~baselines.rl.hyperparams.read_hyperparameters`.
+        out_dir: the run directory.
+        timesteps: total env-step budget (> 0); training stops at the first whole rollout at
+            or past it.
+        seed: seed of the algorithm and of the training envs (>= 0).
+        resume: continue from the newest complete state in ``out_dir``.
+        progress: a progress bar on a TTY, else plain periodic lines (through ``log``).
+        verbose: SB3 verbosity (0 silent, 1 rollout tables).
+        log: where progress lines go (None: stderr).
+
+    Raises:
+        HyperparameterError: non-positive ``timesteps`` or a negative ``seed`` (on creation).
+    """
+
+    algo: str
+    hyperparams: Mapping[str, Any]
+    out_dir: Path
+    timesteps: int
+    seed: int = 0
+    resume: bool = False
+    progress: bool = False
+    verbose: int = 0
+    log: Callable[[str], None] | None = None
+
+    def __post_init__(self) -> None:
+        check_positive_int("timesteps", self.timesteps)
+        check_non_negative_int("seed", self.seed)
+
+    @property
+    def record(self) -> dict[str, Any]:
+        """What identifies the run in ``config.yaml`` (a resume must match it but for the budget and ``vec_env``)."""
+        return {
+            "algo": self.algo,
+            "env": ENV_ID,
+            "seed": self.seed,
+            "hyperparams": {**self.hyperparams, "n_timesteps": self.timesteps},
+        }
+
+    def run(self) -> TrainResult:
+        """Set up (or resume), learn and save in ``out_dir`` (created), holding its lock.
+
+        A directory this call created and left without results is removed again.
+
+        Raises:
+            HyperparameterError: ``out_dir`` is not a directory, holds another run (without
+                ``resume``) or a different configuration, or SB3 rejected a value;
+                nothing is written then.
+            RunError: another process trains in ``out_dir``.
+            TrainingInterrupted: Ctrl-C or SIGTERM; a checkpoint of the current state was saved.
+        """
+        out = self.out_dir
+        if out.exists() and not out.is_dir():
+            raise HyperparameterError(f"out_dir={str(out)!r} exists and is not a directory")
+        created = not out.exists()
+        out.mkdir(parents=True, exist_ok=True)
+        try:
+            with training_lock(out):
+                return self._run_locked()
+        finally:
+            if created and {p.name for p in out.iterdir()} <= {LOCK_FILE}:
+                shutil.rmtree(out, ignore_errors=True)  # refused before writing: leave nothing behind
+
+    def _run_locked(self) -> TrainResult:
+        start = self.starting_state()
+        if start is not None and start[0] >= self.timesteps:
+            return self._already_trained(*start)
+        model = self.setup(start)
+        try:
+            session = self.learn(model)
+            self.save(model, session)
+        finally:
+            model.get_env().close()
+        out, wall = self.out_dir, session.wall_time
+        rate = session.steps / wall if wall > 0 else float("nan")
+        return TrainResult(out, out / MODEL_FILE, session.num_timesteps, session.steps, wall, rate)
+
+    def starting_state(self) -> tuple[int, Path] | None:
+        """``(env steps, path)`` of the saved state to continue (None: a new model), once ``out_dir`` passed the checks.
+
+        Without ``resume`` the directory must hold nothing but the lock note; with it, the
+        newest complete state of :func:`~baselines.rl.saving.latest_checkpoint`, after the
+        stored configuration was compared with :attr:`record` (a run stopped before writing
+        its config has nothing to compare with: it starts over).
+
+        Raises:
+            HyperparameterError: files without ``resume``, or another configuration.
+        """
+        out = self.out_dir
+        if not self.resume:
+            if any(p.name != LOCK_FILE for p in out.iterdir()):
+                raise HyperparameterError(
+                    f"out_dir={str(out)!r} already holds files (a training run?); pass resume=True"
+                    " (--resume) to continue it, or choose another out_dir"
+                )
+            return None
+        checkpoint = latest_checkpoint(out)
+        if checkpoint is not None or (out / CONFIG_FILE).is_file():
+            _check_resumable(out, self.record)
+        return checkpoint
+
+    def _already_trained(self, steps: int, path: Path) -> TrainResult:
+        """A run at its budget: nothing is trained; a missing or damaged final model is republished from ``path``."""
+        out = self.out_dir
+        if path != out / MODEL_FILE:
+            publish_final(out, path, None, {"num_timesteps": steps, "budget": self.timesteps})
+        return TrainResult(out, out / MODEL_FILE, steps, 0, 0.0, float("nan"))
+
+    def setup(self, start: tuple[int, Path] | None) -> Any:
+        """The model to train: new, or ``start``'s with its statistics (and replay buffer); the config written.
+
+        ``config.yaml`` is (re)written and ``curve.jsonl`` / ``eval.jsonl`` are cut back to
+        ``start``'s step (their later lines are redone). The caller closes the model's env.
+        """
+        import torch
+
+        torch.set_num_threads(1)
+        model = self._new_model() if start is None else self._load(*start)
+        try:
+            _write_yaml(
+                self.out_dir / CONFIG_FILE,
+                {**self.record, "system_info": _system_info(), "command": " ".join(sys.argv)},
+            )
+            for name in (CURVE_FILE, EVAL_FILE):
+                _truncate_jsonl(self.out_dir / name, 0 if start is None else start[0])
+        except BaseException:
+            model.get_env().close()
+            raise
+        return model
+
+    def _new_model(self) -> Any:
+        return build_model(
+            self.algo,
+            self.hyperparams,
+            self.seed,
+            verbose=self.verbose,
+            tensorboard_log=self._tensorboard_log,
+        )
+
+    def _load(self, steps_done: int, path: Path) -> Any:
+        """The saved state at ``path`` on a new training env, its statistics still updating."""
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        venv = VecNormalize.load(str(stats_path(path)), training_vec_env(self.hyperparams))
+        venv.training = True
+        venv.norm_reward = normalize_kwargs(self.hyperparams).get("norm_reward", True)
+        try:
+            model = algo_class(self.algo).load(
+                path, env=venv, device="cpu", verbose=self.verbose, tensorboard_log=self._tensorboard_log
+            )
+        except Exception:
+            venv.close()
+            raise
+        _restore_replay_buffer(model, path)
+        model.set_random_seed(self.seed + 7919 * (steps_done // 1000 + 1))  # fresh episodes
+        return model
+
+    @property
+    def _tensorboard_log(self) -> str:
+        return str(self.out_dir / TB_DIR)
+
+    def learn(self, model: Any) -> Session:
+        """Train ``model`` up to the budget with :meth:`callbacks`; Ctrl-C or SIGTERM ends the session early."""
+        before = int(model.num_timesteps)
+        began = time.perf_counter()
+        callback = self.callbacks()
+        interrupted = False
+        with raise_on_signals(lambda signum: KeyboardInterrupt()):
+            try:
+                if self.timesteps > before:
+                    model.learn(
+                        total_timesteps=self.timesteps - before,
+                        callback=callback,
+                        tb_log_name=TB_LOG_NAME,
+                        reset_num_timesteps=False,
+                        progress_bar=False,
+                    )
+            except KeyboardInterrupt:
+                interrupted = True
+        wall = time.perf_counter() - began
+        steps = int(model.num_timesteps)
+        return Session(steps, steps - before, wall, time.strftime("%Y-%m-%dT%H:%M:%S"), interrupted)
+
+    def callbacks(self) -> Any:
+        """One SB3 ``CallbackList``: learning curve, evaluations and checkpoints at rollout ends, progress."""
+        from stable_baselines3.common.callbacks import CallbackList
+
+        from baselines.rl.callbacks import (
+            AtRolloutEnd,
+            LearningCurve,
+            ProgressReport,
+            ProtocolEvaluation,
+            RotatingCheckpoints,
+        )
+
+        hp, out = self.hyperparams, self.out_dir
+        callbacks = [AtRolloutEnd(hp.get("curve_freq", 10_000), LearningCurve(out / CURVE_FILE))]
+        if hp["eval_freq"]:
+            evaluation = ProtocolEvaluation(
+                out / EVAL_FILE,
+                hp["conditions"],
+                hp["env_kwargs"],
+                hp["eval_trials"],
+                hp["eval_steps"],
+                hp["eval_seed"],
+            )
+            callbacks.append(AtRolloutEnd(hp["eval_freq"], evaluation))
+        saving = RotatingCheckpoints(
+            out / CHECKPOINT_DIR, hp["keep_checkpoints"], hp["save_replay_buffer"], self._record_checkpoint
+        )
+        callbacks.append(AtRolloutEnd(hp["checkpoint_freq"], saving))
+        callbacks.append(ProgressReport(self.timesteps, self.progress, self.log))
+        return CallbackList(callbacks)
+
+    def _record_checkpoint(self, steps: int) -> None:
+        write_state(self.out_dir, {"checkpoint_timesteps": steps, "budget": self.timesteps})
+
+    def save(self, model: Any, session: Session) -> None:
+        """Publish ``model`` as the final model, then ``train_state.json`` with ``session`` appended.
+
+        A second Ctrl-C or SIGTERM waits for the save. An interrupted session is saved as a
+        checkpoint first and published from it (``model.zip`` is always the newest state:
+        it evaluates, and resumes on its own).
+
+        Raises:
+            TrainingInterrupted: ``session`` was interrupted (after its state is saved).
+        """
+        out = self.out_dir
+        state = session.state(self.timesteps)
+        sessions = [*read_state(out).get("sessions", []), state]
+        if not session.interrupted:
+            with shield_signals():
+                publish_final(out, None, model, {**state, "sessions": sessions})
+            return
+        steps = session.num_timesteps
+        with shield_signals():
+            path = out / CHECKPOINT_DIR / f"model_{steps}_steps.zip"
+            path.parent.mkdir(exist_ok=True)
+            save_model(model, path, replay_buffer=bool(self.hyperparams["save_replay_buffer"]))
+            publish_final(out, path, None, {**state, "checkpoint_timesteps": steps, "sessions": sessions})
+        raise TrainingInterrupted(
+            f"training interrupted at {steps} of {self.timesteps} env steps; the state is saved"
+            f" ({out / MODEL_FILE} and {path.parent}), continue with --resume (same --out {str(out)!r})"
         )
 
 
@@ -330,7 +574,7 @@ def train(
     verbose: int = 0,
     log: Callable[[str], None] | None = None,
 ) -> TrainResult:
-    """Train ``algo`` into ``out_dir`` up to ``timesteps`` env steps in total.
+    """Train ``algo`` into ``out_dir`` up to ``timesteps`` env steps in total: :meth:`Experiment.run`.
 
     Args:
         algo: a key of :data:`~baselines.rl.algos.ALGOS`.
@@ -353,127 +597,16 @@ def train(
         RunError: another process trains in ``out_dir``.
         TrainingInterrupted: Ctrl-C or SIGTERM; a checkpoint of the current state was saved.
     """
-    timesteps = hyperparams["n_timesteps"] if timesteps is None else timesteps
-    check_positive_int("timesteps", timesteps)
-    check_non_negative_int("seed", seed)
-    out = Path(out_dir)
-    record = {
-        "algo": algo,
-        "env": ENV_ID,
-        "seed": seed,
-        "hyperparams": {**hyperparams, "n_timesteps": timesteps},
-    }
-    if out.exists() and not out.is_dir():
-        raise HyperparameterError(f"out_dir={str(out)!r} exists and is not a directory")
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    try:
-        with training_lock(out):
-            return _train_locked(
-                algo, hyperparams, out, timesteps, seed, record, resume, progress, verbose, log
-            )
-    finally:
-        if created and {p.name for p in out.iterdir()} <= {LOCK_FILE}:
-            shutil.rmtree(out, ignore_errors=True)  # refused before writing: leave nothing behind
-
-
-def _train_locked(
-    algo: str,
-    hyperparams: Mapping[str, Any],
-    out: Path,
-    timesteps: int,
-    seed: int,
-    record: Mapping[str, Any],
-    resume: bool,
-    progress: bool,
-    verbose: int,
-    log: Callable[[str], None] | None,
-) -> TrainResult:
-    import torch
-
-    if not resume and any(p.name != LOCK_FILE for p in out.iterdir()):
-        raise HyperparameterError(
-            f"out_dir={str(out)!r} already holds files (a training run?); pass resume=True"
-            " (--resume) to continue it, or choose another out_dir"
-        )
-    checkpoint = latest_checkpoint(out) if resume else None
-    if resume and (checkpoint is not None or (out / CONFIG_FILE).is_file()):
-        # (a run stopped before writing its config has nothing to check against: it starts over)
-        _check_resumable(out, record)
-        if checkpoint is not None and checkpoint[0] >= timesteps:
-            steps, path = checkpoint
-            if path != out / MODEL_FILE:  # the final model is missing or damaged: publish the checkpoint
-                publish_final(out, path, None, {"num_timesteps": steps, "budget": timesteps})
-            return TrainResult(out, out / MODEL_FILE, steps, 0, 0.0, float("nan"))
-    torch.set_num_threads(1)
-    tensorboard_log = str(out / TB_DIR)
-    if checkpoint is not None:
-        steps_done, path = checkpoint
-        model = _load_checkpoint(
-            algo, hyperparams, path, seed, steps_done, verbose=verbose, tensorboard_log=tensorboard_log
-        )
-    else:
-        model = build_model(algo, hyperparams, seed, verbose=verbose, tensorboard_log=tensorboard_log)
-    venv = model.get_env()
-    from baselines.rl.callbacks import ProgressReport
-
-    try:
-        _write_yaml(
-            out / CONFIG_FILE, {**record, "system_info": _system_info(), "command": " ".join(sys.argv)}
-        )
-        done_before = checkpoint[0] if checkpoint is not None else 0
-        for name in (CURVE_FILE, EVAL_FILE):
-            _truncate_jsonl(out / name, done_before)
-        before = int(model.num_timesteps)
-        began = time.perf_counter()
-
-        def on_checkpoint(steps: int) -> None:
-            write_state(out, {"checkpoint_timesteps": steps, "budget": timesteps})
-
-        callback = _callbacks(hyperparams, out, on_checkpoint)
-        callback.callbacks.append(ProgressReport(timesteps, progress, log))
-        interrupted = None
-        with raise_on_signals(lambda signum: KeyboardInterrupt()):
-            try:
-                if timesteps > before:
-                    model.learn(
-                        total_timesteps=timesteps - before,
-                        callback=callback,
-                        tb_log_name=TB_LOG_NAME,
-                        reset_num_timesteps=False,
-                        progress_bar=False,
-                    )
-            except KeyboardInterrupt:
-                interrupted = int(model.num_timesteps)
-        wall = time.perf_counter() - began
-        done = int(model.num_timesteps) - before
-        session = {
-            "num_timesteps": int(model.num_timesteps),
-            "budget": timesteps,
-            "session_steps": done,
-            "session_wall_time_s": round(wall, 2),
-            "session_steps_per_s": round(done / wall, 1) if wall > 0 else None,
-            "finished": time.strftime("%Y-%m-%dT%H:%M:%S"),
-        }
-        sessions = [*read_state(out).get("sessions", []), session]
-        if interrupted is not None:
-            with shield_signals():
-                path = out / CHECKPOINT_DIR / f"model_{interrupted}_steps.zip"
-                path.parent.mkdir(exist_ok=True)
-                save_model(model, path, replay_buffer=bool(hyperparams["save_replay_buffer"]))
-                # model.zip is always the newest state: it evaluates, and resumes on its own
-                publish_final(
-                    out, path, None, {**session, "checkpoint_timesteps": interrupted, "sessions": sessions}
-                )
-            raise TrainingInterrupted(
-                f"training interrupted at {interrupted} of {timesteps} env steps; the state is saved"
-                f" ({out / MODEL_FILE} and {path.parent}), continue with --resume (same --out {str(out)!r})"
-            )
-        with shield_signals():
-            publish_final(out, None, model, {**session, "sessions": sessions})
-    finally:
-        venv.close()
-    return TrainResult(
-        out, out / MODEL_FILE, int(model.num_timesteps), done, wall, done / wall if wall > 0 else float("nan")
+    budget = hyperparams["n_timesteps"] if timesteps is None else timesteps
+    experiment = Experiment(
+        algo,
+        hyperparams,
+        Path(out_dir),
+        budget,
+        seed,
+        resume=resume,
+        progress=progress,
+        verbose=verbose,
+        log=log,
     )
-
+    return experiment.run()
