@@ -49,11 +49,11 @@ def _ppo(overrides: dict) -> object:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from baselines.rl.train import _vec_env
+    from baselines.rl.envs import training_vec_env
 
     torch.set_num_threads(1)
     hp = read_hyperparameters("ppo", overrides={**overrides, "eval_freq": 0})
-    venv = VecNormalize(_vec_env(hp), **normalize_kwargs(hp))
+    venv = VecNormalize(training_vec_env(hp), **normalize_kwargs(hp))
     return PPO(env=venv, seed=0, device="cpu", verbose=0, **algo_kwargs(hp))
 
 
