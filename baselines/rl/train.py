@@ -194,7 +194,7 @@ def _restore_replay_buffer(model: Any, start: Path) -> None:
     """Load the replay buffer saved beside ``start`` into an off-policy ``model``; without one, refill it."""
     if not hasattr(model, "load_replay_buffer"):
         return
-    # KNOWN BUG, fixed by a later issue: after SIGTERM, start is model.zip (no buffer), not its checkpoint
+    # KNOWN BUG (a later issue): model.zip wins a step tie with its checkpoint (SIGTERM) and has no buffer
     buffer = replay_buffer_path(start)
     if buffer.is_file():
         model.load_replay_buffer(buffer)
