@@ -14,8 +14,11 @@ One module per concept, each thin over stable-baselines3:
   benchmark's policy (the ``ppo`` and ``sac`` agents).
 * :mod:`~baselines.rl.callbacks`: learning curve, protocol evaluation and checkpoints at
   rollout ends.
-* :mod:`~baselines.rl.saving`: atomic saves (a model before its statistics, digests last).
-* :mod:`~baselines.rl.train`: training, resuming, the run directory and its lock.
+* :mod:`~baselines.rl.saving`: a training directory's models: checkpoints, the final model
+  and its digests (a model before its statistics, the state last), written through
+  :mod:`toolreach_env.benchmark.files`.
+* :mod:`~baselines.rl.train`: the experiment object (``Experiment``: set up or resume, learn,
+  save, in rl-baselines3-zoo's spirit), the run directory and its lock; ``train()`` runs one.
 * :mod:`~baselines.rl.commands`: the ``toolreach train`` subcommand (alias ``train-ppo``).
 
 Importing the package imports neither torch nor stable-baselines3; each module imports them

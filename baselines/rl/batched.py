@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
+from toolreach_env import MAX_EPISODE_STEPS
 from toolreach_env.vector import ToolReachVectorEnv
 
 __all__ = ["BatchedVecEnv"]
@@ -27,7 +28,7 @@ class BatchedVecEnv(VecEnv):
         n_envs: sub-envs.
         conditions: conditions each episode draws from, uniformly.
         env_kwargs: extra ``ToolReachEnv`` arguments (``obs_mode`` is always ``"vector"``).
-        max_episode_steps: env steps per episode.
+        max_episode_steps: env steps per episode (default the protocol's trial length).
         speed_levels: the protocol's speed levels drawn per episode (None: the env's own draw).
         seed_transform: ``seed(s)`` seeds sub-env ``i`` with ``seed_transform(s + i)``
             (training passes :func:`~baselines.rl.envs.training_seed`, as its subprocess
@@ -39,7 +40,7 @@ class BatchedVecEnv(VecEnv):
         n_envs: int,
         conditions: Sequence[str],
         env_kwargs: dict[str, Any] | None = None,
-        max_episode_steps: int = 3000,
+        max_episode_steps: int = MAX_EPISODE_STEPS,
         speed_levels: int | None = None,
         seed_transform: Callable[[int], int] | None = None,
     ) -> None:

@@ -58,6 +58,15 @@ def add_train(commands: Any, name: str = "train", algo: str | None = None) -> No
             default="ppo",
             help=f"one of {', '.join(ALGOS)} (default ppo)",
         )
+    _add_run_options(parser)
+    _add_ray_options(parser)
+    _add_setting_options(parser)
+    _add_session_options(parser)
+    parser.set_defaults(handler=_train, **({"algo": algo} if algo else {}))
+
+
+def _add_run_options(parser: argparse.ArgumentParser) -> None:
+    """What is trained where: budget, seed, run directory."""
     parser.add_argument(
         "--timesteps",
         type=positive_int,
@@ -69,6 +78,10 @@ def add_train(commands: Any, name: str = "train", algo: str | None = None) -> No
         type=Path,
         help="run directory (default models/ALGO/seed<SEED>; with --backend ray models/tune-ALGO)",
     )
+
+
+def _add_ray_options(parser: argparse.ArgumentParser) -> None:
+    """``--backend ray``: each seed a Ray Tune trial."""
     parser.add_argument(
         "--backend",
         type=_choice("--backend", ("local", "ray")),
@@ -90,6 +103,10 @@ def add_train(commands: Any, name: str = "train", algo: str | None = None) -> No
         metavar="N",
         help="with --backend ray: CPUs of the local Ray instance",
     )
+
+
+def _add_setting_options(parser: argparse.ArgumentParser) -> None:
+    """The hyperparameters: a file, single overrides, the vectorised env."""
     parser.add_argument(
         "--config", type=Path, help="hyperparameter file (default baselines/rl/hyperparams/ALGO.yml)"
     )
@@ -104,6 +121,10 @@ def add_train(commands: Any, name: str = "train", algo: str | None = None) -> No
         type=_choice("--vec-env", VEC_ENVS),
         help="batched (every scene in this process) or subproc (one worker process each); default: the file's vec_env",
     )
+
+
+def _add_session_options(parser: argparse.ArgumentParser) -> None:
+    """How this call runs: resume, progress output, SB3's verbosity."""
     parser.add_argument(
         "--resume",
         action="store_true",
@@ -118,7 +139,6 @@ def add_train(commands: Any, name: str = "train", algo: str | None = None) -> No
         "--progress", action="store_true", help=argparse.SUPPRESS
     )  # the old flag: now the default
     parser.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (default 0)")
-    parser.set_defaults(handler=_train, **({"algo": algo} if algo else {}))
 
 
 def add_train_command(commands: Any) -> None:

@@ -4,7 +4,7 @@
 # Every key is the zoo's own (env_wrapper, normalize, n_envs, n_timesteps, monitor_kwargs,
 # policy_kwargs as a Python string) or a keyword argument of stable_baselines3.PPO.
 # The values are those of the committed PPO baseline (baselines/rl/hyperparams/ppo.yml,
-# docs/ppo.md), which was trained on the three moving conditions at once; here each id is
+# docs/rl.md), which was trained on the three moving conditions at once; here each id is
 # trained on its own condition, with no further tuning.
 
 vector: &vector

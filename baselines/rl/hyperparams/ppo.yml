@@ -1,7 +1,7 @@
 # PPO hyperparameters of the RL baselines, in rl-baselines3-zoo's layout: one section per
 # training env; in it, every key is a keyword argument of stable_baselines3.PPO, passed
 # through unchanged, or one of the training keys (baselines/rl/hyperparams.py:TRAINING_KEYS).
-# Names are checked: an unknown key is an error. See docs/ppo.md for where the values come
+# Names are checked: an unknown key is an error. See docs/rl.md for where the values come
 # from and what was tried.
 ToolReachMixed-v0:
   # ---- training keys
@@ -29,7 +29,7 @@ ToolReachMixed-v0:
   eval_seed: 1000           # base seed of the evaluation set (the benchmark uses seed 0)
 
   # ---- stable_baselines3.PPO
-  # Tuned briefly (docs/ppo.md): the rl-zoo PPO settings for Reacher (short horizon
+  # Tuned briefly (docs/rl.md): the rl-zoo PPO settings for Reacher (short horizon
   # gamma 0.9, lambda 1.0, lr 1.04e-4, clip 0.3, 5 epochs, vf_coef 0.95, max_grad_norm 0.9)
   # beat the MuJoCo-style defaults (gamma 0.99 / 0.995) on 200k-step runs; relu MLP with
   # 128 units (the 256-unit version tried does not fit 3 models in the 5 MB budget).

@@ -16,7 +16,7 @@ ToolReachMixed-v0:
   max_episode_steps: 3000
   checkpoint_freq: 100000
   keep_checkpoints: 2
-  save_replay_buffer: true  # the newest checkpoint keeps the buffer (~40 MB at 300k transitions)
+  save_replay_buffer: true  # the newest checkpoint keeps the buffer (~92 MB at 300k transitions)
   curve_freq: 10000
   eval_freq: 100000
   eval_trials: 9
