@@ -58,6 +58,13 @@ def status(run: Path) -> dict[str, Any]:
     }
 
 
+def _fmt(value: float | int | None, digits: int = 1) -> str:
+    """A table cell: ``-`` for unknown, thousands separated, floats to ``digits`` places."""
+    if value is None:
+        return "-"
+    return f"{value:,.{digits}f}" if isinstance(value, float) else f"{value:,}"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--root", type=Path, default=ROOT / "models")
@@ -72,10 +79,9 @@ def main() -> None:
     )
     print("|---|---:|---:|---:|---:|---:|---|")
     for r in rows:
-        fmt = lambda v, d=1: "-" if v is None else (f"{v:,.{d}f}" if isinstance(v, float) else f"{v:,}")  # noqa: E731
         print(
-            f"| {r['run']} | {fmt(r['env_steps'])} | {fmt(r['budget'])} | {r['evaluations']} |"
-            f" {fmt(r['success'])} | {fmt(r['gain_last_20pct'])} | {'yes' if r['plateau'] else 'no'} |"
+            f"| {r['run']} | {_fmt(r['env_steps'])} | {_fmt(r['budget'])} | {r['evaluations']} |"
+            f" {_fmt(r['success'])} | {_fmt(r['gain_last_20pct'])} | {'yes' if r['plateau'] else 'no'} |"
         )
 
 

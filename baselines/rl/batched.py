@@ -64,6 +64,7 @@ class BatchedVecEnv(VecEnv):
             transform = self._seed_transform or int
             seeds = [None if s is None else transform(s) for s in self._seeds]
         options = self._options if any(self._options) else None
+        obs: np.ndarray
         obs, _ = self.venv.reset(seed=seeds, options=options)
         self._reset_seeds()
         self._reset_options()
@@ -92,7 +93,7 @@ class BatchedVecEnv(VecEnv):
 
     # The batched env has no per-sub-env objects to address: attributes are the vector env's.
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        return [getattr(self.venv, attr_name)] * len(self._get_indices(indices))
+        return [getattr(self.venv, attr_name)] * len(list(self._get_indices(indices)))
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         setattr(self.venv, attr_name, value)
@@ -101,7 +102,7 @@ class BatchedVecEnv(VecEnv):
         self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
     ) -> list[Any]:
         result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
-        return [result] * len(self._get_indices(indices))
+        return [result] * len(list(self._get_indices(indices)))
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
-        return [False] * len(self._get_indices(indices))
+        return [False] * len(list(self._get_indices(indices)))

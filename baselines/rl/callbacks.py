@@ -48,7 +48,7 @@ class LearningCurve(BaseCallback):
         self.path = path
 
     def _on_step(self) -> bool:
-        returns = [float(info["r"]) for info in self.model.ep_info_buffer]
+        returns = [float(info["r"]) for info in self.model.ep_info_buffer or ()]
         row = {
             "steps": int(self.model.num_timesteps),
             "ep_return_mean": float(np.mean(returns)) if returns else None,

@@ -82,7 +82,9 @@ class MixedConditionEnv(gym.Env):
         self.observation_space = self._envs[0].observation_space
         self.action_space = self._envs[0].action_space
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=None if seed is None else training_seed(seed))
         if seed is not None:
             self._seeded = [False] * len(self._envs)
@@ -100,7 +102,7 @@ class MixedConditionEnv(gym.Env):
         obs, info = env.reset(seed=sub_seed, options=options)
         return obs, {**info, "condition": condition}
 
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         return self._envs[self._active].step(action)
 
     def close(self) -> None:
@@ -140,20 +142,18 @@ def make_training_vec_env(
     if vec_env == "batched":
         from baselines.rl.batched import BatchedVecEnv
 
-        venv = BatchedVecEnv(
+        batched = BatchedVecEnv(
             n_envs, tuple(conditions), dict(env_kwargs), max_episode_steps, speed_levels, training_seed
         )
-        return VecMonitor(venv)
+        return VecMonitor(batched)
     if vec_env != "subproc":
         raise ValueError(f"vec_env={vec_env!r} is invalid: expected one of {', '.join(VEC_ENVS)}")
     make = functools.partial(
         make_training_env, tuple(conditions), dict(env_kwargs), max_episode_steps, speed_levels
     )
     if n_envs == 1:
-        venv = DummyVecEnv([make])
-    else:
-        venv = SubprocVecEnv([make] * n_envs, start_method="spawn")
-    return VecMonitor(venv)
+        return VecMonitor(DummyVecEnv([make]))
+    return VecMonitor(SubprocVecEnv([make] * n_envs, start_method="spawn"))
 
 
 def training_vec_env(hyperparams: Mapping[str, Any]) -> Any:

@@ -110,7 +110,7 @@ def _vec_env(name: str, value: Any) -> str:
 
     if value not in VEC_ENVS:
         raise HyperparameterError(f"{name}={value!r} is invalid: expected one of {', '.join(VEC_ENVS)}")
-    return value
+    return str(value)
 
 
 def _bool(name: str, value: Any) -> bool:

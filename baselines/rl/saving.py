@@ -83,7 +83,8 @@ def final_model_intact(out_dir: str | os.PathLike[str]) -> int | None:
         state["model_sha256"] != file_sha256(model) or state.get("stats_sha256") != file_sha256(stats)
     ):
         return None
-    return state["num_timesteps"]
+    steps: int = state["num_timesteps"]
+    return steps
 
 
 def latest_checkpoint(out_dir: str | os.PathLike[str]) -> tuple[int, Path] | None:

@@ -501,7 +501,7 @@ class Experiment:
 
     def callbacks(self) -> Any:
         """One SB3 ``CallbackList``: learning curve, evaluations and checkpoints at rollout ends, progress."""
-        from stable_baselines3.common.callbacks import CallbackList
+        from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
         from baselines.rl.callbacks import (
             AtRolloutEnd,
@@ -512,7 +512,9 @@ class Experiment:
         )
 
         hp, out = self.hyperparams, self.out_dir
-        callbacks = [AtRolloutEnd(hp.get("curve_freq", 10_000), LearningCurve(out / CURVE_FILE))]
+        callbacks: list[BaseCallback] = [
+            AtRolloutEnd(hp.get("curve_freq", 10_000), LearningCurve(out / CURVE_FILE))
+        ]
         if hp["eval_freq"]:
             evaluation = ProtocolEvaluation(
                 out / EVAL_FILE,
