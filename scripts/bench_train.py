@@ -11,9 +11,11 @@ Two measurements, each interleaved round by round so that a busy machine slows b
    learner does the same work per env step). Env steps per second of ``model.learn``'s wall
    time (process start-up excluded: one rollout is learnt before the clock starts).
 2. **Env stepping**: the batched vector-observation env (32 scenes, random actions, mixed
-   conditions) against bare pymunk of the same 32 scenes (each scene in its own space, as
-   ``ToolReachEnv`` builds it, ``space.step`` called ``frame_skip`` times per env step with
-   the motors running), and the single env's ``step`` for reference.
+   conditions) against bare pymunk of 32 scenes drawn alike (the three conditions in turn,
+   protocol speeds, starts from ``ToolReachEnv.start_state``; each scene in its own space,
+   as ``ToolReachEnv`` builds it, ``space.step`` called ``frame_skip`` times per env step
+   with the motors running), and the single env's ``step`` for reference. Only public API
+   of the world: the batch's ``config``, the env's ``start_state``, ``physics.scene_from_start``.
 
 Prints a table and writes JSON. Ratios measured in one run are what to quote (the machine may
 be shared); the absolute rates move with the load.
@@ -22,12 +24,12 @@ be shared); the absolute rates move with the load.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -35,16 +37,23 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
 from baselines.rl.hyperparams import algo_kwargs, normalize_kwargs, read_hyperparameters  # noqa: E402
 from toolreach_env import ToolReachEnv  # noqa: E402
+from toolreach_env.benchmark.files import write_json  # noqa: E402
 from toolreach_env.conditions import BENCHMARK_CONDITIONS  # noqa: E402
-from toolreach_env.vector import ToolReachVectorEnv, scene_from_start  # noqa: E402
+from toolreach_env.config import EnvConfig  # noqa: E402
+from toolreach_env.physics import SceneConfig, scene_from_start  # noqa: E402
+from toolreach_env.vector import ToolReachVectorEnv, speed_options  # noqa: E402
 
-SETUPS = {
+SPEED_LEVELS = 9
+"""The protocol's speed levels (0..8 px/step), as training draws them."""
+BARE = "bare pymunk (scenes drawn alike)"
+
+SETUPS: dict[str, dict[str, Any]] = {
     "subproc (4 workers, n_steps 512)": {"vec_env": "subproc", "n_envs": 4, "n_steps": 512},
     "batched (32 scenes, n_steps 64)": {"vec_env": "batched", "n_envs": 32, "n_steps": 64},
 }
 
 
-def _ppo(overrides: dict) -> object:
+def _ppo(overrides: dict[str, Any]) -> Any:
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
@@ -57,7 +66,7 @@ def _ppo(overrides: dict) -> object:
     return PPO(env=venv, seed=0, device="cpu", verbose=0, **algo_kwargs(hp))
 
 
-def bench_training(steps: int, rounds: int) -> dict:
+def bench_training(steps: int, rounds: int) -> dict[str, Any]:
     models = {name: _ppo(cfg) for name, cfg in SETUPS.items()}
     for model in models.values():
         model.learn(2048, reset_num_timesteps=False)  # warm-up: workers started, buffers allocated
@@ -82,8 +91,14 @@ def bench_training(steps: int, rounds: int) -> dict:
     return out
 
 
+def _vector_env(n_envs: int) -> ToolReachVectorEnv:
+    return ToolReachVectorEnv(
+        n_envs, BENCHMARK_CONDITIONS, obs_mode="vector", speed_levels=SPEED_LEVELS, mix_single=True
+    )
+
+
 def _env_rate(n_envs: int, steps: int) -> float:
-    vec = ToolReachVectorEnv(n_envs, BENCHMARK_CONDITIONS, obs_mode="vector", speed_levels=9, mix_single=True)
+    vec = _vector_env(n_envs)
     vec.reset(seed=0)
     actions = np.random.default_rng(0).uniform(-1, 1, size=(steps, n_envs, 4)).astype(np.float32)
     t0 = time.perf_counter()
@@ -94,11 +109,36 @@ def _env_rate(n_envs: int, steps: int) -> float:
     return rate
 
 
+def _scene_config(config: EnvConfig) -> SceneConfig:
+    """The physics settings of ``config``, as ``ToolReachEnv`` builds its scenes (joint limits in rad)."""
+    return SceneConfig(
+        link_lengths=config.link_lengths,
+        tool_length=config.tool_length,
+        ball_radius=config.ball_radius,
+        arena_size=config.arena_size,
+        grasp_radius=config.grasp_radius,
+        frame_skip=config.frame_skip,
+        step_dt=config.step_dt,
+        motor_max_force=config.motor_max_force,
+        solver_iterations=config.solver_iterations,
+        pivot_error_bias=config.pivot_error_bias,
+        joint_limits=config.joint_limit_radians,
+    )
+
+
 def _bare_rate(n_envs: int, steps: int) -> float:
-    vec = ToolReachVectorEnv(n_envs, BENCHMARK_CONDITIONS, obs_mode="vector", speed_levels=9, mix_single=True)
-    vec.reset(seed=0)
-    config = vec._scenes.config
-    scenes = [scene_from_start(config, vec._templates[i][vec._active[i]]._start) for i in range(n_envs)]
+    vec = _vector_env(n_envs)
+    config = vec.config  # the batch's settings: the scenes below are built with the same ones
+    vec.close()
+    scene_config = _scene_config(config)
+    scenes = []
+    for i in range(n_envs):
+        condition = BENCHMARK_CONDITIONS[i % len(BENCHMARK_CONDITIONS)]
+        env = ToolReachEnv(condition=condition, obs_mode="vector")
+        env.reset(seed=i)
+        level = int(env.np_random.integers(SPEED_LEVELS))
+        scenes.append(scene_from_start(scene_config, env.start_state(speed_options(condition, level))))
+        env.close()
     for scene in scenes:
         scene.set_joint_velocities([0.5 * 0.05] * 4)  # motors running
     spaces = [scene.space for scene in scenes]
@@ -121,17 +161,17 @@ def _single_rate(steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def bench_stepping(n_envs: int, steps: int, rounds: int) -> dict:
+def bench_stepping(n_envs: int, steps: int, rounds: int) -> dict[str, Any]:
     rows: dict[str, list[float]] = {
-        "bare pymunk (same scenes)": [],
+        BARE: [],
         "batched env, vector obs": [],
         "single env.step, vector obs": [],
     }
     for _ in range(rounds):
-        rows["bare pymunk (same scenes)"].append(_bare_rate(n_envs, steps))
+        rows[BARE].append(_bare_rate(n_envs, steps))
         rows["batched env, vector obs"].append(_env_rate(n_envs, steps))
         rows["single env.step, vector obs"].append(_single_rate(n_envs * steps // 4))
-    bare = rows["bare pymunk (same scenes)"]
+    bare = rows[BARE]
     return {
         name: {
             "scene_steps_per_s": statistics.median(values),
@@ -143,7 +183,7 @@ def bench_stepping(n_envs: int, steps: int, rounds: int) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--steps", type=int, default=40960, help="PPO env steps per setup and round")
     parser.add_argument("--rounds", type=int, default=2, help="interleaved rounds of each measurement")
     parser.add_argument("--env-steps", type=int, default=500, help="batch steps per stepping round")
@@ -173,9 +213,7 @@ def main() -> None:
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "load_avg": os.getloadavg()},
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(result, indent=2) + "\n")
-    tmp.replace(args.out)
+    write_json(args.out, result)
     print(f"\n-> {args.out}")
 
 
