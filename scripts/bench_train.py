@@ -97,8 +97,8 @@ def _env_rate(n_envs: int, steps: int) -> float:
 def _bare_rate(n_envs: int, steps: int) -> float:
     vec = ToolReachVectorEnv(n_envs, BENCHMARK_CONDITIONS, obs_mode="vector", speed_levels=9, mix_single=True)
     vec.reset(seed=0)
-    config = vec._scenes.config
-    scenes = [scene_from_start(config, vec._templates[i][vec._active[i]]._start) for i in range(n_envs)]
+    config = vec.config
+    scenes = [scene_from_start(config, vec.episode_start(i)) for i in range(n_envs)]
     for scene in scenes:
         scene.set_joint_velocities([0.5 * 0.05] * 4)  # motors running
     spaces = [scene.space for scene in scenes]

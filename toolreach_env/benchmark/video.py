@@ -91,7 +91,7 @@ def record_trial_video(
 
     from toolreach_env.rendering import Renderer, surface_to_array
 
-    renderer = Renderer(first.env.unwrapped._arena_size, 650, "rgb_array")
+    renderer = Renderer(first.env.unwrapped.config.arena_size, 650, "rgb_array")
     pygame.font.init()
     font = pygame.font.Font(None, 22)
     overlay_fn = getattr(first.policy, "overlay", None)
