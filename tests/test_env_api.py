@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 
@@ -11,7 +12,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import toolreach_env
-from toolreach_env import ENV_IDS, ToolReachEnv
+from toolreach_env import ENV_IDS, EnvConfig, ToolReachEnv
 
 
 @pytest.mark.parametrize("env_id", sorted(ENV_IDS))
@@ -225,3 +226,49 @@ def test_speed_option_for_a_static_object_is_rejected() -> None:
         match=r"options\['tool_speed'\]=3 is invalid: condition='moving_ball' keeps the tool static",
     ):
         env.reset(seed=0, options={"tool_speed": 3})
+
+
+def test_config_is_the_validated_frozen_record_of_the_arguments() -> None:
+    env = gym.make("toolreach/ToolReachMovingBall-v0", ball_speed=4, link_lengths=[100, 140, 180, 80])
+    config = env.unwrapped.config
+    assert isinstance(config, EnvConfig)
+    assert (config.condition, config.ball_speed, config.link_lengths) == (
+        "moving_ball",
+        4.0,
+        (100.0, 140.0, 180.0, 80.0),
+    )
+    assert (config.arena_size, config.half_width, config.max_joint_speed, config.obs_mode) == (
+        1300.0,
+        650.0,
+        0.05,
+        "dict",
+    )
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        config.arena_size = 2000.0
+    with pytest.raises(AttributeError):
+        env.unwrapped.config = EnvConfig()
+    assert EnvConfig(condition="moving_ball", ball_speed=4, link_lengths=[100, 140, 180, 80]) == config
+    with pytest.raises(
+        ValueError, match=r"arena_size=10 is invalid: expected a float in \[1300, 100000\] px"
+    ):
+        EnvConfig(arena_size=10)
+    assert EnvConfig(start_angles=(90, 0, 0, 0)).start_radians == (math.pi / 2, 0.0, 0.0, 0.0)
+    assert EnvConfig(start_angles="random").start_radians is None
+
+
+def test_info_holds_the_reward_terms_and_the_reward_is_made_of_them() -> None:
+    dense, sparse = ToolReachEnv(condition="static"), ToolReachEnv(condition="static", reward_mode="sparse")
+    for env in (dense, sparse):
+        _, info = env.reset(seed=3)
+        assert {"reward_reach", "reward_track", "reward_success"} <= info.keys()
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        action = rng.uniform(-1, 1, 4)
+        _, r_dense, _, _, info = dense.step(action)
+        _, r_sparse, _, _, sparse_info = sparse.step(action)
+        assert info["reward_reach"] == -info["hand_to_origin"] / 650.0
+        assert info["reward_track"] == 1.0 - info["tip_to_ball"] / 650.0
+        assert r_dense == min(
+            2.0, max(-2.0, info["reward_track"] if info["grasped"] else info["reward_reach"])
+        )
+        assert r_sparse == sparse_info["reward_success"] == float(sparse_info["is_success"])

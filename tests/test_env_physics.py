@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from toolreach_env import ToolReachEnv
+from toolreach_env import ToolReachEnv, physics
+from toolreach_env.planar import wrap_angle
 
 
 def _link_frame(obs: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -128,3 +129,29 @@ def test_joint_limits_option_bounds_the_joints() -> None:
         obs, *_ = env.step(np.array([-1.0, 1.0, 1.0, -1.0]))
     angles = np.rad2deg(obs["joint_angles"])
     np.testing.assert_allclose(angles, [-90, 30, 30, -30], atol=1.5)
+
+
+def test_the_state_layout_names_tile_the_26_floats_in_order() -> None:
+    names = [physics.ANGLES, physics.SPINS, physics.LINK_ENDS, physics.TOOL_POINTS, physics.TOOL_VELOCITY]
+    names += [physics.BALL, physics.BALL_VELOCITY]
+    assert [s.start for s in names[1:]] == [s.stop for s in names[:-1]]
+    assert names[0].start == 0 and names[-1].stop == physics.STATE_SIZE == 26
+    assert physics.HAND == slice(physics.LINK_ENDS.stop - 2, physics.LINK_ENDS.stop)
+    assert (physics.TOOL_ORIGIN.start, physics.TOOL_TIP.stop) == (
+        physics.TOOL_POINTS.start,
+        physics.TOOL_POINTS.stop,
+    )
+    env = ToolReachEnv(condition="moving_both")
+    obs, _ = env.reset(seed=0)
+    state = env.unwrapped.scene.state
+    np.testing.assert_allclose(state[physics.HAND], obs["link_positions"][-1], atol=1e-3)
+    np.testing.assert_allclose(state[physics.TOOL_TIP], obs["tool"][1], atol=1e-3)
+    np.testing.assert_allclose(state[physics.BALL], obs["ball"], atol=1e-3)
+
+
+def test_wrap_angle_gives_floats_and_arrays_the_same_bits() -> None:
+    angles = np.random.default_rng(0).uniform(-20.0, 20.0, 1000)
+    wrapped = wrap_angle(angles)
+    assert all(wrap_angle(float(a)) == w for a, w in zip(angles, wrapped, strict=True))
+    assert np.all((wrapped >= -np.pi) & (wrapped < np.pi))
+    assert wrap_angle(190.0, 180.0) == -170.0

@@ -9,6 +9,7 @@ from gymnasium.utils.env_checker import check_env
 
 import toolreach_env
 from toolreach_env import GOAL_ENV_IDS, ToolReachGoalEnv
+from toolreach_env.goal import ToolReachGoalVectorEnv
 
 
 @pytest.mark.parametrize("env_id", sorted(GOAL_ENV_IDS))
@@ -101,3 +102,46 @@ def test_sac_with_her_trains_on_the_goal_env():
     )
     np.testing.assert_array_equal(recomputed, batch.rewards.numpy().ravel())
     env.close()
+
+
+def _assert_same_goal_step(single: tuple, batched: tuple) -> None:
+    obs, reward, info = single
+    b_obs, b_reward, b_info = batched
+    for key in obs:
+        assert b_obs[key].dtype == obs[key].dtype and b_obs[key].tobytes() == obs[key].tobytes(), key
+    assert reward is None or b_reward == reward
+    assert b_info.keys() == {*info, "condition"}
+    for key in info:
+        assert b_info[key] == info[key], key
+
+
+@pytest.mark.parametrize(("condition", "reward_mode"), [("static", "sparse"), ("moving_ball", "dense")])
+def test_batched_goal_env_plays_the_single_goal_envs_episodes(condition, reward_mode):
+    n, horizon, steps = 3, 60, 130
+    vec = ToolReachGoalVectorEnv(
+        n, condition, reward_mode=reward_mode, max_episode_steps=horizon, grasp_radius=60.0
+    )
+    singles = [ToolReachGoalEnv(condition, reward_mode=reward_mode, grasp_radius=60.0) for _ in range(n)]
+
+    def row(obs, reward, info, i):
+        infos = {key: value[i] for key, value in info.items() if not key.startswith(("_", "final_"))}
+        return {key: value[i] for key, value in obs.items()}, None if reward is None else reward[i], infos
+
+    b_obs, b_info = vec.reset(seed=21)
+    for i, env in enumerate(singles):
+        obs, info = env.reset(seed=21 + i)
+        _assert_same_goal_step((obs, None, info), row(b_obs, None, b_info, i))
+    rng = np.random.default_rng(0)
+    for _ in range(steps):
+        actions = rng.uniform(-1, 1, size=(n, 4)).astype(np.float32)
+        b_obs, b_reward, terminated, truncated, b_info = vec.step(actions)
+        assert not terminated.any()
+        for i, env in enumerate(singles):
+            obs, reward, _, _, info = env.step(actions[i])
+            if truncated[i]:
+                final = (b_info["final_obs"][i], b_reward[i], b_info["final_info"][i])
+                _assert_same_goal_step((obs, reward, info), final)
+                (obs, info), reward = env.reset(), None
+            _assert_same_goal_step((obs, reward, info), row(b_obs, b_reward, b_info, i))
+    recomputed = vec.compute_reward(b_obs["achieved_goal"], b_obs["desired_goal"], b_info)
+    assert recomputed.shape == (n,)

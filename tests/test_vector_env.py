@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import ast
+from pathlib import Path
+from typing import Any
+
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from gymnasium.vector import AutoresetMode
 
-from toolreach_env import ToolReachEnv
+import toolreach_env.vector as vector_module
+from toolreach_env import ENV_IDS, GOAL_ENV_IDS, MAX_EPISODE_STEPS, ToolReachEnv
+from toolreach_env.conditions import CONDITIONS
+from toolreach_env.goal import ToolReachGoalVectorEnv
 from toolreach_env.vector import SingleView, ToolReachVectorEnv
 from toolreach_env.wrappers import vector_observation
 
@@ -24,65 +31,106 @@ def _towards_tool(obs: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return np.clip(a, -1.2, 1.2).astype(np.float32)
 
 
-def _assert_same_step(single: tuple, batched: tuple, i: int) -> None:
-    obs, reward, _, _, info = single
-    b_obs, b_reward, _, _, b_info = batched
+def _assert_same(single: tuple, batched: tuple) -> None:
+    """One sub-env's (observation, reward, info) against the single env's: every value, every info key."""
+    obs, reward, info = single
+    b_obs, b_reward, b_info = batched
     if isinstance(obs, dict):
+        assert b_obs.keys() == obs.keys()
         for key in obs:
-            np.testing.assert_array_equal(b_obs[key][i], obs[key])
+            assert b_obs[key].dtype == obs[key].dtype and b_obs[key].tobytes() == obs[key].tobytes(), key
     else:
-        np.testing.assert_array_equal(b_obs[i], obs)
-    assert b_reward[i] == reward
-    batched_keys = {key for key in b_info if not key.startswith(("_", "final_"))}
-    assert batched_keys == {*info, "condition"}
+        assert b_obs.dtype == obs.dtype and b_obs.tobytes() == obs.tobytes()
+    assert reward is None or b_reward == reward
+    assert b_info.keys() == {*info, "condition"}
     for key in info:
-        assert b_info[key][i] == info[key], key
+        assert b_info[key] == info[key], key
 
 
-@pytest.mark.parametrize(
-    ("condition", "kwargs"),
-    [
-        ("moving_both", {"obs_mode": "vector", "grasp_radius": 60.0}),
-        ("static", {"obs_mode": "vector", "grasp_radius": 15.0}),
-        ("moving_tool", {"vision_noise_std": 2.0, "proprio_noise_std": 0.01, "grasp_radius": 60.0}),
-        (
-            "moving_ball",
-            {"obs_mode": "vector", "ball_speed": 20.0, "reward_mode": "sparse", "grasp_radius": 60.0},
-        ),
-        (
-            "moving_both",
-            {
-                "obs_mode": "vector",
-                "joint_limits": [(-170, 170)] * 4,
-                "start_angles": "random",
-                "grasp_radius": 60.0,
-            },
-        ),
-    ],
-)
+def _row(obs: Any, reward: Any, info: dict, i: int) -> tuple[Any, Any, dict]:
+    """Sub-env ``i``'s observation, reward (None for a reset) and info in a batched result."""
+    row = {key: value[i] for key, value in obs.items()} if isinstance(obs, dict) else obs[i]
+    infos = {key: value[i] for key, value in info.items() if not key.startswith(("_", "final_"))}
+    return row, None if reward is None else reward[i], infos
+
+
+def _steer(vec: ToolReachVectorEnv, obs: Any, rng: np.random.Generator) -> np.ndarray:
+    vector = obs if not isinstance(obs, dict) else vector_observation(obs, vec.config.half_width, 0.05)
+    return _towards_tool(vector, rng)
+
+
+NOISE = {"vision_noise_std": 2.0, "proprio_noise_std": 0.01}
+CASES = [
+    pytest.param(
+        condition,
+        {"obs_mode": mode, "grasp_radius": 60.0, **(NOISE if noisy else {})},
+        id=f"{condition}-{mode}-{'noisy' if noisy else 'exact'}",
+    )
+    for condition in CONDITIONS
+    for mode in ("dict", "vector")
+    for noisy in (False, True)
+] + [
+    pytest.param(
+        "moving_ball",
+        {"obs_mode": "vector", "ball_speed": 20.0, "reward_mode": "sparse", "grasp_radius": 60.0},
+        id="fast-ball-sparse",
+    ),
+    pytest.param(
+        "moving_both",
+        {
+            "joint_limits": [(-170, 170)] * 4,
+            "start_angles": "random",
+            "grasp_radius": 60.0,
+            "arena_size": 1400.0,
+        },
+        id="joint-limits-random-start",
+    ),
+    pytest.param("static", {"obs_mode": "vector", "reward_mode": "sparse"}, id="static-sparse-small-grasp"),
+]
+RESET_OPTIONS = [
+    None,
+    {"tool_speed": 0.0},
+    {"ball_pos": [100.0, -50.0]},
+    {"start_angles": [10.0, 20.0, 0.0, -5.0]},
+]
+
+
+@pytest.mark.parametrize(("condition", "kwargs"), CASES)
 def test_every_sub_env_plays_the_single_envs_episode_with_the_same_seed(condition: str, kwargs: dict) -> None:
-    n, steps, horizon = 5, 400, 150  # two autoresets on the way
+    """Observations, rewards and every info key, step by step, through autoresets and a reset with options."""
+    n, steps, horizon, reset_at = 4, 260, 100, 150
+    options = RESET_OPTIONS
     vec = ToolReachVectorEnv(n, condition, max_episode_steps=horizon, **kwargs)
     singles = [ToolReachEnv(condition=condition, **kwargs) for _ in range(n)]
     b_obs, b_info = vec.reset(seed=40)
     for i, env in enumerate(singles):
         obs, info = env.reset(seed=40 + i)
-        _assert_same_step((obs, 0.0, False, False, info), (b_obs, np.zeros(n), None, None, b_info), i)
+        _assert_same((obs, None, info), _row(b_obs, None, b_info, i))
     rng = np.random.default_rng(1)
     grasps = 0
-    for _ in range(steps):
-        vector_obs = b_obs if not isinstance(b_obs, dict) else vector_observation(b_obs, 650.0, 0.05)
-        actions = _towards_tool(vector_obs, rng)
-        batched = vec.step(actions)
+    for t in range(1, steps + 1):
+        if t == reset_at:  # a reset with a seed and options per sub-env, mid-episode
+            seeds = [7 * i + 3 for i in range(n)]
+            b_obs, b_info = vec.reset(seed=seeds, options=options)
+            for i, env in enumerate(singles):
+                obs, info = env.reset(seed=seeds[i], options=options[i])
+                _assert_same((obs, None, info), _row(b_obs, None, b_info, i))
+            continue
+        actions = _steer(vec, b_obs, rng)
+        b_obs, b_reward, terminated, truncated, b_info = vec.step(actions)
+        assert not terminated.any()
         for i, env in enumerate(singles):
-            single = env.step(actions[i])
-            if batched[3][i]:  # truncated: the single env's next episode, from the same generator
-                single = (*env.reset(), 0.0, False, False)
-                single = (single[0], batched[1][i], False, False, single[1])
-            _assert_same_step(single, batched, i)
-        b_obs = batched[0]
-        grasps = max(grasps, int(batched[4]["grasped"].sum()))
-    if condition != "moving_ball":
+            obs, reward, _, _, info = env.step(actions[i])
+            if truncated[i]:  # the last step is in final_*, the row holds the next episode's start
+                assert env.step_count == horizon
+                _assert_same(
+                    (obs, reward, info), (b_info["final_obs"][i], b_reward[i], b_info["final_info"][i])
+                )
+                obs, info = env.reset()
+                reward = None
+            _assert_same((obs, reward, info), _row(b_obs, b_reward, b_info, i))
+        grasps = max(grasps, int(b_info["grasped"].sum()))
+    if condition != "moving_ball" and kwargs.get("grasp_radius"):
         assert grasps > 0, "the test should cover grasps"
 
 
@@ -222,3 +270,52 @@ def test_start_state_is_what_reset_plays() -> None:
     obs, info = other.reset(seed=9, options=options)
     np.testing.assert_array_equal(obs["ball"], start.ball_pos.astype(np.float32))
     assert info["ball_speed"] == start.ball_speed == 3.0
+
+
+@pytest.mark.parametrize("env_id", sorted({**ENV_IDS, **GOAL_ENV_IDS}))
+def test_make_vec_builds_the_batched_env_of_every_id(env_id: str) -> None:
+    envs = gym.make_vec(env_id, num_envs=8, vectorization_mode="vector_entry_point")
+    batched = ToolReachGoalVectorEnv if env_id in GOAL_ENV_IDS else ToolReachVectorEnv
+    assert type(envs) is batched and envs.num_envs == 8
+    inner = envs._vec if env_id in GOAL_ENV_IDS else envs
+    assert inner.max_episode_steps == MAX_EPISODE_STEPS
+    assert inner.conditions == (ENV_IDS.get(env_id, "static"),)
+    single = gym.make(env_id)
+    assert envs.single_observation_space == single.observation_space
+    obs, info = envs.reset(seed=0)
+    assert envs.observation_space.contains(obs)
+    obs, reward, terminated, truncated, info = envs.step(envs.action_space.sample())
+    assert reward.shape == (8,) and not terminated.any() and not truncated.any()
+    assert info["tip_to_ball"].shape == (8,) and info["is_success"].dtype == bool
+    envs.close()
+
+
+def test_make_vec_truncates_at_the_registered_episode_length() -> None:
+    envs = gym.make_vec("toolreach/ToolReachStatic-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    envs.reset(seed=0)
+    zeros = np.zeros((2, 4), dtype=np.float32)
+    for _ in range(MAX_EPISODE_STEPS - 1):
+        truncated = envs.step(zeros)[3]
+        assert not truncated.any()
+    _, _, _, truncated, info = envs.step(zeros)
+    assert truncated.all() and info["_final_obs"].all()
+
+
+def test_vector_module_touches_no_private_member_of_another_module() -> None:
+    """No ``x._name`` but on ``self``/``cls``, no private module imported, no private name imported."""
+    tree = ast.parse(Path(vector_module.__file__).read_text())
+    offences = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__"):
+            if not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")):
+                offences.append(f"line {node.lineno}: {ast.unparse(node)}")
+        elif isinstance(node, ast.Import | ast.ImportFrom):
+            modules = (
+                [alias.name for alias in node.names] if isinstance(node, ast.Import) else [node.module or ""]
+            )
+            for module in modules:
+                if module != "__future__" and any(part.startswith("_") for part in module.split(".")):
+                    offences.append(f"line {node.lineno}: import of {module}")
+            if isinstance(node, ast.ImportFrom):
+                offences += [f"line {node.lineno}: {a.name}" for a in node.names if a.name.startswith("_")]
+    assert offences == []

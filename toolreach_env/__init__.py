@@ -7,7 +7,10 @@ Importing the package registers the ids ``toolreach/ToolReach-v0`` (moving tool 
 ``toolreach/ToolReachStatic-v0``, ``toolreach/ToolReachMovingTool-v0``,
 ``toolreach/ToolReachMovingBall-v0`` and ``toolreach/ToolReachMovingBoth-v0``, and the
 goal-conditioned ``toolreach/ToolReachGoal-v0`` (sparse reward) and
-``toolreach/ToolReachGoalDense-v0`` (:mod:`toolreach_env.goal`).
+``toolreach/ToolReachGoalDense-v0`` (:mod:`toolreach_env.goal`). Each id's
+``vector_entry_point`` is the batched env (:mod:`toolreach_env.vector`, and its goal form), so
+``gym.make_vec(id, num_envs=8, vectorization_mode="vector_entry_point")`` steps 8 scenes in
+one call.
 """
 
 from importlib import metadata
@@ -15,7 +18,8 @@ from types import MappingProxyType
 
 from gymnasium.envs.registration import register, registry
 
-from toolreach_env.conditions import CONDITIONS, DEFAULT_GEOMETRY, Geometry
+from toolreach_env.conditions import CONDITIONS, DEFAULT_GEOMETRY, MAX_EPISODE_STEPS, Geometry
+from toolreach_env.config import EnvConfig
 from toolreach_env.env import ToolReachEnv
 from toolreach_env.goal import ToolReachGoalEnv
 from toolreach_env.layout import sample_start
@@ -35,7 +39,6 @@ GOAL_ENV_IDS = MappingProxyType(
     {"toolreach/ToolReachGoal-v0": "sparse", "toolreach/ToolReachGoalDense-v0": "dense"}
 )
 """Goal-conditioned ids -> their reward mode (condition ``static`` unless given)."""
-MAX_EPISODE_STEPS = 3000
 
 try:
     __version__ = metadata.version("toolreach")
@@ -47,6 +50,7 @@ for _id, _condition in ENV_IDS.items():
         register(
             id=_id,
             entry_point="toolreach_env.env:ToolReachEnv",
+            vector_entry_point="toolreach_env.vector:ToolReachVectorEnv",
             max_episode_steps=MAX_EPISODE_STEPS,
             kwargs={"condition": _condition},
         )
@@ -55,6 +59,7 @@ for _id, _reward in GOAL_ENV_IDS.items():
         register(
             id=_id,
             entry_point="toolreach_env.goal:ToolReachGoalEnv",
+            vector_entry_point="toolreach_env.goal:ToolReachGoalVectorEnv",
             max_episode_steps=MAX_EPISODE_STEPS,
             kwargs={"reward_mode": _reward},
         )
@@ -63,6 +68,7 @@ __all__ = [
     "CONDITIONS",
     "DEFAULT_GEOMETRY",
     "ENV_IDS",
+    "EnvConfig",
     "GOAL_ENV_IDS",
     "Geometry",
     "MAX_EPISODE_STEPS",

@@ -15,6 +15,7 @@ __all__ = [
     "BENCHMARK_SPEED_RANGE",
     "CONDITIONS",
     "DEFAULT_GEOMETRY",
+    "MAX_EPISODE_STEPS",
     "MAX_SPEED",
     "MOVING",
     "SUCCESS_DISTANCE",
@@ -42,6 +43,8 @@ BENCHMARK_SPEED_RANGE = (0.0, 8.0)
 """px/step: the paper's speeds; an env drawing its own speed draws it uniformly from here."""
 SUCCESS_DISTANCE = 100.0
 """px: the tip-ball distance that counts as the task done."""
+MAX_EPISODE_STEPS = 3000
+"""Env steps of an episode of the registered ids (and of the batched env by default)."""
 
 
 def moving(condition: str) -> tuple[bool, bool]:

@@ -20,6 +20,9 @@ The registered ids use the ``static`` condition by default, so that the desired 
 fixed within an episode as hindsight relabelling assumes; ``condition=...`` gives the
 moving ones (the desired goal then moves with the ball). Episodes are truncated after 3000
 steps and never terminate.
+
+:class:`ToolReachGoalVectorEnv` is the batched form (the ids' ``vector_entry_point``): the
+same observations, rewards and ``compute_reward`` on :class:`~toolreach_env.vector.ToolReachVectorEnv`.
 """
 
 from __future__ import annotations
@@ -29,69 +32,66 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
 
-from toolreach_env.conditions import SUCCESS_DISTANCE
-from toolreach_env.env import REWARD_MODES, ToolReachEnv, _check_choice
-from toolreach_env.wrappers import VECTOR_OBS_SIZE, vector_observation
+from toolreach_env.conditions import MAX_EPISODE_STEPS, SUCCESS_DISTANCE
+from toolreach_env.config import REWARD_MODES, check_choice
+from toolreach_env.env import ToolReachEnv
+from toolreach_env.observation import VECTOR_OBS_SIZE, vector_observation
+from toolreach_env.vector import ToolReachVectorEnv
 
-__all__ = ["GOAL_SIZE", "ToolReachGoalEnv"]
+__all__ = ["GOAL_SIZE", "ToolReachGoalEnv", "ToolReachGoalVectorEnv", "goal_observation"]
 
 GOAL_SIZE = 3
 """Entries of a goal: tip (or ball) x and y over the arena half-width, and the grasp flag."""
 
 
-class ToolReachGoalEnv(gym.Env):
-    """ToolReach with ``observation`` / ``achieved_goal`` / ``desired_goal`` observations.
+def goal_observation(
+    obs: dict[str, np.ndarray], half_width: float, max_joint_speed: float
+) -> dict[str, np.ndarray]:
+    """The goal dict of a ToolReach dict observation (one, or a batch with a leading axis)."""
+    touch = obs["touch"]
+    achieved = np.concatenate([obs["tool"][..., 1, :] / half_width, touch], axis=-1)
+    desired = np.concatenate([obs["ball"] / half_width, np.ones(touch.shape)], axis=-1)
+    return {
+        "observation": vector_observation(obs, half_width, max_joint_speed),
+        "achieved_goal": np.clip(achieved, -1.0, 1.0).astype(np.float32),
+        "desired_goal": np.clip(desired, -1.0, 1.0).astype(np.float32),
+    }
 
-    Args:
-        condition: as :class:`~toolreach_env.ToolReachEnv` (default ``"static"``).
+
+def _goal_space() -> spaces.Dict:
+    goal = spaces.Box(np.array([-1, -1, 0], np.float32), np.ones(GOAL_SIZE, np.float32), dtype=np.float32)
+    return spaces.Dict(
+        {
+            "observation": spaces.Box(-1.0, 1.0, (VECTOR_OBS_SIZE,), np.float32),
+            "achieved_goal": goal,
+            "desired_goal": goal,
+        }
+    )
+
+
+class GoalReward:
+    """The goal-conditioned reward, a function of the goals alone (shared by the single and the batched env).
+
+    Attributes:
         reward_mode: ``"sparse"`` (0 at the goal, else -1) or ``"dense"`` (minus the distance).
-        **kwargs: every other :class:`~toolreach_env.ToolReachEnv` argument (speeds, noise,
-            geometry, ``render_mode``); ``obs_mode`` is set here.
+        distance_threshold: the goal counts as reached within this tip-goal distance (units
+            of the half-width).
     """
 
-    metadata = ToolReachEnv.metadata
-
-    def __init__(self, condition: str = "static", *, reward_mode: str = "sparse", **kwargs: Any) -> None:
-        if "obs_mode" in kwargs:
-            raise ValueError("obs_mode is invalid here: the goal env's observation is always the goal dict")
-        self.reward_mode = _check_choice("reward_mode", reward_mode, REWARD_MODES)
-        self._env = ToolReachEnv(condition, obs_mode="dict", **kwargs)
-        self.render_mode = self._env.render_mode
-        self._half = self._env._half
-        self.distance_threshold = SUCCESS_DISTANCE / self._half
-        """The goal counts as reached within this tip-goal distance (units of the half-width)."""
-        goal = spaces.Box(np.array([-1, -1, 0], np.float32), np.ones(GOAL_SIZE, np.float32), dtype=np.float32)
-        self.observation_space = spaces.Dict(
-            {
-                "observation": spaces.Box(-1.0, 1.0, (VECTOR_OBS_SIZE,), np.float32),
-                "achieved_goal": goal,
-                "desired_goal": goal,
-            }
-        )
-        self.action_space = self._env.action_space
-
-    @property
-    def condition(self) -> str:
-        return self._env.condition
-
-    def _goal_obs(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        touch = obs["touch"]
-        achieved = np.concatenate([obs["tool"][1] / self._half, touch])
-        desired = np.concatenate([obs["ball"] / self._half, np.ones(1)])
-        return {
-            "observation": vector_observation(obs, self._half, self._env.max_joint_speed),
-            "achieved_goal": np.clip(achieved, -1.0, 1.0).astype(np.float32),
-            "desired_goal": np.clip(desired, -1.0, 1.0).astype(np.float32),
-        }
+    reward_mode: str
+    distance_threshold: float
 
     def _reached(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
         achieved, desired = np.asarray(achieved_goal), np.asarray(desired_goal)
         distance = np.linalg.norm(achieved[..., :2] - desired[..., :2], axis=-1)
         same_grasp = np.abs(achieved[..., 2] - desired[..., 2]) < 0.5
-        return same_grasp & (distance < self.distance_threshold)
+        reached: np.ndarray = same_grasp & (distance < self.distance_threshold)
+        return reached
 
-    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> Any:
         """The reward of reaching ``achieved_goal`` when ``desired_goal`` was asked for.
 
         Vectorised: goals of shape ``(..., 3)`` give rewards of shape ``(...)`` (a float for
@@ -105,28 +105,60 @@ class ToolReachGoalEnv(gym.Env):
             reward = -distance - (np.abs(achieved[..., 2] - desired[..., 2]) >= 0.5)
         return reward if reward.ndim else float(reward)
 
-    def compute_terminated(
-        self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any
-    ) -> np.ndarray:
+    def compute_terminated(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> Any:
         """Always False (a tracking task: reaching the goal does not end the episode)."""
         shape = np.asarray(achieved_goal).shape[:-1]
         return np.zeros(shape, bool) if shape else False
 
-    def compute_truncated(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+    def compute_truncated(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> Any:
         """Always False: truncation is the ``TimeLimit`` of the registered ids."""
         shape = np.asarray(achieved_goal).shape[:-1]
         return np.zeros(shape, bool) if shape else False
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
+
+def _check_kwargs(reward_mode: str, kwargs: dict[str, Any]) -> str:
+    if "obs_mode" in kwargs:
+        raise ValueError("obs_mode is invalid here: the goal env's observation is always the goal dict")
+    return check_choice("reward_mode", reward_mode, REWARD_MODES)
+
+
+class ToolReachGoalEnv(GoalReward, gym.Env):  # type: ignore[type-arg]
+    """ToolReach with ``observation`` / ``achieved_goal`` / ``desired_goal`` observations.
+
+    Args:
+        condition: as :class:`~toolreach_env.ToolReachEnv` (default ``"static"``).
+        reward_mode: ``"sparse"`` (0 at the goal, else -1) or ``"dense"`` (minus the distance).
+        **kwargs: every other :class:`~toolreach_env.ToolReachEnv` argument (speeds, noise,
+            geometry, ``render_mode``); ``obs_mode`` is set here.
+    """
+
+    metadata = ToolReachEnv.metadata
+
+    def __init__(self, condition: str = "static", *, reward_mode: str = "sparse", **kwargs: Any) -> None:
+        self.reward_mode = _check_kwargs(reward_mode, kwargs)
+        self._env = ToolReachEnv(condition, obs_mode="dict", **kwargs)
+        self.render_mode = self._env.render_mode
+        self._half = self._env.config.half_width
+        self.distance_threshold = SUCCESS_DISTANCE / self._half
+        self.observation_space = _goal_space()
+        self.action_space = self._env.action_space
+
+    @property
+    def condition(self) -> str:
+        return self._env.condition
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed)
         obs, info = self._env.reset(seed=seed, options=options)
-        goal_obs = self._goal_obs(obs)
+        goal_obs = goal_observation(obs, self._half, self._env.max_joint_speed)
         info["is_success"] = bool(self._reached(goal_obs["achieved_goal"], goal_obs["desired_goal"]))
         return goal_obs, info
 
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         obs, _, _, _, info = self._env.step(action)
-        goal_obs = self._goal_obs(obs)
+        goal_obs = goal_observation(obs, self._half, self._env.max_joint_speed)
         achieved, desired = goal_obs["achieved_goal"], goal_obs["desired_goal"]
         info["is_success"] = bool(self._reached(achieved, desired))
         reward = float(self.compute_reward(achieved, desired, info))
@@ -139,3 +171,82 @@ class ToolReachGoalEnv(gym.Env):
 
     def close(self) -> None:
         self._env.close()
+
+
+class ToolReachGoalVectorEnv(GoalReward, VectorEnv):  # type: ignore[type-arg]
+    """``num_envs`` goal-conditioned ToolReach envs as one batch (the goal ids' ``vector_entry_point``).
+
+    Sub-env ``i`` plays the episode of a :class:`ToolReachGoalEnv` seeded as
+    :class:`~toolreach_env.vector.ToolReachVectorEnv` seeds it, truncated after
+    ``max_episode_steps``: the same goal observations, rewards, ``compute_reward`` and
+    ``info`` (with ``is_success`` the goal's), plus ``condition``. A finished sub-env is
+    reset within the step (its last goal observation in ``info["final_obs"]``) unless
+    ``autoreset_mode`` is ``DISABLED``.
+
+    Args:
+        num_envs: sub-envs.
+        condition: as :class:`ToolReachGoalEnv` (default ``"static"``).
+        reward_mode: ``"sparse"`` or ``"dense"``.
+        max_episode_steps: truncation (default :data:`~toolreach_env.conditions.MAX_EPISODE_STEPS`).
+        autoreset_mode: as :class:`~toolreach_env.vector.ToolReachVectorEnv`.
+        **kwargs: every other :class:`~toolreach_env.ToolReachEnv` argument but ``obs_mode``
+            and ``render_mode``.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int,
+        condition: str = "static",
+        *,
+        reward_mode: str = "sparse",
+        max_episode_steps: int | None = MAX_EPISODE_STEPS,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
+        **kwargs: Any,
+    ) -> None:
+        self.reward_mode = _check_kwargs(reward_mode, kwargs)
+        self._vec = ToolReachVectorEnv(
+            num_envs,
+            condition=condition,
+            max_episode_steps=max_episode_steps,
+            autoreset_mode=autoreset_mode,
+            obs_mode="dict",
+            **kwargs,
+        )
+        self.num_envs = self._vec.num_envs
+        self.metadata = self._vec.metadata
+        self._half = self._vec.config.half_width
+        self.distance_threshold = SUCCESS_DISTANCE / self._half
+        self.single_observation_space = _goal_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.single_action_space = self._vec.single_action_space
+        self.action_space = self._vec.action_space
+
+    def _goals(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return goal_observation(obs, self._half, self._vec.config.max_joint_speed)
+
+    def reset(self, *, seed: Any = None, options: Any = None) -> tuple[Any, dict[str, Any]]:
+        obs, info = self._vec.reset(seed=seed, options=options)
+        goals = self._goals(obs)
+        info["is_success"] = self._reached(goals["achieved_goal"], goals["desired_goal"])
+        return goals, info
+
+    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        obs, _, terminated, truncated, info = self._vec.step(actions)
+        goals = self._goals(obs)
+        achieved, desired = goals["achieved_goal"], goals["desired_goal"]
+        reward = np.asarray(self.compute_reward(achieved, desired, info), dtype=np.float64)
+        info["is_success"] = self._reached(achieved, desired)
+        if "final_obs" in info:
+            # a reset sub-env's reward and success are those of its last step, not of the new start
+            for i in np.flatnonzero(info["_final_obs"]).tolist():
+                final = self._goals(info["final_obs"][i])
+                last_achieved, last_desired = final["achieved_goal"], final["desired_goal"]
+                reward[i] = self.compute_reward(last_achieved, last_desired, None)
+                info["final_info"][i]["is_success"] = bool(self._reached(last_achieved, last_desired))
+                info["final_obs"][i] = final
+        return goals, reward, terminated, truncated, info
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._vec.close()

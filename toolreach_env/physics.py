@@ -54,20 +54,59 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pymunk
 import pymunk.batch
 
-from toolreach_env.conditions import DEFAULT_GEOMETRY
-
 if TYPE_CHECKING:
+    from toolreach_env.config import EnvConfig
     from toolreach_env.layout import StartState
+
+__all__ = [
+    "ANGLES",
+    "BALL",
+    "BALL_VELOCITY",
+    "DEFAULT_FRAME_SKIP",
+    "HAND",
+    "LINK_ENDS",
+    "SPINS",
+    "STATE_SIZE",
+    "STEP_DT",
+    "TOOL_ORIGIN",
+    "TOOL_POINTS",
+    "TOOL_TIP",
+    "TOOL_VELOCITY",
+    "Scene",
+    "add_walls",
+    "grasp_check_needed",
+    "scene_from_start",
+]
 
 DEFAULT_FRAME_SKIP = 5
 STEP_DT = 1.0 / 60.0  # seconds of simulated time per env step
+
+# The layout of a scene's ``state``: 26 floats, in this order (``Scene._read`` builds it).
+ANGLES = slice(0, 4)
+"""Absolute link angles, rad (unwrapped)."""
+SPINS = slice(4, 8)
+"""Absolute link angular velocities, rad/step."""
+LINK_ENDS = slice(8, 16)
+"""End of each link, px, as x/y pairs (the last pair is the hand)."""
+HAND = slice(14, 16)
+"""The hand (the last link's end), px."""
+TOOL_POINTS = slice(16, 20)
+"""Tool origin and tip, px, as x/y pairs."""
+TOOL_ORIGIN = slice(16, 18)
+TOOL_TIP = slice(18, 20)
+TOOL_VELOCITY = slice(20, 22)
+"""Velocity of the tool origin, px/step."""
+BALL = slice(22, 24)
+BALL_VELOCITY = slice(24, 26)
+"""px/step."""
+STATE_SIZE = 26
 
 _WALL, _TOOL, _BALL = 0b001, 0b010, 0b100
 _WALL_THICKNESS = 40.0
@@ -81,24 +120,7 @@ _FIELDS = (
 _HAND_TRAVEL_SAFETY = 1.5  # x the hand-travel bound sum|w| * reach, for skipping substep grasp checks
 
 
-@dataclass(frozen=True)
-class SceneConfig:
-    """Geometry and solver settings of a scene (lengths in px, time in env steps)."""
-
-    link_lengths: tuple[float, ...] = DEFAULT_GEOMETRY.link_lengths
-    tool_length: float = DEFAULT_GEOMETRY.tool_length
-    ball_radius: float = DEFAULT_GEOMETRY.ball_radius
-    arena_size: float = DEFAULT_GEOMETRY.arena_size
-    grasp_radius: float = DEFAULT_GEOMETRY.grasp_radius
-    frame_skip: int = DEFAULT_FRAME_SKIP
-    step_dt: float = STEP_DT
-    motor_max_force: float = 5.0e7
-    solver_iterations: int = 30
-    pivot_error_bias: float = 1e-6  # joint error left after 1 s (pymunk's default: 0.9**60)
-    joint_limits: tuple[tuple[float, float], ...] | None = None  # rad, relative, per joint
-
-
-def add_walls(space: pymunk.Space, config: SceneConfig) -> None:
+def add_walls(space: pymunk.Space, config: EnvConfig) -> None:
     """The arena's four walls: thick static segments whose inner faces are the border."""
     h = config.arena_size / 2.0
     r = _WALL_THICKNESS / 2.0
@@ -109,6 +131,22 @@ def add_walls(space: pymunk.Space, config: SceneConfig) -> None:
         wall.elasticity, wall.friction = 1.0, 0.0
         wall.filter = pymunk.ShapeFilter(categories=_WALL)
         space.add(wall)
+
+
+def grasp_check_needed(
+    hand_to_origin: Any, spin: Any, reach: float, tool_speed: Any, config: EnvConfig, slack: float = 1.0
+) -> Any:
+    """Whether the hand may reach the tool origin within the next step (floats or arrays).
+
+    ``spin`` bounds the links' summed absolute angular speed (rad/step) and ``tool_speed`` is
+    the free tool's speed (px/s), so the hand and the origin close in by at most
+    ``1.5 x spin x reach`` plus the tool's travel. Only then are the substeps checked for
+    contact. ``slack`` > 1 widens the test (for callers whose distances may differ in the
+    last bit).
+    """
+    travel = _HAND_TRAVEL_SAFETY * spin * reach
+    travel = travel + (2.0 * tool_speed * config.step_dt + 1.0)
+    return hand_to_origin <= (config.grasp_radius + travel) * slack
 
 
 class Scene:
@@ -124,12 +162,28 @@ class Scene:
         ball_velocity: px/step.
         space: build the scene's bodies into this space (shared with other scenes, walls
             added once by :func:`add_walls`) instead of a new one of its own; such a scene
-            is stepped and read by the owner of the space (``toolreach_env.vector``).
+            is stepped and read by the owner of the space (:mod:`toolreach_env.vector`),
+            which keeps ``state`` current.
+
+    Attributes:
+        state: the 26-float state (layout: :data:`ANGLES` ... :data:`BALL_VELOCITY`),
+            refreshed by :meth:`step`.
+        grasped: whether the tool rides on the hand.
+        links, motors, tool_body, ball_body: the pymunk bodies and the joint motors.
+        objects: everything this scene added to the space.
+        reach: the arm's length, px.
+        tool_nominal_speed, ball_nominal_speed: the free objects' speeds, px/s.
+        wall_margin: px: a body farther than this from every wall cannot have touched
+            one during the last step.
+        commanded_spin: sum of |commanded absolute link speeds|, rad/step.
+        tool_in_hand: the held tool's origin and tip in the last link's frame, px
+            (``((0, 0), (0, 0))`` before the grasp).
+        rate_setters: per motor, the setter of its ``rate``.
     """
 
     def __init__(
         self,
-        config: SceneConfig,
+        config: EnvConfig,
         start_angles: np.ndarray,
         tool_pos: np.ndarray,
         tool_angle: float,
@@ -143,16 +197,42 @@ class Scene:
         if self._n != 4:
             raise ValueError(f"link_lengths={config.link_lengths!r} is invalid: expected 4 lengths (px)")
         self._sub_dt = config.step_dt / config.frame_skip
-        self._to_px_step = config.step_dt  # px/s -> px/step
         self.shared = space is not None
         if space is None:
             space = pymunk.Space()
             space.iterations = config.solver_iterations
             add_walls(space, config)
         self.space = space
-        self.objects: list = []  # everything this scene added to the space (detach removes them)
+        self.objects: list[Any] = []  # everything this scene added to the space (detach removes them)
+        self._add_arm(start_angles)
+        self.tool_body, self._tool_shape = self._add_free_body(
+            lambda body: pymunk.Segment(body, (0.0, 0.0), (config.tool_length, 0.0), 2.0),
+            _TOOL,
+            tool_pos,
+            tool_velocity,
+            angle=float(tool_angle),
+        )
+        self.ball_body, _ = self._add_free_body(
+            lambda body: pymunk.Circle(body, config.ball_radius), _BALL, ball_pos, ball_velocity
+        )
+        self.tool_nominal_speed = float(np.hypot(*tool_velocity)) / config.step_dt  # px/s
+        self.ball_nominal_speed = float(np.hypot(*ball_velocity)) / config.step_dt
+        self.grasped = False
+        self.tool_in_hand = ((0.0, 0.0), (0.0, 0.0))
+        self._lengths_list = [float(x) for x in config.link_lengths]
+        self.reach = sum(self._lengths_list)
+        self.commanded_spin = 0.0
+        self.wall_margin = (
+            config.ball_radius
+            + 2.0 * (self.ball_nominal_speed + self.tool_nominal_speed) * config.step_dt
+            + 5.0
+        )
+        self._buffer = pymunk.batch.Buffer()
+        self.state: list[float] = [] if self.shared else self._read()
 
-        # Arm: link i's body origin is its joint, its angle the link's absolute angle.
+    def _add_arm(self, start_angles: Sequence[float]) -> None:
+        """Links (body origin at the joint, angle the absolute link angle), pivots, motors, limits."""
+        config, space = self.config, self.space
         self.links: list[pymunk.Body] = []
         self.motors: list[pymunk.SimpleMotor] = []
         parent = space.static_body
@@ -171,8 +251,8 @@ class Scene:
             motor.max_force = config.motor_max_force
             space.add(body, pivot, motor)
             self.objects += [body, pivot, motor]
-            if config.joint_limits is not None:
-                lo, hi = config.joint_limits[i]
+            if config.joint_limit_radians is not None:
+                lo, hi = config.joint_limit_radians[i]
                 limit = pymunk.RotaryLimitJoint(parent, body, lo, hi)
                 space.add(limit)
                 self.objects.append(limit)
@@ -182,45 +262,31 @@ class Scene:
             joint = body.local_to_world((length, 0.0))
         self._hand_local = pymunk.Vec2d(config.link_lengths[-1], 0.0)
         # the rate property's setter, bound per motor: skips pymunk's generic __setattr__ hook
-        self._set_rates = [functools.partial(pymunk.SimpleMotor.rate.fset, m) for m in self.motors]
+        self.rate_setters: list[Callable[[float], None]] = [
+            functools.partial(pymunk.SimpleMotor.rate.fset, m)  # type: ignore[attr-defined]
+            for m in self.motors
+        ]
 
-        # Tool: body origin = tool origin; never rotates (infinite moment).
-        self.tool_body = pymunk.Body(1.0, float("inf"))
-        self.tool_body.position = tuple(map(float, tool_pos))
-        self.tool_body.angle = float(tool_angle)
-        self.tool_body.velocity = tuple(float(v) / config.step_dt for v in tool_velocity)
-        tool_shape = pymunk.Segment(self.tool_body, (0.0, 0.0), (config.tool_length, 0.0), 2.0)
-        tool_shape.elasticity, tool_shape.friction = 1.0, 0.0
-        tool_shape.filter = pymunk.ShapeFilter(categories=_TOOL, mask=_WALL)
-        space.add(self.tool_body, tool_shape)
-        self.objects += [self.tool_body, tool_shape]
-        self._tool_shape = tool_shape
-        self._tool_speed = float(np.hypot(*tool_velocity)) / config.step_dt  # px/s
-
-        self.ball_body = pymunk.Body(1.0, float("inf"))
-        self.ball_body.position = tuple(map(float, ball_pos))
-        self.ball_body.velocity = tuple(float(v) / config.step_dt for v in ball_velocity)
-        ball_shape = pymunk.Circle(self.ball_body, config.ball_radius)
-        ball_shape.elasticity, ball_shape.friction = 1.0, 0.0
-        ball_shape.filter = pymunk.ShapeFilter(categories=_BALL, mask=_WALL)
-        space.add(self.ball_body, ball_shape)
-        self.objects += [self.ball_body, ball_shape]
-        self._ball_speed = float(np.hypot(*ball_velocity)) / config.step_dt
-
-        self.grasped = False
-        self.grasp_substep = -1
-        self._tool_local: tuple[pymunk.Vec2d, pymunk.Vec2d] | None = None
-        self._tool_local_np = np.zeros((2, 2))
-        self._substeps = 0
-        self._lengths_list = [float(x) for x in config.link_lengths]
-        self._reach = sum(self._lengths_list)
-        self._cmd_spin = 0.0  # sum of |commanded absolute link speeds|, rad/step
-        # a body farther than this from every wall cannot have touched one during the last step
-        self._wall_margin = (
-            config.ball_radius + 2.0 * (self._ball_speed + self._tool_speed) * config.step_dt + 5.0
-        )
-        self._buffer = pymunk.batch.Buffer()
-        self.state = [] if self.shared else self._read()  # a shared space's owner sets it
+    def _add_free_body(
+        self,
+        make_shape: Callable[[pymunk.Body], pymunk.Shape],
+        category: int,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        angle: float | None = None,
+    ) -> tuple[pymunk.Body, pymunk.Shape]:
+        """A body of infinite moment (it never spins) that bounces elastically off the walls only."""
+        body = pymunk.Body(1.0, float("inf"))
+        body.position = tuple(map(float, position))
+        if angle is not None:
+            body.angle = angle
+        body.velocity = tuple(float(v) / self.config.step_dt for v in velocity)
+        shape = make_shape(body)
+        shape.elasticity, shape.friction = 1.0, 0.0
+        shape.filter = pymunk.ShapeFilter(categories=category, mask=_WALL)
+        self.space.add(body, shape)
+        self.objects += [body, shape]
+        return body, shape
 
     def detach(self) -> None:
         """Remove this scene's bodies, joints and shapes from its (shared) space."""
@@ -231,29 +297,29 @@ class Scene:
         self.objects = []
 
     # ------------------------------------------------------------------ control and time
-    def set_joint_velocities(self, rel_velocity: list[float]) -> None:
+    def set_joint_velocities(self, rel_velocity: Sequence[float]) -> None:
         """Command the relative angular velocity of each joint, rad/step.
 
         With joint limits, a command that would drive a joint past its limit within this step
         is reduced to reach the limit exactly (the motors drive absolute link speeds, so they
         must agree with the limits instead of fighting them).
         """
-        if self.config.joint_limits is not None:
-            st = self.state
-            rel = [st[0], st[1] - st[0], st[2] - st[1], st[3] - st[2]]
+        limits = self.config.joint_limit_radians
+        if limits is not None:
+            a0, a1, a2, a3 = self.state[ANGLES]
+            rel = [a0, a1 - a0, a2 - a1, a3 - a2]
             rel_velocity = [
-                min(max(w, lo - q), hi - q)
-                for w, q, (lo, hi) in zip(rel_velocity, rel, self.config.joint_limits, strict=True)
+                min(max(w, lo - q), hi - q) for w, q, (lo, hi) in zip(rel_velocity, rel, limits, strict=True)
             ]
         inv = 1.0 / self.config.step_dt
         absolute = 0.0
         spin = 0.0
-        for set_rate, w in zip(self._set_rates, rel_velocity, strict=True):
+        for set_rate, w in zip(self.rate_setters, rel_velocity, strict=True):
             absolute += w
             spin += abs(absolute)
             # pymunk's SimpleMotor drives w_b - w_a towards -rate.
             set_rate(-absolute * inv)
-        self._cmd_spin = spin
+        self.commanded_spin = spin
 
     def step(self) -> None:
         """Advance one env step (``frame_skip`` substeps), grasping on contact; refresh ``state``."""
@@ -262,86 +328,103 @@ class Scene:
         cfg = self.config
         check = False
         if not self.grasped:
-            # Substep grasp checks only when contact is possible within this step.
             st = self.state
-            d = math.hypot(st[14] - st[16], st[15] - st[17])
-            spin = max(self._cmd_spin, abs(st[4]) + abs(st[5]) + abs(st[6]) + abs(st[7]))
-            travel = _HAND_TRAVEL_SAFETY * spin * self._reach
-            travel += 2.0 * self._tool_speed * cfg.step_dt + 1.0
-            check = d <= cfg.grasp_radius + travel
+            (hx, hy), (ox, oy) = st[HAND], st[TOOL_ORIGIN]
+            w0, w1, w2, w3 = st[SPINS]
+            spin = max(self.commanded_spin, abs(w0) + abs(w1) + abs(w2) + abs(w3))
+            check = grasp_check_needed(
+                math.hypot(hx - ox, hy - oy), spin, self.reach, self.tool_nominal_speed, cfg
+            )
         if check:
-            hand_body, hand_local = self.links[-1], self._hand_local
-            r2 = cfg.grasp_radius**2
             for _ in range(cfg.frame_skip):
                 self.space.step(self._sub_dt)
-                self._substeps += 1
                 if not self.grasped:
-                    d = hand_body.local_to_world(hand_local) - self.tool_body.position
-                    if d.x * d.x + d.y * d.y <= r2:
-                        self._attach_tool()
+                    self.try_grasp()
         else:
             step, dt = self.space.step, self._sub_dt
             for _ in range(cfg.frame_skip):
                 step(dt)
-            self._substeps += cfg.frame_skip
         self.state = self._read()
-        if self._keep_objects_nominal():
+        if self.keep_objects_nominal():
             self.state = self._read()
 
-    def _attach_tool(self) -> None:
+    def try_grasp(self) -> bool:
+        """Grasp the tool if the hand is within ``grasp_radius`` of its origin now (between substeps)."""
+        d = self.links[-1].local_to_world(self._hand_local) - self.tool_body.position
+        if d.x * d.x + d.y * d.y <= self.config.grasp_radius**2:
+            self.attach_tool()
+            return True
+        return False
+
+    def attach_tool(self) -> None:
+        """Fix the tool to the last link at its present relative pose and take it out of the space."""
         link = self.links[-1]
         origin = self.tool_body.position
         tip = self.tool_body.local_to_world((self.config.tool_length, 0.0))
-        self._tool_local = (link.world_to_local(origin), link.world_to_local(tip))
-        self._tool_local_np = np.array(self._tool_local)
+        self.tool_in_hand = (link.world_to_local(origin), link.world_to_local(tip))
         self.space.remove(self.tool_body, self._tool_shape)
         self.grasped = True
-        self.grasp_substep = self._substeps
 
-    def _keep_objects_nominal(self) -> bool:
+    def keep_objects_nominal(self) -> bool:
         """Restore nominal speeds after impacts; reflect anything that got outside.
 
-        Returns whether a body was changed (the cached ``state`` is then stale).
+        Reads ``state``; returns whether a body was changed (``state`` is then stale).
         """
-        st, cfg = self.state, self.config
-        h, k = cfg.arena_size / 2.0, cfg.step_dt
+        st = self.state
         # Impacts (and escapes) happen only near a wall: skip the checks elsewhere.
-        clear = h - self._wall_margin
-        if abs(st[22]) < clear and abs(st[23]) < clear:
-            if self.grasped or max(abs(st[16]), abs(st[17]), abs(st[18]), abs(st[19])) < clear:
+        clear = self.config.arena_size / 2.0 - self.wall_margin
+        bx, by = st[BALL]
+        if abs(bx) < clear and abs(by) < clear:
+            if self.grasped or max(map(abs, st[TOOL_POINTS])) < clear:
                 return False
-        changed = False
-        objects = [(self.ball_body, self._ball_speed, 22, 22, cfg.ball_radius, 24)]
+        ball = st[BALL]
+        changed = self._restore(
+            self.ball_body, self.ball_nominal_speed, ball, ball, self.config.ball_radius, st[BALL_VELOCITY]
+        )
         if not self.grasped:
-            objects.append((self.tool_body, self._tool_speed, 16, 18, 0.0, 20))
-        for body, speed, i0, i1, radius, iv in objects:
-            n = math.hypot(st[iv], st[iv + 1]) / k
-            if speed > 0.0 and n > 0.0 and abs(n - speed) > 1e-9 * speed:
-                body.velocity = body.velocity * (speed / n)
-                changed = True
-            shift = [0.0, 0.0]
-            for ax in (0, 1):
-                lo = min(st[i0 + ax], st[i1 + ax]) - radius
-                hi = max(st[i0 + ax], st[i1 + ax]) + radius
-                shift[ax] = max(-h - lo, 0.0) - max(hi - h, 0.0)
-            if shift[0] != 0.0 or shift[1] != 0.0:
-                vx, vy = body.velocity
-                if shift[0] != 0.0:
-                    vx = math.copysign(vx, shift[0])
-                if shift[1] != 0.0:
-                    vy = math.copysign(vy, shift[1])
-                body.position = body.position + (2.0 * shift[0], 2.0 * shift[1])
-                body.velocity = (vx, vy)
-                changed = True
+            changed |= self._restore(
+                self.tool_body, self.tool_nominal_speed, st[TOOL_ORIGIN], st[TOOL_TIP], 0.0, st[TOOL_VELOCITY]
+            )
+        return changed
+
+    def _restore(
+        self,
+        body: pymunk.Body,
+        speed: float,
+        end_a: Sequence[float],
+        end_b: Sequence[float],
+        radius: float,
+        velocity: Sequence[float],
+    ) -> bool:
+        """One free body: its nominal ``speed`` (px/s) back, and reflected into the arena if its
+        extent (the segment ``end_a``-``end_b`` widened by ``radius``) got outside."""
+        h, k = self.config.arena_size / 2.0, self.config.step_dt
+        changed = False
+        n = math.hypot(velocity[0], velocity[1]) / k
+        if speed > 0.0 and n > 0.0 and abs(n - speed) > 1e-9 * speed:
+            body.velocity = body.velocity * (speed / n)
+            changed = True
+        shift = [
+            max(-h - (min(a, b) - radius), 0.0) - max((max(a, b) + radius) - h, 0.0)
+            for a, b in zip(end_a, end_b, strict=True)
+        ]
+        if shift[0] != 0.0 or shift[1] != 0.0:
+            vx, vy = body.velocity
+            if shift[0] != 0.0:
+                vx = math.copysign(vx, shift[0])
+            if shift[1] != 0.0:
+                vy = math.copysign(vy, shift[1])
+            body.position = body.position + (2.0 * shift[0], 2.0 * shift[1])
+            body.velocity = (vx, vy)
+            changed = True
         return changed
 
     def _read(self) -> list[float]:
         """All bodies in one batched pymunk call -> the flat ``state`` list.
 
-        Layout (26 floats): link angles (0:4, absolute, unwrapped, rad), link angular
-        velocities (4:8, rad/step), link ends (8:16, px, x/y pairs; 14:16 is the hand), tool
-        origin and tip (16:20), tool-origin velocity (20:22, px/step), ball (22:24), ball
-        velocity (24:26). Plain floats: for 6 bodies Python arithmetic beats NumPy's overhead.
+        In the layout of :data:`ANGLES` ... :data:`BALL_VELOCITY` (26 floats): link angles
+        and angular velocities, link ends, tool origin and tip, the tool origin's velocity,
+        ball, ball velocity. Plain floats: for 6 bodies Python arithmetic beats NumPy's overhead.
         """
         buf = self._buffer
         buf.clear()
@@ -367,7 +450,7 @@ class Scene:
         if self.grasped:
             a, x, y, vx, vy, w = v[last : last + 6]
             c, s = math.cos(a), math.sin(a)
-            (ox, oy), (tx, ty) = self._tool_local
+            (ox, oy), (tx, ty) = self.tool_in_hand
             tool = [x + c * ox - s * oy, y + s * ox + c * oy, x + c * tx - s * ty, y + s * tx + c * ty]
             half = 0.5 * self._lengths_list[-1]
             rx, ry = tool[0] - (x + half * c), tool[1] - (y + half * s)  # from the centre of gravity
@@ -383,21 +466,22 @@ class Scene:
         return ang + spin + ends + tool + tool_vel + [v[b + 1], v[b + 2], v[b + 3] * k, v[b + 4] * k]
 
     # ------------------------------------------------------------------ state
-    # Views of the cached ``state`` (refreshed by every ``step``; layout in ``_read``).
+    # Views of the cached ``state`` (refreshed by every ``step``).
     def link_angles(self) -> np.ndarray:
         """(n_links,) absolute link angles, rad (unwrapped)."""
-        return np.array(self.state[0:4])
+        return np.array(self.state[ANGLES])
 
     def link_positions(self) -> np.ndarray:
         """(n_links, 2) end point of each link, px (the last row is the hand)."""
-        return np.array(self.state[8:16]).reshape(4, 2)
+        return np.array(self.state[LINK_ENDS]).reshape(4, 2)
 
     def tool_points(self) -> np.ndarray:
         """(2, 2) tool origin and tip, px."""
-        return np.array(self.state[16:20]).reshape(2, 2)
+        return np.array(self.state[TOOL_POINTS]).reshape(2, 2)
 
     def ball(self) -> np.ndarray:
-        return np.array(self.state[22:24])
+        """(2,) ball centre, px."""
+        return np.array(self.state[BALL])
 
     def joint_positions(self) -> np.ndarray:
         """(n_links, 2) position of each link's joint (its body origin), px, read from pymunk."""
@@ -411,7 +495,7 @@ class Scene:
         return max(first, float(np.max(np.hypot(*(ends - joints).T))))
 
 
-def scene_from_start(config: SceneConfig, start: StartState, space: pymunk.Space | None = None) -> Scene:
+def scene_from_start(config: EnvConfig, start: StartState, space: pymunk.Space | None = None) -> Scene:
     """The scene of a start state (directions and speeds to velocities), what ``ToolReachEnv.reset`` and the batched env build."""
     return Scene(
         config,

@@ -9,18 +9,21 @@ batch with NumPy. Each sub-env's episode is the one a single :class:`ToolReachEn
 same seed and options plays: the bodies evolve bit for bit alike (each scene's bodies are
 touched only by its own joints and contacts), the start layouts are drawn by the same code
 from the same generators (one template ``ToolReachEnv`` per sub-env and condition, never
-stepped), and observations and rewards are the same arithmetic on the same numbers
-(``tests/test_vector_env.py`` checks it).
+stepped: its :meth:`~ToolReachEnv.start_state` draws the starts), and observations and
+rewards are the same arithmetic on the same numbers (``tests/test_vector_env.py`` checks it).
+Everything here uses the public surface of :class:`~toolreach_env.physics.Scene` and
+:class:`ToolReachEnv` (``tests/test_vector_env.py`` checks that too).
 
-:class:`ToolReachVectorEnv` can draw each episode's condition from several conditions, in the
-same way as the RL baselines' mixed-condition env (a generator per sub-env picks the
-condition, and seeds each condition's template once).
+:class:`ToolReachVectorEnv` is the ``vector_entry_point`` of every registered id, and can
+draw each episode's condition from several conditions, in the same way as the RL baselines'
+mixed-condition env (a generator per sub-env picks the condition, and seeds each
+condition's template once).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -30,14 +33,34 @@ import pymunk.batch
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
-from pymunk._chipmunk import lib as _chipmunk
 
-from toolreach_env.conditions import SUCCESS_DISTANCE, moving
+from toolreach_env.conditions import MAX_EPISODE_STEPS, SUCCESS_DISTANCE, moving
 from toolreach_env.config import EnvConfig
-from toolreach_env.env import ToolReachEnv, drawing_state, grip_angle
+from toolreach_env.env import ToolReachEnv, drawing_state, grip_angle, reward_terms
 from toolreach_env.layout import StartState
-from toolreach_env.physics import _HAND_TRAVEL_SAFETY, Scene, SceneConfig, add_walls, scene_from_start
-from toolreach_env.wrappers import vector_observation
+from toolreach_env.observation import (
+    add_sensor_noise,
+    flat_observations,
+    observation_dict,
+    vector_from_flat,
+)
+from toolreach_env.physics import (
+    ANGLES,
+    BALL,
+    BALL_VELOCITY,
+    HAND,
+    LINK_ENDS,
+    SPINS,
+    STATE_SIZE,
+    TOOL_ORIGIN,
+    TOOL_POINTS,
+    TOOL_TIP,
+    TOOL_VELOCITY,
+    Scene,
+    add_walls,
+    grasp_check_needed,
+    scene_from_start,
+)
 
 __all__ = ["BatchedScenes", "SingleView", "ToolReachVectorEnv", "scene_from_start", "speed_options"]
 
@@ -64,13 +87,14 @@ def speed_options(condition: str, level: int) -> dict[str, float]:
 
 
 class BatchedScenes:
-    """``n`` scenes of one :class:`SceneConfig` in one pymunk space, stepped and read together.
+    """``n`` scenes of one :class:`EnvConfig` in one pymunk space, stepped and read together.
 
-    ``state`` is the ``(n, 26)`` array of every scene's state in :meth:`Scene._read`'s
-    layout, refreshed by :meth:`step` and :meth:`replace`.
+    ``state`` is the ``(n, 26)`` array of every scene's state in the layout of
+    :mod:`toolreach_env.physics` (:data:`~toolreach_env.physics.ANGLES` ...), refreshed by
+    :meth:`step` and :meth:`refresh`.
     """
 
-    def __init__(self, config: SceneConfig, n: int) -> None:
+    def __init__(self, config: EnvConfig, n: int) -> None:
         if n <= 0:
             raise ValueError(f"num_envs={n!r} is invalid: expected an int > 0")
         self.config = config
@@ -78,16 +102,14 @@ class BatchedScenes:
         self.space = pymunk.Space()
         self.space.iterations = config.solver_iterations
         add_walls(self.space, config)
-        self.scenes: list[Scene | None] = [None] * n
+        self.scenes: list[Scene] = []
         self._buffer = pymunk.batch.Buffer()
-        layout = pymunk.batch.get_body_layout(_FIELDS)
-        self._stride = layout.float_stride
+        self._stride = pymunk.batch.get_body_layout(_FIELDS).float_stride
         self._lengths = np.asarray(config.link_lengths, dtype=float)
         self._rows_stale = True
-        self.state = np.zeros((n, 26))
+        self.state = np.zeros((n, STATE_SIZE))
         self.grasped = np.zeros(n, dtype=bool)
-        self._substeps = 0
-        self._motors: list[Any] = [None] * (4 * n)  # chipmunk motor handles, 4 per scene
+        self._set_rates: list[Callable[[float], None]] = []  # 4 per scene
         self._cmd_spin = np.zeros(n)
         self._reach = np.zeros(n)
         self._tool_speed = np.zeros(n)  # px/s
@@ -96,20 +118,22 @@ class BatchedScenes:
 
     # ------------------------------------------------------------------ scenes
     def replace(self, index: int, start: StartState) -> None:
-        """Put a fresh scene of ``start`` in slot ``index`` (the old one is removed)."""
-        old = self.scenes[index]
-        if old is not None:
-            old.detach()
+        """Put a fresh scene of ``start`` in slot ``index`` (the old one is removed; slots fill in order)."""
         scene = scene_from_start(self.config, start, self.space)
-        scene._substeps = self._substeps
-        self.scenes[index] = scene
+        if index < len(self.scenes):
+            self.scenes[index].detach()
+            self.scenes[index] = scene
+            self._set_rates[4 * index : 4 * index + 4] = scene.rate_setters
+        else:
+            assert index == len(self.scenes), "the first scenes fill the slots in order"
+            self.scenes.append(scene)
+            self._set_rates += scene.rate_setters
         self.grasped[index] = False
-        self._motors[4 * index : 4 * index + 4] = [m._constraint for m in scene.motors]
         self._cmd_spin[index] = 0.0
-        self._reach[index] = scene._reach
-        self._tool_speed[index] = scene._tool_speed
-        self._ball_speed[index] = scene._ball_speed
-        self._wall_margin[index] = scene._wall_margin
+        self._reach[index] = scene.reach
+        self._tool_speed[index] = scene.tool_nominal_speed
+        self._ball_speed[index] = scene.ball_nominal_speed
+        self._wall_margin[index] = scene.wall_margin
         self._rows_stale = True
 
     def refresh(self) -> None:
@@ -128,16 +152,14 @@ class BatchedScenes:
 
     def _index_rows(self, ids: np.ndarray) -> None:
         row_of = {int(body_id): row for row, body_id in enumerate(ids)}
-        n = self.n
-        self._rows = np.zeros((n, 6), dtype=np.intp)  # per scene: 4 links, tool, ball
-        self._tool_local = np.zeros((n, 2, 2))
+        self._rows = np.zeros((self.n, 6), dtype=np.intp)  # per scene: 4 links, tool, ball
+        self._tool_in_hand = np.zeros((self.n, 2, 2))
         for i, scene in enumerate(self.scenes):
-            assert scene is not None, "every slot needs a scene before the batch is read"
             ball = row_of[scene.ball_body.id]
             # a grasped tool has left the space: its row is unused (any valid row will do)
             tool = ball if scene.grasped else row_of[scene.tool_body.id]
             self._rows[i] = [*(row_of[b.id] for b in scene.links), tool, ball]
-            self._tool_local[i] = scene._tool_local_np
+            self._tool_in_hand[i] = scene.tool_in_hand
         self._any_grasped = bool(self.grasped.any())
         self._rows_stale = False
 
@@ -154,53 +176,55 @@ class BatchedScenes:
         ang = bodies[:, :5, 0]  # links and (free) tool
         cos, sin = np.cos(ang), np.sin(ang)
         st = self.state
-        st[:, 0:4] = ang[:, :4]
-        st[:, 4:8] = bodies[:, :4, 5] * k
-        st[:, 8:16:2] = bodies[:, :4, 1] + self._lengths * cos[:, :4]
-        st[:, 9:16:2] = bodies[:, :4, 2] + self._lengths * sin[:, :4]
+        st[:, ANGLES] = ang[:, :4]
+        st[:, SPINS] = bodies[:, :4, 5] * k
+        ends = st[:, LINK_ENDS]
+        ends[:, 0::2] = bodies[:, :4, 1] + self._lengths * cos[:, :4]
+        ends[:, 1::2] = bodies[:, :4, 2] + self._lengths * sin[:, :4]
         # free tool: its body is the origin, its angle points to the tip
         tl = self.config.tool_length
-        st[:, 16] = bodies[:, 4, 1]
-        st[:, 17] = bodies[:, 4, 2]
-        st[:, 18] = bodies[:, 4, 1] + tl * cos[:, 4]
-        st[:, 19] = bodies[:, 4, 2] + tl * sin[:, 4]
-        st[:, 20:22] = bodies[:, 4, 3:5] * k
+        st[:, TOOL_ORIGIN] = bodies[:, 4, 1:3]
+        tip = st[:, TOOL_TIP]
+        tip[:, 0] = bodies[:, 4, 1] + tl * cos[:, 4]
+        tip[:, 1] = bodies[:, 4, 2] + tl * sin[:, 4]
+        st[:, TOOL_VELOCITY] = bodies[:, 4, 3:5] * k
         if self._any_grasped:
-            # a held tool rides on the last link
-            g = self.grasped
-            x, y, vx, vy, w = (bodies[g, 3, j] for j in range(1, 6))
-            c, s = cos[g, 3], sin[g, 3]
-            local = self._tool_local[g]
-            ox, oy, tx, ty = local[:, 0, 0], local[:, 0, 1], local[:, 1, 0], local[:, 1, 1]
-            held = np.stack(
-                [x + c * ox - s * oy, y + s * ox + c * oy, x + c * tx - s * ty, y + s * tx + c * ty], 1
-            )
-            half = 0.5 * self._lengths[-1]
-            rx, ry = held[:, 0] - (x + half * c), held[:, 1] - (y + half * s)
-            st[g, 16:20] = held
-            st[g, 20:22] = np.stack([(vx - w * ry) * k, (vy + w * rx) * k], 1)
-        st[:, 22:24] = bodies[:, 5, 1:3]
-        st[:, 24:26] = bodies[:, 5, 3:5] * k
+            self._read_held_tools(bodies, cos[:, 3], sin[:, 3])
+        st[:, BALL] = bodies[:, 5, 1:3]
+        st[:, BALL_VELOCITY] = bodies[:, 5, 3:5] * k
+
+    def _read_held_tools(self, bodies: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> None:
+        """A held tool rides on the last link: its points and velocity from the link's (Scene._read's arithmetic)."""
+        g, k = self.grasped, self.config.step_dt
+        x, y, vx, vy, w = (bodies[g, 3, j] for j in range(1, 6))
+        c, s = cos[g], sin[g]
+        local = self._tool_in_hand[g]
+        ox, oy, tx, ty = local[:, 0, 0], local[:, 0, 1], local[:, 1, 0], local[:, 1, 1]
+        held = np.stack(
+            [x + c * ox - s * oy, y + s * ox + c * oy, x + c * tx - s * ty, y + s * tx + c * ty], 1
+        )
+        half = 0.5 * self._lengths[-1]
+        rx, ry = held[:, 0] - (x + half * c), held[:, 1] - (y + half * s)
+        self.state[g, TOOL_POINTS] = held
+        self.state[g, TOOL_VELOCITY] = np.stack([(vx - w * ry) * k, (vy + w * rx) * k], 1)
 
     # ------------------------------------------------------------------ time
     def set_joint_velocities(self, rel_velocity: np.ndarray) -> None:
         """``(n, 4)`` relative joint velocities, rad/step: Scene.set_joint_velocities for the batch."""
-        if self.config.joint_limits is not None:  # clamped per scene against its joint angles
+        if self.config.joint_limit_radians is not None:  # clamped per scene against its joint angles
             for i, (scene, row, w) in enumerate(
                 zip(self.scenes, self.state, rel_velocity.tolist(), strict=True)
             ):
                 scene.state = row.tolist()
                 scene.set_joint_velocities(w)
-                self._cmd_spin[i] = scene._cmd_spin
+                self._cmd_spin[i] = scene.commanded_spin
             return
         absolute = np.cumsum(rel_velocity, axis=1)  # left to right, as the scene's running sum
         self._cmd_spin = np.abs(absolute).sum(axis=1)
-        set_rate = _chipmunk.cpSimpleMotorSetRate
         # pymunk's SimpleMotor drives w_b - w_a towards -rate
-        for motor, rate in zip(
-            self._motors, (-absolute * (1.0 / self.config.step_dt)).ravel().tolist(), strict=True
-        ):
-            set_rate(motor, rate)
+        rates = (-absolute * (1.0 / self.config.step_dt)).ravel().tolist()
+        for set_rate, rate in zip(self._set_rates, rates, strict=True):
+            set_rate(rate)
 
     def step(self) -> None:
         """Advance every scene one env step (``frame_skip`` substeps), grasping on contact."""
@@ -208,57 +232,57 @@ class BatchedScenes:
         st = self.state
         fs, dt = cfg.frame_skip, cfg.step_dt / cfg.frame_skip
         # Scene.step's test whether a grasp is possible within this step, for the batch
-        d = np.hypot(st[:, 14] - st[:, 16], st[:, 15] - st[:, 17])
-        spin = np.maximum(self._cmd_spin, np.abs(st[:, 4:8]).sum(axis=1))
-        travel = _HAND_TRAVEL_SAFETY * spin * self._reach + 2.0 * self._tool_speed * cfg.step_dt + 1.0
-        possible = ~self.grasped & (d <= (cfg.grasp_radius + travel) * _CHECK_SLACK)
+        gap = st[:, HAND] - st[:, TOOL_ORIGIN]
+        spin = np.maximum(self._cmd_spin, np.abs(st[:, SPINS]).sum(axis=1))
+        possible = ~self.grasped & grasp_check_needed(
+            np.hypot(gap[:, 0], gap[:, 1]), spin, self._reach, self._tool_speed, cfg, _CHECK_SLACK
+        )
         step = self.space.step
         if possible.any():
             check = [self.scenes[i] for i in np.flatnonzero(possible).tolist()]
-            r2 = cfg.grasp_radius**2
             for _ in range(fs):
                 step(dt)
-                self._substeps += 1
                 for scene in check:
-                    if not scene.grasped:
-                        d = scene.links[-1].local_to_world(scene._hand_local) - scene.tool_body.position
-                        if d.x * d.x + d.y * d.y <= r2:
-                            scene._substeps = self._substeps
-                            scene._attach_tool()
-                            self._rows_stale = True
+                    if not scene.grasped and scene.try_grasp():
+                        self._rows_stale = True
             self.grasped[:] = [scene.grasped for scene in self.scenes]
         else:
             for _ in range(fs):
                 step(dt)
-            self._substeps += fs
         self._read()
         self._keep_nominal()
 
     def _keep_nominal(self) -> None:
-        """Scene._keep_objects_nominal for the scenes near a wall; read again if one changed."""
+        """Scene.keep_objects_nominal for the scenes near a wall; read again if one changed."""
         st = self.state
         h = self.config.arena_size / 2.0
         clear = h - self._wall_margin
-        ball_clear = (np.abs(st[:, 22]) < clear) & (np.abs(st[:, 23]) < clear)
-        tool_clear = self.grasped | (np.max(np.abs(st[:, 16:20]), axis=1) < clear)
+        ball_clear = np.max(np.abs(st[:, BALL]), axis=1) < clear
+        tool_clear = self.grasped | (np.max(np.abs(st[:, TOOL_POINTS]), axis=1) < clear)
         near = ~(ball_clear & tool_clear)
         if near.any():
             # Of those, only the ones the scene's method would change: a speed off its nominal
             # value (an impact) or a body outside the arena. The test is looser than the
             # method's own (half its tolerance, a margin on the walls), so it skips no change.
             k, r = self.config.step_dt, self.config.ball_radius
-            ball_off = _off_nominal(st[:, 24:26], self._ball_speed, k)
-            ball_out = np.max(np.abs(st[:, 22:24]), axis=1) + r >= h - 1e-6
-            tool_off = _off_nominal(st[:, 20:22], self._tool_speed, k)
-            tool_out = np.max(np.abs(st[:, 16:20]), axis=1) >= h - 1e-6
+            ball_off = _off_nominal(st[:, BALL_VELOCITY], self._ball_speed, k)
+            ball_out = np.max(np.abs(st[:, BALL]), axis=1) + r >= h - 1e-6
+            tool_off = _off_nominal(st[:, TOOL_VELOCITY], self._tool_speed, k)
+            tool_out = np.max(np.abs(st[:, TOOL_POINTS]), axis=1) >= h - 1e-6
             near &= ball_off | ball_out | (~self.grasped & (tool_off | tool_out))
         changed = False
         for i in np.flatnonzero(near).tolist():
             scene = self.scenes[i]
             scene.state = st[i].tolist()
-            changed |= scene._keep_objects_nominal()
+            changed |= scene.keep_objects_nominal()
         if changed:
             self._read()
+
+
+def _off_nominal(velocity: np.ndarray, speed: np.ndarray, k: float) -> np.ndarray:
+    """Whether a moving body's speed (``velocity`` px/step, nominal ``speed`` px/s) left its value."""
+    n = np.hypot(velocity[:, 0], velocity[:, 1]) / k
+    return (speed > 0.0) & (n > 0.0) & (np.abs(n - speed) > 0.5e-9 * speed)
 
 
 def _conditions(conditions: str | Sequence[str] | None, condition: str | None) -> tuple[str, ...]:
@@ -287,23 +311,36 @@ def _autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:
     )
 
 
-def _off_nominal(velocity: np.ndarray, speed: np.ndarray, k: float) -> np.ndarray:
-    """Whether a moving body's speed (``velocity`` px/step, nominal ``speed`` px/s) left its value."""
-    n = np.hypot(velocity[:, 0], velocity[:, 1]) / k
-    return (speed > 0.0) & (n > 0.0) & (np.abs(n - speed) > 0.5e-9 * speed)
+def _positive_int(name: str, value: Any, allow_none: bool = True) -> int | None:
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value <= 0:
+        raise ValueError(
+            f"{name}={value!r} is invalid: expected an int > 0" + (" or None" if allow_none else "")
+        )
+    return int(value)
 
 
-class ToolReachVectorEnv(VectorEnv):
+def _hypot(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """math.hypot per element, as the single env computes it (NumPy's hypot can differ in the last bit)."""
+    return np.array(list(map(math.hypot, dx.tolist(), dy.tolist())))
+
+
+class ToolReachVectorEnv(VectorEnv):  # type: ignore[type-arg]
     """``num_envs`` ToolReach envs stepped as one batch (vector or dict observations).
 
     Args:
         num_envs: sub-envs.
         conditions: one condition (every episode of every sub-env), or several: each
             episode then draws its condition uniformly, with a generator of its sub-env.
-        max_episode_steps: truncation after this many steps (the registered ids' 3000),
+            Default ``"moving_both"``; ``condition=`` (what ``gym.make_vec`` passes from a
+            registered id) is accepted in its place.
+        max_episode_steps: truncation after this many steps (default
+            :data:`~toolreach_env.conditions.MAX_EPISODE_STEPS`, the registered ids'),
             None for never.
         autoreset_mode: ``SAME_STEP`` (default: a finished sub-env is reset within the step,
-            its last observation in ``info["final_obs"]``) or ``DISABLED``.
+            its last observation in ``info["final_obs"]``) or ``DISABLED``, as the
+            ``AutoresetMode`` or its value or name (``"SameStep"``, ``"same_step"``).
         speed_levels: if set, an episode reset without options moves its moving objects at
             an integer speed uniform in ``0 .. speed_levels - 1`` px/step (the benchmark
             protocol's levels; 0 starts them within reach), drawn by the condition's
@@ -311,13 +348,13 @@ class ToolReachVectorEnv(VectorEnv):
         mix_single: draw the condition through the mixing generator even for one condition
             (as the RL baselines' mixed-condition env always does); default False: a single
             condition's sub-env is seeded directly, as a lone ``ToolReachEnv``.
-        **env_kwargs: :class:`ToolReachEnv` arguments (``render_mode`` excepted), the same
-            for every sub-env.
+        **env_kwargs: :class:`ToolReachEnv` arguments (``render_mode`` None at most), the
+            same for every sub-env.
 
     ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i`` (a list seeds each one);
     ``options`` is one dict for every sub-env or a sequence of one dict per sub-env. The
-    ``info`` of ``reset`` and ``step`` holds ToolReach's keys as arrays (with Gymnasium's
-    ``_key`` masks), plus ``condition``.
+    ``info`` of ``reset`` and ``step`` holds every key of ``ToolReachEnv``'s info as an array
+    (with Gymnasium's ``_key`` masks), plus ``condition``.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -327,59 +364,41 @@ class ToolReachVectorEnv(VectorEnv):
         num_envs: int,
         conditions: str | Sequence[str] | None = None,
         *,
-        max_episode_steps: int | None = 3000,
+        max_episode_steps: int | None = MAX_EPISODE_STEPS,
         autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
         speed_levels: int | None = None,
         mix_single: bool = False,
         **env_kwargs: Any,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs <= 0:
-            raise ValueError(f"num_envs={num_envs!r} is invalid: expected an int > 0")
+        n = _positive_int("num_envs", num_envs, allow_none=False)
+        assert n is not None
         if env_kwargs.pop("render_mode", None) is not None:
             raise ValueError("render_mode is invalid here: the batched env does not render")
-        conditions = _conditions(conditions, env_kwargs.pop("condition", None))
-        mode = _autoreset_mode(autoreset_mode)
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, int)
-            or max_episode_steps <= 0
-        ):
-            raise ValueError(
-                f"max_episode_steps={max_episode_steps!r} is invalid: expected an int > 0 or None"
-            )
-        if speed_levels is not None and (
-            isinstance(speed_levels, bool) or not isinstance(speed_levels, int) or speed_levels <= 0
-        ):
-            raise ValueError(f"speed_levels={speed_levels!r} is invalid: expected an int > 0 or None")
-        self._speed_levels = speed_levels
+        self.conditions = _conditions(conditions, env_kwargs.pop("condition", None))
+        self.autoreset_mode = _autoreset_mode(autoreset_mode)
+        self.max_episode_steps = _positive_int("max_episode_steps", max_episode_steps)
+        self._speed_levels = _positive_int("speed_levels", speed_levels)
         self._mix_single = bool(mix_single)
-        self.conditions = conditions
-        self.num_envs = int(num_envs)
-        self.autoreset_mode = mode
-        self.metadata = {**self.metadata, "autoreset_mode": mode}
-        self.max_episode_steps = max_episode_steps
-        # templates: argument checks, spaces, start layouts and noise, never stepped
+        self.num_envs = n
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
+        # templates: argument checks, spaces, start layouts and noise generators, never stepped
         self._templates = [
-            [ToolReachEnv(condition=c, **env_kwargs) for c in self.conditions] for _ in range(self.num_envs)
+            [ToolReachEnv(condition=c, **env_kwargs) for c in self.conditions] for _ in range(n)
         ]
         first = self._templates[0][0]
-        self._obs_mode = first._obs_mode
-        self._dense = first._reward_mode == "dense"
-        self._noisy = first._vision_noise > 0.0 or first._proprio_noise > 0.0
-        self._half = first._half
-        self._max_joint_speed = first.max_joint_speed
+        self._config = first.config
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._scenes = BatchedScenes(first._scene_config, self.num_envs)
-        n = self.num_envs
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
+        self._scenes = BatchedScenes(self._config, n)
         self._active = np.zeros(n, dtype=np.intp)
         self._mix_rng: list[np.random.Generator | None] = [None] * n
         self._seeded = [[False] * len(self.conditions) for _ in range(n)]
+        self._starts: list[StartState | None] = [None] * n
         self._steps = np.zeros(n, dtype=np.int64)
         self._grasp_step = np.full(n, -1, dtype=np.int64)
-        self._tool_speed = np.zeros(n)
+        self._tool_speed = np.zeros(n)  # px/step, of each episode's start
         self._ball_speed = np.zeros(n)
         self._needs_reset = np.ones(n, dtype=bool)
         self._condition_names = np.array(self.conditions)
@@ -420,8 +439,7 @@ class ToolReachVectorEnv(VectorEnv):
             raise RuntimeError(
                 f"sub-envs {np.flatnonzero(self._needs_reset).tolist()} ended: reset() before step() (autoreset is disabled)"
             )
-        a = self._check_actions(actions)
-        self._scenes.set_joint_velocities(a * self._max_joint_speed)
+        self._scenes.set_joint_velocities(self._check_actions(actions) * self._config.max_joint_speed)
         self._scenes.step()
         self._steps += 1
         newly = self._scenes.grasped & (self._grasp_step < 0)
@@ -436,18 +454,7 @@ class ToolReachVectorEnv(VectorEnv):
         )
         done = np.flatnonzero(terminated | truncated)
         if done.size and self.autoreset_mode == AutoresetMode.SAME_STEP:
-            final_obs = np.empty(self.num_envs, dtype=object)
-            final_info = np.empty(self.num_envs, dtype=object)
-            for i in done.tolist():
-                final_obs[i] = _row(obs, i)
-                final_info[i] = {key: value[i] for key, value in info.items() if not key.startswith("_")}
-            for i in done.tolist():
-                self._reset_one(i, None, None)
-            self._scenes.refresh()
-            obs, info = self._observe()
-            mask = np.zeros(self.num_envs, dtype=bool)
-            mask[done] = True
-            info.update(final_obs=final_obs, _final_obs=mask, final_info=final_info, _final_info=mask.copy())
+            obs, info = self._autoreset(done, obs, info)
         elif done.size:
             self._needs_reset[done] = True
         return obs, reward, terminated, truncated, info
@@ -460,22 +467,27 @@ class ToolReachVectorEnv(VectorEnv):
     @property
     def config(self) -> EnvConfig:
         """The sub-envs' settings: those of the first condition (the others differ only in ``condition``)."""
-        return self._templates[0][0].config
+        return self._config
+
+    def scene(self, index: int) -> Scene:
+        """The live scene of sub-env ``index`` (read-only use: its bodies and ``grasped``)."""
+        return self._scenes.scenes[index]
 
     def scene_state(self, index: int) -> dict[str, np.ndarray]:
         """Sub-env ``index``'s :meth:`ToolReachEnv.scene_state`: true positions for drawing."""
         return drawing_state(
             self._scenes.state[index],
-            self.config.ball_radius,
+            self._config.ball_radius,
             bool(self._scenes.grasped[index]),
             int(self._steps[index]),
         )
 
-    def scene(self, index: int) -> Scene:
-        """The live scene of sub-env ``index`` (read-only use: its bodies and ``grasped``)."""
-        scene = self._scenes.scenes[index]
-        assert scene is not None
-        return scene
+    def episode_start(self, index: int) -> StartState:
+        """The start state of sub-env ``index``'s current episode."""
+        start = self._starts[index]
+        if start is None:
+            raise RuntimeError("call reset() before episode_start()")
+        return start
 
     @property
     def active_conditions(self) -> list[str]:
@@ -484,32 +496,52 @@ class ToolReachVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------------ helpers
     def _reset_one(self, i: int, seed: int | None, options: Mapping[str, Any] | None) -> None:
-        templates = self._templates[i]
-        if len(templates) == 1 and not self._mix_single:
-            active, sub_seed = 0, seed
-        else:
-            # the mixed-condition draw: condition first, then that condition's seed once
-            if seed is not None or self._mix_rng[i] is None:
-                self._mix_rng[i], _ = seeding.np_random(seed)
-                self._seeded[i] = [False] * len(templates)
-            rng = self._mix_rng[i]
-            active = int(rng.integers(len(templates)))
-            sub_seed = None
-            if not self._seeded[i][active]:
-                sub_seed = int(rng.integers(2**31))
-                self._seeded[i][active] = True
-        env = templates[active]
+        active, sub_seed = self._draw_condition(i, seed)
+        env = self._templates[i][active]
         gym.Env.reset(env, seed=sub_seed)  # seeds the template's np_random as ToolReachEnv.reset does
         if self._speed_levels is not None and not options:
             options = speed_options(self.conditions[active], int(env.np_random.integers(self._speed_levels)))
         start = env.start_state(options or {})
-        env._start = start
+        self._starts[i] = start
         self._active[i] = active
         self._scenes.replace(i, start)
         self._steps[i] = 0
         self._grasp_step[i] = -1
         self._tool_speed[i] = start.tool_speed
         self._ball_speed[i] = start.ball_speed
+
+    def _draw_condition(self, i: int, seed: int | None) -> tuple[int, int | None]:
+        """Sub-env ``i``'s condition for its next episode (an index) and the seed of its template."""
+        if len(self.conditions) == 1 and not self._mix_single:
+            return 0, seed
+        # the mixed-condition draw: condition first, then that condition's seed once
+        rng = self._mix_rng[i]
+        if seed is not None or rng is None:
+            rng, _ = seeding.np_random(seed)
+            self._mix_rng[i] = rng
+            self._seeded[i] = [False] * len(self.conditions)
+        active = int(rng.integers(len(self.conditions)))
+        sub_seed = None
+        if not self._seeded[i][active]:
+            sub_seed = int(rng.integers(2**31))
+            self._seeded[i][active] = True
+        return active, sub_seed
+
+    def _autoreset(self, done: np.ndarray, obs: Any, info: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
+        """Reset the sub-envs ``done`` within the step; their last observation and info go to ``final_*``."""
+        final_obs = np.empty(self.num_envs, dtype=object)
+        final_info = np.empty(self.num_envs, dtype=object)
+        for i in done.tolist():
+            final_obs[i] = _row(obs, i)
+            final_info[i] = {key: value[i] for key, value in info.items() if not key.startswith("_")}
+        for i in done.tolist():
+            self._reset_one(i, None, None)
+        self._scenes.refresh()
+        obs, info = self._observe()
+        mask = np.zeros(self.num_envs, dtype=bool)
+        mask[done] = True
+        info.update(final_obs=final_obs, _final_obs=mask, final_info=final_info, _final_info=mask.copy())
+        return obs, info
 
     def _check_actions(self, actions: Any) -> np.ndarray:
         try:
@@ -527,59 +559,37 @@ class ToolReachVectorEnv(VectorEnv):
         return np.clip(a, -1.0, 1.0)  # out-of-range values are clipped, as in ToolReachEnv
 
     def _observe(self) -> tuple[Any, dict[str, Any]]:
-        """ToolReachEnv._observe for the batch (the same values; see its layout)."""
-        st = self._scenes.state
-        grasped = self._scenes.grasped
-        n = self.num_envs
-        pi, two_pi = math.pi, 2.0 * math.pi
-        flat = np.empty((n, 27))
-        a = st[:, 0:4]
-        flat[:, 0] = (a[:, 0] + pi) % two_pi - pi
-        flat[:, 1:4] = (a[:, 1:4] - a[:, 0:3] + pi) % two_pi - pi
-        w = st[:, 4:8]
-        flat[:, 4] = w[:, 0]
-        flat[:, 5:8] = w[:, 1:4] - w[:, 0:3]
-        flat[:, 8:26] = st[:, 8:26]
-        flat[:, 26] = grasped
-        # math.hypot, as the single env (NumPy's hypot can differ in the last bit)
-        hypot = math.hypot
-        hand_to_origin = np.array(
-            list(map(hypot, (st[:, 14] - st[:, 16]).tolist(), (st[:, 15] - st[:, 17]).tolist()))
-        )
-        tip_to_ball = np.array(
-            list(map(hypot, (st[:, 18] - st[:, 22]).tolist(), (st[:, 19] - st[:, 23]).tolist()))
-        )
-        if self._noisy:
-            for i in range(n):
-                env = self._templates[i][self._active[i]]
-                rng = env.np_random
-                if env._proprio_noise > 0.0:
-                    flat[i, 0:4] += rng.normal(0.0, env._proprio_noise, size=4)
-                if env._vision_noise > 0.0:
-                    flat[i, 8:20] += rng.normal(0.0, env._vision_noise, size=12)
-                    flat[i, 22:24] += rng.normal(0.0, env._vision_noise, size=2)
+        """ToolReachEnv's observation and info for the batch (the same values)."""
+        flat = flat_observations(self._scenes.state, self._scenes.grasped)
+        cfg = self._config
+        if cfg.noisy:
+            for i in range(self.num_envs):
+                rng = self._templates[i][self._active[i]].np_random
+                add_sensor_noise(flat[i], rng, cfg.vision_noise_std, cfg.proprio_noise_std)
         buf = flat.astype(np.float32)
-        obs = {
-            "joint_angles": buf[:, 0:4],
-            "joint_velocities": buf[:, 4:8],
-            "link_positions": buf[:, 8:16].reshape(n, 4, 2),
-            "tool": buf[:, 16:20].reshape(n, 2, 2),
-            "tool_velocity": buf[:, 20:22],
-            "ball": buf[:, 22:24],
-            "ball_velocity": buf[:, 24:26],
-            "touch": buf[:, 26:27],
-        }
-        grip = list(
-            map(
-                grip_angle,
-                (st[:, 18] - st[:, 16]).tolist(),
-                (st[:, 19] - st[:, 17]).tolist(),
-                st[:, 3].tolist(),
-            )
-        )
-        every = np.ones(n, dtype=bool)
+        if cfg.obs_mode == "vector":
+            obs: Any = vector_from_flat(buf, cfg.half_width, cfg.max_joint_speed)
+        else:
+            obs = observation_dict(buf)
+        info: dict[str, Any] = {}
+        every = np.ones(self.num_envs, dtype=bool)
+        for key, value in self._info_values().items():
+            info[key] = value
+            info[f"_{key}"] = every
+        return obs, info
+
+    def _info_values(self) -> dict[str, np.ndarray]:
+        """ToolReachEnv's info keys (reward terms included) as arrays, plus ``condition``."""
+        st, grasped = self._scenes.state, self._scenes.grasped
+        hand_gap = st[:, HAND] - st[:, TOOL_ORIGIN]
+        tip_gap = st[:, TOOL_TIP] - st[:, BALL]
+        tool = st[:, TOOL_TIP] - st[:, TOOL_ORIGIN]
+        hand_to_origin = _hypot(hand_gap[:, 0], hand_gap[:, 1])
+        tip_to_ball = _hypot(tip_gap[:, 0], tip_gap[:, 1])
         success = grasped & (tip_to_ball < SUCCESS_DISTANCE)
-        values = {
+        grip = map(grip_angle, tool[:, 0].tolist(), tool[:, 1].tolist(), st[:, ANGLES][:, -1].tolist())
+        reach, track = reward_terms(hand_to_origin, tip_to_ball, self._config.half_width)
+        return {
             "grasped": grasped.copy(),
             "grasp_step": self._grasp_step.copy(),
             "hand_to_origin": hand_to_origin,
@@ -588,24 +598,17 @@ class ToolReachVectorEnv(VectorEnv):
             "is_success": success.copy(),
             "tool_speed": self._tool_speed.copy(),
             "ball_speed": self._ball_speed.copy(),
-            "grip_angle": np.array(grip),
+            "grip_angle": np.array(list(grip)),
+            "reward_reach": reach,
+            "reward_track": track,
+            "reward_success": success.astype(np.float64),
             "condition": self._condition_names[self._active],
         }
-        info: dict[str, Any] = {}
-        for key, value in values.items():
-            info[key] = value
-            info[f"_{key}"] = every
-        if self._obs_mode == "vector":
-            return vector_observation(obs, self._half, self._max_joint_speed), info
-        return obs, info
 
     def _reward(self, info: Mapping[str, np.ndarray]) -> np.ndarray:
-        if not self._dense:
-            return info["success_now"].astype(np.float64)
-        r = np.where(
-            info["grasped"], 1.0 - info["tip_to_ball"] / self._half, -info["hand_to_origin"] / self._half
-        )
-        return np.clip(r, -2.0, 2.0)
+        if self._config.reward_mode == "sparse":
+            return info["reward_success"].copy()
+        return np.clip(np.where(info["grasped"], info["reward_track"], info["reward_reach"]), -2.0, 2.0)
 
 
 def _row(obs: Any, i: int) -> Any:
@@ -614,7 +617,7 @@ def _row(obs: Any, i: int) -> Any:
     return obs[i].copy()
 
 
-class SingleView(gym.Env):
+class SingleView(gym.Env):  # type: ignore[type-arg]
     """One sub-env of a one-scene :class:`ToolReachVectorEnv` as a ``gym.Env``.
 
     The env checkers of Gymnasium and stable-baselines3 take a single env; this view runs
@@ -626,12 +629,14 @@ class SingleView(gym.Env):
         self.observation_space = self._vec.single_observation_space
         self.action_space = self._vec.single_action_space
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed)
         obs, info = self._vec.reset(seed=seed, options=options)
         return _row(obs, 0), _info_row(info, 0)
 
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self._vec.step(np.asarray(action)[None])
         return _row(obs, 0), float(reward[0]), bool(terminated[0]), bool(truncated[0]), _info_row(info, 0)
 

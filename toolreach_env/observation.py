@@ -1,0 +1,231 @@
+"""The observation: its flat layout, sensor noise, the dict of views and the 35-value vector.
+
+One step's observation is built once, as a flat float32 array of 27 values in the layout of
+the scene state (:mod:`toolreach_env.physics`: :data:`~toolreach_env.physics.ANGLES` ...
+:data:`~toolreach_env.physics.BALL_VELOCITY`, the angles and angular velocities made
+relative, joint by joint) followed by :data:`TOUCH`. The dict observation is views of that
+array, and the vector observation is computed from it in a few NumPy calls; the single env
+and the batched env share these functions, so both give the same numbers. Every function
+takes one observation or a batch (a leading axis).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from gymnasium import spaces
+
+from toolreach_env.conditions import MAX_SPEED
+from toolreach_env.physics import (
+    ANGLES,
+    BALL,
+    BALL_VELOCITY,
+    HAND,
+    LINK_ENDS,
+    SPINS,
+    TOOL_ORIGIN,
+    TOOL_POINTS,
+    TOOL_TIP,
+    TOOL_VELOCITY,
+)
+from toolreach_env.planar import wrap_angle
+
+if TYPE_CHECKING:
+    from toolreach_env.config import EnvConfig
+
+__all__ = [
+    "FLAT_SIZE",
+    "TOUCH",
+    "VECTOR_OBS_LAYOUT",
+    "VECTOR_OBS_SIZE",
+    "add_sensor_noise",
+    "flat_observation",
+    "flat_observations",
+    "observation_dict",
+    "observation_space",
+    "vector_from_flat",
+    "vector_observation",
+]
+
+TOUCH = slice(26, 27)
+"""1 once the tool is grasped, else 0 (after the scene state's 26 values)."""
+FLAT_SIZE = 27
+_SEEN_ARM_AND_TOOL = slice(LINK_ENDS.start, TOOL_POINTS.stop)
+"""Link ends and tool points: one draw of vision noise (the ball gets the next one)."""
+
+VECTOR_OBS_SIZE = 35
+VECTOR_OBS_LAYOUT = (
+    ("sin joint_angles", 4),
+    ("cos joint_angles", 4),
+    ("joint_velocities / max_joint_speed", 4),
+    ("link_positions / D", 8),
+    ("tool (origin, tip) / D", 4),
+    ("ball / D", 2),
+    ("tool_velocity / 20", 2),
+    ("ball_velocity / 20", 2),
+    ("(tool origin - hand) / D", 2),
+    ("(ball - tool tip) / D", 2),
+    ("touch", 1),
+)
+_SPEED_SCALE = MAX_SPEED  # px/step
+
+
+_DICT_KEYS = (
+    "joint_angles",
+    "joint_velocities",
+    "link_positions",
+    "tool",
+    "tool_velocity",
+    "ball",
+    "ball_velocity",
+    "touch",
+)
+"""The dict observation's keys, in the flat layout's order."""
+
+
+def _indices(*slices: slice) -> np.ndarray:
+    return np.concatenate([np.arange(s.start, s.stop) for s in slices])
+
+
+_SCALED = _indices(SPINS, LINK_ENDS, TOOL_POINTS, BALL, TOOL_VELOCITY, BALL_VELOCITY)
+"""The flat values divided by a scale, in the vector's order (its entries 8 to 29)."""
+_TO = _indices(TOOL_ORIGIN, BALL)
+_FROM = _indices(HAND, TOOL_TIP)
+"""The vector's differences (entries 30 to 33): tool origin - hand, ball - tool tip."""
+
+
+def flat_observation(state: Sequence[float], grasped: bool) -> list[float]:
+    """The 27 observed values of a scene's 26-float ``state`` (before noise), as floats.
+
+    Joint angles are the links' angles relative to the previous link (the first to the x
+    axis), wrapped to [-pi, pi); joint velocities likewise relative; the rest as in ``state``.
+    """
+    a0, a1, a2, a3 = state[ANGLES]
+    w0, w1, w2, w3 = state[SPINS]
+    return [
+        wrap_angle(a0),
+        wrap_angle(a1 - a0),
+        wrap_angle(a2 - a1),
+        wrap_angle(a3 - a2),
+        w0,
+        w1 - w0,
+        w2 - w1,
+        w3 - w2,
+        *state[LINK_ENDS.start : BALL_VELOCITY.stop],
+        1.0 if grasped else 0.0,
+    ]
+
+
+def flat_observations(states: np.ndarray, grasped: np.ndarray) -> np.ndarray:
+    """:func:`flat_observation` of a batch: ``(n, 26)`` scene states -> ``(n, 27)`` float64, the same values."""
+    flat = np.empty((len(states), FLAT_SIZE))
+    a, w = states[:, ANGLES], states[:, SPINS]
+    joint_angles, joint_velocities = flat[:, ANGLES], flat[:, SPINS]
+    joint_angles[:, 0] = wrap_angle(a[:, 0])
+    joint_angles[:, 1:] = wrap_angle(a[:, 1:] - a[:, :-1])
+    joint_velocities[:, 0] = w[:, 0]
+    joint_velocities[:, 1:] = w[:, 1:] - w[:, :-1]
+    flat[:, LINK_ENDS.start : BALL_VELOCITY.stop] = states[:, LINK_ENDS.start : BALL_VELOCITY.stop]
+    flat[:, TOUCH.start] = grasped
+    return flat
+
+
+def add_sensor_noise(
+    values: np.ndarray, rng: np.random.Generator, vision_noise_std: float, proprio_noise_std: float
+) -> None:
+    """Add Gaussian noise in place to one flat float64 observation ``(27,)``.
+
+    Joint angles get ``proprio_noise_std`` (rad); link ends, tool and ball ``vision_noise_std``
+    (px), drawn in this order from ``rng``. Velocities and touch stay exact.
+    """
+    if proprio_noise_std > 0.0:
+        values[ANGLES] += rng.normal(0.0, proprio_noise_std, size=4)
+    if vision_noise_std > 0.0:
+        values[_SEEN_ARM_AND_TOOL] += rng.normal(0.0, vision_noise_std, size=12)
+        values[BALL] += rng.normal(0.0, vision_noise_std, size=2)
+
+
+def observation_dict(flat: np.ndarray) -> dict[str, np.ndarray]:
+    """The dict observation: views of a float32 ``(..., 27)`` flat observation."""
+    lead = flat.shape[:-1]
+    return {
+        "joint_angles": flat[..., ANGLES],
+        "joint_velocities": flat[..., SPINS],
+        "link_positions": flat[..., LINK_ENDS].reshape(*lead, 4, 2),
+        "tool": flat[..., TOOL_POINTS].reshape(*lead, 2, 2),
+        "tool_velocity": flat[..., TOOL_VELOCITY],
+        "ball": flat[..., BALL],
+        "ball_velocity": flat[..., BALL_VELOCITY],
+        "touch": flat[..., TOUCH],
+    }
+
+
+@functools.lru_cache(maxsize=64)
+def _scales(half_width: float, max_joint_speed: float, dtype: np.dtype[Any]) -> np.ndarray:
+    """Divisors of the values at ``_SCALED`` in ``dtype``: what an array of it divided by each Python float uses."""
+    scales = np.array([max_joint_speed] * 4 + [half_width] * 14 + [_SPEED_SCALE] * 4, dtype=dtype)
+    scales.flags.writeable = False
+    return scales
+
+
+def vector_from_flat(flat: np.ndarray, half_width: float, max_joint_speed: float) -> np.ndarray:
+    """The 35-value vector observation (float32, clipped to [-1, 1]) of ``(..., 27)`` flat ones.
+
+    ``half_width`` (px) is the arena half-width D; the layout is :data:`VECTOR_OBS_LAYOUT`.
+    The arithmetic is in ``flat``'s dtype (float32 for the env's observations) and cast to
+    float32 at the end, value by value as on the dict's arrays.
+    """
+    ja = flat[..., ANGLES]
+    parts = [
+        np.sin(ja),
+        np.cos(ja),
+        flat[..., _SCALED] / _scales(half_width, max_joint_speed, flat.dtype),
+        (flat[..., _TO] - flat[..., _FROM]) / half_width,
+        flat[..., TOUCH],
+    ]
+    return np.clip(np.concatenate(parts, axis=-1), -1.0, 1.0).astype(np.float32, copy=False)
+
+
+def vector_observation(obs: dict[str, Any], half_width: float, max_joint_speed: float) -> np.ndarray:
+    """Flatten a dict observation into 35 float32 values clipped to [-1, 1].
+
+    ``D`` is the arena half-width; the layout is :data:`VECTOR_OBS_LAYOUT`. Works on a single
+    observation or on a batch (a leading axis on every array), its arrays of one dtype.
+    """
+    lead = np.shape(obs["joint_angles"])[:-1]
+    flat = np.concatenate([np.reshape(obs[key], (*lead, -1)) for key in _DICT_KEYS], axis=-1)
+    return vector_from_flat(flat, half_width, max_joint_speed)
+
+
+def observation_space(config: EnvConfig) -> spaces.Space[Any]:
+    """The observation space of ``config.obs_mode``: the dict of float32 boxes, or the vector's box.
+
+    The dict's bounds leave room for the noise (10 standard deviations) and for the fastest
+    motions: a held tool's origin moves with the arm.
+    """
+    if config.obs_mode == "vector":
+        return spaces.Box(-1.0, 1.0, (VECTOR_OBS_SIZE,), np.float32)
+    lim = config.half_width + 10.0 * max(config.vision_noise_std, 1.0) + config.tool_length
+    vmax = 2.0 * MAX_SPEED + 8.0 * config.max_joint_speed * (np.sum(config.link_lengths) + config.tool_length)
+    wmax = max(1.0, 10.0 * config.max_joint_speed)
+    angle = math.pi + 10 * max(config.proprio_noise_std, 0.1)
+
+    def box(high: float, shape: tuple[int, ...], low: float | None = None) -> spaces.Box:
+        return spaces.Box(-high if low is None else low, high, shape, np.float32)
+
+    return spaces.Dict(
+        {
+            "joint_angles": box(angle, (4,)),
+            "joint_velocities": box(wmax, (4,)),
+            "link_positions": box(lim, (4, 2)),
+            "tool": box(lim, (2, 2)),
+            "tool_velocity": box(vmax, (2,)),
+            "ball": box(lim, (2,)),
+            "ball_velocity": box(2 * MAX_SPEED, (2,)),
+            "touch": box(1.0, (1,), low=0.0),
+        }
+    )
