@@ -11,11 +11,11 @@ Two measurements, each interleaved round by round so that a busy machine slows b
    learner does the same work per env step). Env steps per second of ``model.learn``'s wall
    time (process start-up excluded: one rollout is learnt before the clock starts).
 2. **Env stepping**: the batched vector-observation env (32 scenes, random actions, mixed
-   conditions) against bare pymunk of 32 scenes drawn alike (the three conditions in turn,
-   protocol speeds, starts from ``ToolReachEnv.start_state``; each scene in its own space,
-   as ``ToolReachEnv`` builds it, ``space.step`` called ``frame_skip`` times per env step
-   with the motors running), and the single env's ``step`` for reference. Only public API
-   of the world: the batch's ``config``, the env's ``start_state``, ``physics.scene_from_start``.
+   conditions) against bare pymunk of the same 32 scenes (the batch's own starts,
+   ``ToolReachVectorEnv.episode_start``; each scene in its own space, as ``ToolReachEnv``
+   builds it, ``space.step`` called ``frame_skip`` times per env step with the motors
+   running), and the single env's ``step`` for reference. Only public API of the world:
+   the batch's ``config`` and ``episode_start``, ``physics.scene_from_start``.
 
 Prints a table and writes JSON. Ratios measured in one run are what to quote (the machine may
 be shared); the absolute rates move with the load.
@@ -39,13 +39,12 @@ from baselines.rl.hyperparams import algo_kwargs, normalize_kwargs, read_hyperpa
 from toolreach_env import ToolReachEnv  # noqa: E402
 from toolreach_env.benchmark.files import write_json  # noqa: E402
 from toolreach_env.conditions import BENCHMARK_CONDITIONS  # noqa: E402
-from toolreach_env.config import EnvConfig  # noqa: E402
-from toolreach_env.physics import SceneConfig, scene_from_start  # noqa: E402
-from toolreach_env.vector import ToolReachVectorEnv, speed_options  # noqa: E402
+from toolreach_env.physics import scene_from_start  # noqa: E402
+from toolreach_env.vector import ToolReachVectorEnv  # noqa: E402
 
 SPEED_LEVELS = 9
 """The protocol's speed levels (0..8 px/step), as training draws them."""
-BARE = "bare pymunk (scenes drawn alike)"
+BARE = "bare pymunk (same scenes)"
 
 SETUPS: dict[str, dict[str, Any]] = {
     "subproc (4 workers, n_steps 512)": {"vec_env": "subproc", "n_envs": 4, "n_steps": 512},
@@ -109,36 +108,12 @@ def _env_rate(n_envs: int, steps: int) -> float:
     return rate
 
 
-def _scene_config(config: EnvConfig) -> SceneConfig:
-    """The physics settings of ``config``, as ``ToolReachEnv`` builds its scenes (joint limits in rad)."""
-    return SceneConfig(
-        link_lengths=config.link_lengths,
-        tool_length=config.tool_length,
-        ball_radius=config.ball_radius,
-        arena_size=config.arena_size,
-        grasp_radius=config.grasp_radius,
-        frame_skip=config.frame_skip,
-        step_dt=config.step_dt,
-        motor_max_force=config.motor_max_force,
-        solver_iterations=config.solver_iterations,
-        pivot_error_bias=config.pivot_error_bias,
-        joint_limits=config.joint_limit_radians,
-    )
-
-
 def _bare_rate(n_envs: int, steps: int) -> float:
     vec = _vector_env(n_envs)
-    config = vec.config  # the batch's settings: the scenes below are built with the same ones
+    vec.reset(seed=0)
+    config = vec.config  # the batch's settings and its own starts: the same scenes, each in its own space
+    scenes = [scene_from_start(config, vec.episode_start(i)) for i in range(n_envs)]
     vec.close()
-    scene_config = _scene_config(config)
-    scenes = []
-    for i in range(n_envs):
-        condition = BENCHMARK_CONDITIONS[i % len(BENCHMARK_CONDITIONS)]
-        env = ToolReachEnv(condition=condition, obs_mode="vector")
-        env.reset(seed=i)
-        level = int(env.np_random.integers(SPEED_LEVELS))
-        scenes.append(scene_from_start(scene_config, env.start_state(speed_options(condition, level))))
-        env.close()
     for scene in scenes:
         scene.set_joint_velocities([0.5 * 0.05] * 4)  # motors running
     spaces = [scene.space for scene in scenes]
