@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
+from toolreach_env import MAX_EPISODE_STEPS
 from toolreach_env.vector import ToolReachVectorEnv
 
 __all__ = ["BatchedVecEnv"]
@@ -27,7 +28,7 @@ class BatchedVecEnv(VecEnv):
         n_envs: sub-envs.
         conditions: conditions each episode draws from, uniformly.
         env_kwargs: extra ``ToolReachEnv`` arguments (``obs_mode`` is always ``"vector"``).
-        max_episode_steps: env steps per episode.
+        max_episode_steps: env steps per episode (default the protocol's trial length).
         speed_levels: the protocol's speed levels drawn per episode (None: the env's own draw).
         seed_transform: ``seed(s)`` seeds sub-env ``i`` with ``seed_transform(s + i)``
             (training passes :func:`~baselines.rl.envs.training_seed`, as its subprocess
@@ -39,7 +40,7 @@ class BatchedVecEnv(VecEnv):
         n_envs: int,
         conditions: Sequence[str],
         env_kwargs: dict[str, Any] | None = None,
-        max_episode_steps: int = 3000,
+        max_episode_steps: int = MAX_EPISODE_STEPS,
         speed_levels: int | None = None,
         seed_transform: Callable[[int], int] | None = None,
     ) -> None:
@@ -63,6 +64,7 @@ class BatchedVecEnv(VecEnv):
             transform = self._seed_transform or int
             seeds = [None if s is None else transform(s) for s in self._seeds]
         options = self._options if any(self._options) else None
+        obs: np.ndarray
         obs, _ = self.venv.reset(seed=seeds, options=options)
         self._reset_seeds()
         self._reset_options()
@@ -91,7 +93,7 @@ class BatchedVecEnv(VecEnv):
 
     # The batched env has no per-sub-env objects to address: attributes are the vector env's.
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        return [getattr(self.venv, attr_name)] * len(self._get_indices(indices))
+        return [getattr(self.venv, attr_name)] * len(list(self._get_indices(indices)))
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         setattr(self.venv, attr_name, value)
@@ -100,7 +102,7 @@ class BatchedVecEnv(VecEnv):
         self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
     ) -> list[Any]:
         result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
-        return [result] * len(self._get_indices(indices))
+        return [result] * len(list(self._get_indices(indices)))
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
-        return [False] * len(self._get_indices(indices))
+        return [False] * len(list(self._get_indices(indices)))

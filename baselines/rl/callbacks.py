@@ -11,8 +11,6 @@ keeps the same cadence), with :class:`LearningCurve` (``curve.jsonl``),
 from __future__ import annotations
 
 import functools
-import json
-import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -24,6 +22,7 @@ from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 
 from baselines.rl.policy import ObsNormalizer, policy_from_model, replay_buffer_path, stats_path
 from baselines.rl.saving import CHECKPOINT_PREFIX, checkpoints, save_model
+from toolreach_env.benchmark import files
 from toolreach_env.conditions import CONDITIONS
 
 __all__ = [
@@ -33,24 +32,9 @@ __all__ = [
     "ProgressReport",
     "ProtocolEvaluation",
     "RotatingCheckpoints",
-    "append_jsonl",
     "checkpoints",
     "evaluate_on_trials",
 ]
-
-
-def append_jsonl(path: Path, record: Mapping[str, Any]) -> None:
-    """Append ``record`` as one JSON line, in one ``write`` and fsynced.
-
-    A kill can at worst leave a torn last line, which readers skip and a resumed run
-    removes (it rewrites the file atomically up to its checkpoint).
-    """
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-    try:
-        os.write(fd, (json.dumps(record) + "\n").encode())
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class LearningCurve(BaseCallback):
@@ -65,14 +49,14 @@ class LearningCurve(BaseCallback):
         self.path = path
 
     def _on_step(self) -> bool:
-        returns = [float(info["r"]) for info in self.model.ep_info_buffer]
+        returns = [float(info["r"]) for info in self.model.ep_info_buffer or ()]
         row = {
             "steps": int(self.model.num_timesteps),
             "ep_return_mean": float(np.mean(returns)) if returns else None,
             "episodes": len(returns),
             "time": time.time(),
         }
-        append_jsonl(self.path, row)
+        files.append_jsonl(self.path, [row])
         return True
 
 
@@ -95,7 +79,7 @@ class AtRolloutEnd(EventCallback):
 
 
 class RotatingCheckpoints(BaseCallback):
-    """At each call, a checkpoint (:func:`~baselines.rl.train.save_model`: atomic, model before statistics); keep the newest ``keep``.
+    """At each call, a checkpoint (:func:`~baselines.rl.saving.save_model`: atomic, model before statistics); keep the newest ``keep``.
 
     Files: ``<dir>/model_<N>_steps.zip``, ``model_vecnormalize_<N>_steps.pkl`` and, with
     ``replay_buffer``, ``model_replay_buffer_<N>_steps.pkl`` (only the newest checkpoint
@@ -207,7 +191,7 @@ class ProtocolEvaluation(BaseCallback):
         for key, value in result.items():
             if value is not None:
                 self.logger.record(f"eval/{key}", value)
-        append_jsonl(self.path, {"steps": int(self.model.num_timesteps), **result})
+        files.append_jsonl(self.path, [{"steps": int(self.model.num_timesteps), **result}])
         return True
 
 

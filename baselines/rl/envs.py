@@ -6,11 +6,12 @@ One model is trained for the whole benchmark: each episode draws its condition f
 uniform in 0..8 px/step (0 included: the object then starts within reach, as in the
 protocol's speed-0 trials), so the same model is evaluated on every condition. Training
 episodes are drawn from generators seeded through :func:`training_seed`, a stream of its
-own, disjoint from the benchmark's trial seeds. :func:`make_training_vec_env` builds what
-the algorithm steps: the batched in-process env (:class:`~baselines.rl.batched.BatchedVecEnv`,
-the default), or a ``SubprocVecEnv`` (``torch.set_num_threads(1)`` in every worker; for one
-env an in-process ``DummyVecEnv``), wrapped in ``VecMonitor``; :mod:`baselines.rl.train`
-adds ``VecNormalize`` on top.
+own, disjoint from the benchmark's trial seeds. :func:`make_training_vec_env` (or
+:func:`training_vec_env`, from a hyperparameter section) builds what the algorithm steps:
+the batched in-process env (:class:`~baselines.rl.batched.BatchedVecEnv`, the default), or
+a ``SubprocVecEnv`` (``torch.set_num_threads(1)`` in every worker; for one env an
+in-process ``DummyVecEnv``), wrapped in ``VecMonitor``; :mod:`baselines.rl.train` adds
+``VecNormalize`` on top.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ __all__ = [
     "make_training_env",
     "make_training_vec_env",
     "training_seed",
+    "training_vec_env",
 ]
 
 ENV_ID = "ToolReachMixed-v0"
@@ -80,7 +82,9 @@ class MixedConditionEnv(gym.Env):
         self.observation_space = self._envs[0].observation_space
         self.action_space = self._envs[0].action_space
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=None if seed is None else training_seed(seed))
         if seed is not None:
             self._seeded = [False] * len(self._envs)
@@ -98,7 +102,7 @@ class MixedConditionEnv(gym.Env):
         obs, info = env.reset(seed=sub_seed, options=options)
         return obs, {**info, "condition": condition}
 
-    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         return self._envs[self._active].step(action)
 
     def close(self) -> None:
@@ -138,17 +142,27 @@ def make_training_vec_env(
     if vec_env == "batched":
         from baselines.rl.batched import BatchedVecEnv
 
-        venv = BatchedVecEnv(
+        batched = BatchedVecEnv(
             n_envs, tuple(conditions), dict(env_kwargs), max_episode_steps, speed_levels, training_seed
         )
-        return VecMonitor(venv)
+        return VecMonitor(batched)
     if vec_env != "subproc":
         raise ValueError(f"vec_env={vec_env!r} is invalid: expected one of {', '.join(VEC_ENVS)}")
     make = functools.partial(
         make_training_env, tuple(conditions), dict(env_kwargs), max_episode_steps, speed_levels
     )
     if n_envs == 1:
-        venv = DummyVecEnv([make])
-    else:
-        venv = SubprocVecEnv([make] * n_envs, start_method="spawn")
-    return VecMonitor(venv)
+        return VecMonitor(DummyVecEnv([make]))
+    return VecMonitor(SubprocVecEnv([make] * n_envs, start_method="spawn"))
+
+
+def training_vec_env(hyperparams: Mapping[str, Any]) -> Any:
+    """:func:`make_training_vec_env` as a hyperparameter section (:mod:`baselines.rl.hyperparams`) describes it."""
+    return make_training_vec_env(
+        hyperparams["n_envs"],
+        hyperparams["conditions"],
+        hyperparams["env_kwargs"],
+        hyperparams["max_episode_steps"],
+        hyperparams["speed_levels"],
+        hyperparams["vec_env"],
+    )
