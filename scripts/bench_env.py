@@ -66,10 +66,11 @@ def _bare_stepper() -> Callable[[int], None]:
 def bench_throughput(steps: int, rounds: int = 5) -> dict[str, dict[str, float]]:
     """Steps per second of each measurement and its ratio to bare pymunk.
 
-    The measurements take turns in ``rounds`` rounds of ``steps // rounds`` steps each
-    (a tenth of that with rendering), and each keeps its fastest round: on a shared
-    machine a burst of load then slows one round of every measurement, not one
-    measurement's whole run, so the ratios hold.
+    Times are this process's CPU time (other processes' load does not count). The
+    measurements take turns in ``rounds`` rounds of ``steps // rounds`` steps each (a
+    tenth of that with rendering), and each keeps its fastest round: on a shared machine
+    a burst of load (caches, frequency) then slows one round of every measurement, not
+    one measurement's whole run, so the ratios hold.
     """
     chunk = max(steps // rounds, 1)
     envs: list[ToolReachEnv] = []
@@ -92,9 +93,9 @@ def bench_throughput(steps: int, rounds: int = 5) -> dict[str, dict[str, float]]
     best = dict.fromkeys(runners, 0.0)
     for _ in range(rounds):
         for name, (run, n) in runners.items():
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             run(n)
-            best[name] = max(best[name], n / (time.perf_counter() - t0))
+            best[name] = max(best[name], n / (time.process_time() - t0))
     for env in envs:
         env.close()
     bare = best["bare pymunk (same scene, same substeps)"]

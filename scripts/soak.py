@@ -47,16 +47,8 @@ def _finite(obs: object) -> bool:
     return all(bool(np.all(np.isfinite(v))) for v in values)
 
 
-def soak(total_steps: int, seed: int, smallest_arena: float | None = None) -> dict[str, dict[str, float]]:
-    """Run ``total_steps`` env steps; return per-condition counts of steps, episodes and failures.
-
-    Arenas are drawn in ``[smallest_arena, 2000]`` px (default: twice the reach, the
-    smallest the env accepts).
-    """
-    rng = np.random.default_rng(seed)
-    reach = sum(DEFAULT_GEOMETRY.link_lengths) + DEFAULT_GEOMETRY.tool_length
-    smallest = 2 * reach if smallest_arena is None else smallest_arena
-    stats = {
+def _new_stats() -> dict[str, dict[str, float]]:
+    return {
         c: {
             "steps": 0,
             "episodes": 0,
@@ -70,50 +62,69 @@ def soak(total_steps: int, seed: int, smallest_arena: float | None = None) -> di
         }
         for c in CONDITIONS
     }
+
+
+def _random_env(rng: np.random.Generator, condition: str, episode: int, smallest: float) -> ToolReachEnv:
+    """An env of ``condition`` with random speeds, noise and arena (vector observations every fifth episode)."""
+    tool_moves, ball_moves = moving(condition)
+    return ToolReachEnv(
+        condition,
+        tool_speed=float(rng.uniform(0, MAX_SPEED)) if tool_moves else None,
+        ball_speed=float(rng.uniform(0, MAX_SPEED)) if ball_moves else None,
+        vision_noise_std=float(rng.uniform(0, 5)),
+        proprio_noise_std=float(rng.uniform(0, 0.05)),
+        arena_size=float(rng.uniform(smallest, 2000.0)),
+        start_angles="random",
+        obs_mode="vector" if episode % 5 == 0 else "dict",
+    )
+
+
+def _check_step(env: ToolReachEnv, s: dict[str, float], obs: object, reward: float, info: dict) -> None:
+    """Count this step's failures in ``s``: NaN or inf, anything outside the arena or the observation space."""
+    half, radius = env.config.half_width, env.config.ball_radius
+    scene = env.scene_state()
+    points = np.vstack([scene["joints"], scene["tool"]])
+    gap = min(half - float(np.abs(points).max()), half - radius - float(np.abs(scene["ball"]).max()))
+    s["min_wall_gap"] = min(s["min_wall_gap"], gap)
+    s["outside_arena"] += gap < -TOLERANCE
+    s["nan"] += not (
+        _finite(obs)
+        and math.isfinite(reward)
+        and math.isfinite(info["tip_to_ball"])
+        and math.isfinite(info["hand_to_origin"])
+    )
+    s["outside_space"] += not env.observation_space.contains(obs)
+
+
+def soak(total_steps: int, seed: int, smallest_arena: float | None = None) -> dict[str, dict[str, float]]:
+    """Run ``total_steps`` env steps; return per-condition counts of steps, episodes and failures.
+
+    Arenas are drawn in ``[smallest_arena, 2000]`` px (default: twice the reach, the
+    smallest the env accepts).
+    """
+    rng = np.random.default_rng(seed)
+    reach = sum(DEFAULT_GEOMETRY.link_lengths) + DEFAULT_GEOMETRY.tool_length
+    smallest = 2 * reach if smallest_arena is None else smallest_arena
+    stats = _new_stats()
     done, episode = 0, 0
     while done < total_steps:
         condition = CONDITIONS[episode % len(CONDITIONS)]
         episode += 1
-        tool_moves, ball_moves = moving(condition)
-        tool_speed = float(rng.uniform(0, MAX_SPEED)) if tool_moves else None
-        ball_speed = float(rng.uniform(0, MAX_SPEED)) if ball_moves else None
-        vision, proprio = float(rng.uniform(0, 5)), float(rng.uniform(0, 0.05))
-        arena = float(rng.uniform(smallest, 2000.0))
-        env = ToolReachEnv(
-            condition,
-            tool_speed=tool_speed,
-            ball_speed=ball_speed,
-            vision_noise_std=vision,
-            proprio_noise_std=proprio,
-            arena_size=arena,
-            start_angles="random",
-            obs_mode="vector" if episode % 5 == 0 else "dict",
-        )
-        half, radius = arena / 2, DEFAULT_GEOMETRY.ball_radius
+        env = _random_env(rng, condition, episode, smallest)
+        config = env.config
         length = min(int(rng.integers(200, 3001)), total_steps - done)
-        obs, _ = env.reset(seed=int(rng.integers(2**31)))
+        env.reset(seed=int(rng.integers(2**31)))
         s = stats[condition]
         s["episodes"] += 1
-        s["max_speed"] = max(s["max_speed"], tool_speed or 0.0, ball_speed or 0.0)
-        s["max_vision_noise"] = max(s["max_vision_noise"], vision)
+        s["max_speed"] = max(s["max_speed"], config.tool_speed or 0.0, config.ball_speed or 0.0)
+        s["max_vision_noise"] = max(s["max_vision_noise"], config.vision_noise_std)
         action = rng.uniform(-1, 1, size=4)
         grasped = False
         for t in range(length):
             if t % 50 == 0:  # hold a full-speed command for a while, or jitter
                 action = rng.choice([-1.0, 1.0], size=4) if rng.random() < 0.5 else None
             obs, reward, _, _, info = env.step(action if action is not None else rng.uniform(-1, 1, size=4))
-            scene = env.scene_state()
-            points = np.vstack([scene["joints"], scene["tool"]])
-            gap = min(half - float(np.abs(points).max()), half - radius - float(np.abs(scene["ball"]).max()))
-            s["min_wall_gap"] = min(s["min_wall_gap"], gap)
-            s["outside_arena"] += gap < -TOLERANCE
-            s["nan"] += not (
-                _finite(obs)
-                and math.isfinite(reward)
-                and math.isfinite(info["tip_to_ball"])
-                and math.isfinite(info["hand_to_origin"])
-            )
-            s["outside_space"] += not env.observation_space.contains(obs)
+            _check_step(env, s, obs, reward, info)
             grasped = grasped or info["grasped"]
         s["grasps"] += grasped
         s["steps"] += length

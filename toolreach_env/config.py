@@ -18,10 +18,11 @@ import numpy as np
 
 from toolreach_env.conditions import CONDITIONS, MAX_SPEED, Geometry, moving
 from toolreach_env.layout import MIN_TOOL_START_RADIUS
-from toolreach_env.physics import DEFAULT_FRAME_SKIP, STEP_DT
 
 __all__ = [
+    "DEFAULT_FRAME_SKIP",
     "OBS_MODES",
+    "STEP_DT",
     "REWARD_MODES",
     "EnvConfig",
     "check_choice",
@@ -29,6 +30,10 @@ __all__ = [
     "check_vector",
 ]
 
+DEFAULT_FRAME_SKIP = 5
+"""pymunk substeps per env step: the fewest that keep the joints together (see :mod:`toolreach_env.physics`)."""
+STEP_DT = 1.0 / 60.0
+"""Seconds of simulated time per env step."""
 REWARD_MODES = ("dense", "sparse")
 OBS_MODES = ("dict", "vector")
 MAX_ARENA_SIZE = 100_000.0

@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from toolreach_env.conditions import DEFAULT_GEOMETRY, SUCCESS_DISTANCE
-from toolreach_env.config import EnvConfig, check_speed, check_vector
+from toolreach_env.config import DEFAULT_FRAME_SKIP, STEP_DT, EnvConfig, check_speed, check_vector
 from toolreach_env.layout import StartState, sample_start
 from toolreach_env.observation import (
     add_sensor_noise,
@@ -23,10 +23,8 @@ from toolreach_env.observation import (
 from toolreach_env.physics import (
     ANGLES,
     BALL,
-    DEFAULT_FRAME_SKIP,
     HAND,
     LINK_ENDS,
-    STEP_DT,
     TOOL_ORIGIN,
     TOOL_POINTS,
     TOOL_TIP,
@@ -63,9 +61,16 @@ def drawing_state(
     }
 
 
-def grip_angle(tool_dx: float, tool_dy: float, last_link_angle: float) -> float:
-    """The tool's direction (origin to tip: ``tool_dx``, ``tool_dy`` px) relative to the last link's (rad), degrees in [-180, 180)."""
-    return math.degrees(wrap_angle(math.atan2(tool_dy, tool_dx) - last_link_angle))
+_DEGREES_PER_RADIAN = math.degrees(1.0)  # x * this is math.degrees(x), bit for bit, on floats and arrays
+
+
+def grip_angle(tool_direction: Any, last_link_angle: Any) -> Any:
+    """The tool's direction relative to the last link's, degrees in [-180, 180) (floats or arrays).
+
+    ``tool_direction`` is ``math.atan2`` of the tool (origin to tip), ``last_link_angle`` the
+    last link's absolute angle, both rad.
+    """
+    return wrap_angle(tool_direction - last_link_angle) * _DEGREES_PER_RADIAN
 
 
 def reward_terms(hand_to_origin: Any, tip_to_ball: Any, half_width: float) -> tuple[Any, Any]:
@@ -242,6 +247,7 @@ class ToolReachEnv(gym.Env):
         self._max_joint_speed = self._config.max_joint_speed
         self._dense = self._config.reward_mode == "dense"
         self._vector = self._config.obs_mode == "vector"
+        self._noisy = self._config.noisy
         self._scene: Scene | None = None
         self._start: StartState | None = None
         self._step_count = 0
@@ -431,20 +437,22 @@ class ToolReachEnv(gym.Env):
         if a.shape != (4,):
             raise ValueError(f"action has shape {a.shape}: expected shape (4,) of finite floats in [-1, 1]")
         values = a.tolist()
-        if not all(map(math.isfinite, values)):
+        w0, w1, w2, w3 = values
+        if not w0 - w0 == w1 - w1 == w2 - w2 == w3 - w3 == 0.0:  # inf - inf and NaN - NaN are NaN
             raise ValueError(
                 f"action={values} is invalid: expected finite floats in [-1, 1] (got NaN or inf)"
             )
         speed = self._max_joint_speed
-        return [min(1.0, max(-1.0, v)) * speed for v in values]  # out-of-range values are clipped
+        # out-of-range values are clipped (a comparison is cheaper than min(1.0, max(-1.0, v)))
+        return [(v if -1.0 <= v <= 1.0 else 1.0 if v > 1.0 else -1.0) * speed for v in values]
 
     def _get_obs(self) -> Any:
         """The observation (dict of float32 views, or the 35-value vector), noise added."""
         s = self._scene
         assert s is not None
         flat = flat_observation(s.state, s.grasped)
-        cfg = self._config
-        if cfg.noisy:
+        if self._noisy:
+            cfg = self._config
             values = np.array(flat)
             add_sensor_noise(values, self.np_random, cfg.vision_noise_std, cfg.proprio_noise_std)
             buf = values.astype(np.float32)
@@ -473,7 +481,7 @@ class ToolReachEnv(gym.Env):
             "is_success": success,
             "tool_speed": self._start.tool_speed,
             "ball_speed": self._start.ball_speed,
-            "grip_angle": grip_angle(tx - ox, ty - oy, st[ANGLES][-1]),
+            "grip_angle": grip_angle(math.atan2(ty - oy, tx - ox), st[ANGLES][-1]),
         }
 
     def _get_rew(self, hand_to_origin: float, tip_to_ball: float) -> tuple[float, dict[str, float]]:

@@ -122,7 +122,7 @@ def _check_kwargs(reward_mode: str, kwargs: dict[str, Any]) -> str:
     return check_choice("reward_mode", reward_mode, REWARD_MODES)
 
 
-class ToolReachGoalEnv(GoalReward, gym.Env):  # type: ignore[type-arg]
+class ToolReachGoalEnv(GoalReward, gym.Env):
     """ToolReach with ``observation`` / ``achieved_goal`` / ``desired_goal`` observations.
 
     Args:
@@ -173,7 +173,7 @@ class ToolReachGoalEnv(GoalReward, gym.Env):  # type: ignore[type-arg]
         self._env.close()
 
 
-class ToolReachGoalVectorEnv(GoalReward, VectorEnv):  # type: ignore[type-arg]
+class ToolReachGoalVectorEnv(GoalReward, VectorEnv):
     """``num_envs`` goal-conditioned ToolReach envs as one batch (the goal ids' ``vector_entry_point``).
 
     Sub-env ``i`` plays the episode of a :class:`ToolReachGoalEnv` seeded as

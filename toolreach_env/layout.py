@@ -67,48 +67,24 @@ def sample_start(
     ball within 0.9 x (arm + tool).
     Neither starts within 60 px of the hand. Tool angle and directions are uniform; a speed of
     None is drawn uniformly in [0, 8] px/step for a moving object (0 for a static one).
+    The draws from ``rng`` come in this order: the speeds, the tool, the ball, the directions.
 
     Raises:
         ValueError: no admissible position in :data:`MAX_DRAWS` draws (a geometry the env
             refuses, e.g. an arena smaller than twice the reach).
     """
     tool_moving, ball_moving = moving(condition)
-    arm = float(np.sum(link_lengths))
     hand = forward_kinematics(start_angles, link_lengths)[-1]
-    half = arena_size / 2.0
-
-    def speed(moving: bool, given: float | None) -> float:
-        if not moving:
-            return 0.0
-        return float(rng.uniform(*BENCHMARK_SPEED_RANGE)) if given is None else float(given)
-
-    t_speed, b_speed = speed(tool_moving, tool_speed), speed(ball_moving, ball_speed)
-    margin = 4.0  # px: the tool's collision radius plus a little
-    for _ in range(MAX_DRAWS):
-        angle = float(rng.uniform(-math.pi, math.pi))
-        if t_speed > 0.0:
-            origin = rng.uniform(-half + margin, half - margin, size=2)
-        else:
-            r = math.sqrt(rng.uniform(MIN_TOOL_START_RADIUS**2, (0.9 * arm) ** 2))
-            a = rng.uniform(-math.pi, math.pi)
-            origin = np.array([r * math.cos(a), r * math.sin(a)])
-        tip = origin + tool_length * np.array([math.cos(angle), math.sin(angle)])
-        inside = np.all(np.abs(origin) <= half - margin) and np.all(np.abs(tip) <= half - margin)
-        if inside and np.hypot(*(origin - hand)) > 60.0:
-            break
-    else:
+    t_speed = _speed(rng, tool_moving, tool_speed)
+    b_speed = _speed(rng, ball_moving, ball_speed)
+    place = _Placement(rng, hand, float(np.sum(link_lengths)), tool_length, arena_size / 2.0)
+    tool = place.tool(moving=t_speed > 0.0)
+    if tool is None:
         raise _no_room("tool", condition, link_lengths, tool_length, arena_size)
-    for _ in range(MAX_DRAWS):
-        if b_speed > 0.0:
-            ball = rng.uniform(-half + ball_radius, half - ball_radius, size=2)
-        else:
-            r = math.sqrt(rng.uniform(0.0, (0.9 * (arm + tool_length)) ** 2))
-            a = rng.uniform(-math.pi, math.pi)
-            ball = np.array([r * math.cos(a), r * math.sin(a)])
-        if np.all(np.abs(ball) <= half - ball_radius) and np.hypot(*(ball - hand)) > 60.0:
-            break
-    else:
+    ball = place.ball(ball_radius, moving=b_speed > 0.0)
+    if ball is None:
         raise _no_room("ball", condition, link_lengths, tool_length, arena_size)
+    origin, angle = tool
     return StartState(
         start_angles=np.asarray(start_angles, dtype=float),
         tool_pos=origin,
@@ -119,3 +95,55 @@ def sample_start(
         ball_direction=float(rng.uniform(-math.pi, math.pi)),
         ball_speed=b_speed,
     )
+
+
+def _speed(rng: np.random.Generator, moves: bool, given: float | None) -> float:
+    """An object's speed, px/step: 0 if it does not move, else ``given`` or a uniform draw."""
+    if not moves:
+        return 0.0
+    return float(rng.uniform(*BENCHMARK_SPEED_RANGE)) if given is None else float(given)
+
+
+@dataclass(frozen=True)
+class _Placement:
+    """Rejection sampling of the tool's and the ball's start positions (px, the base at the origin)."""
+
+    rng: np.random.Generator
+    hand: np.ndarray
+    arm: float
+    tool_length: float
+    half: float
+
+    def _in_disc(self, low: float, high: float) -> np.ndarray:
+        """Uniform in the annulus of radii ``low``..``high`` around the base."""
+        r = math.sqrt(self.rng.uniform(low**2, high**2))
+        a = self.rng.uniform(-math.pi, math.pi)
+        return np.array([r * math.cos(a), r * math.sin(a)])
+
+    def tool(self, moving: bool) -> tuple[np.ndarray, float] | None:
+        """(origin, angle) of the tool, None if no draw is admissible."""
+        margin = 4.0  # px: the tool's collision radius plus a little
+        half = self.half
+        for _ in range(MAX_DRAWS):
+            angle = float(self.rng.uniform(-math.pi, math.pi))
+            if moving:
+                origin = self.rng.uniform(-half + margin, half - margin, size=2)
+            else:
+                origin = self._in_disc(MIN_TOOL_START_RADIUS, 0.9 * self.arm)
+            tip = origin + self.tool_length * np.array([math.cos(angle), math.sin(angle)])
+            inside = np.all(np.abs(origin) <= half - margin) and np.all(np.abs(tip) <= half - margin)
+            if inside and np.hypot(*(origin - self.hand)) > 60.0:
+                return origin, angle
+        return None
+
+    def ball(self, radius: float, moving: bool) -> np.ndarray | None:
+        """The ball's centre, None if no draw is admissible."""
+        half = self.half
+        for _ in range(MAX_DRAWS):
+            if moving:
+                ball = self.rng.uniform(-half + radius, half - radius, size=2)
+            else:
+                ball = self._in_disc(0.0, 0.9 * (self.arm + self.tool_length))
+            if np.all(np.abs(ball) <= half - radius) and np.hypot(*(ball - self.hand)) > 60.0:
+                return ball
+        return None

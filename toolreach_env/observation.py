@@ -91,11 +91,12 @@ def _indices(*slices: slice) -> np.ndarray:
     return np.concatenate([np.arange(s.start, s.stop) for s in slices])
 
 
-_SCALED = _indices(SPINS, LINK_ENDS, TOOL_POINTS, BALL, TOOL_VELOCITY, BALL_VELOCITY)
-"""The flat values divided by a scale, in the vector's order (its entries 8 to 29)."""
-_TO = _indices(TOOL_ORIGIN, BALL)
+_NUMERATORS = _indices(SPINS, LINK_ENDS, TOOL_POINTS, BALL, TOOL_VELOCITY, BALL_VELOCITY, TOOL_ORIGIN, BALL)
+"""The flat values of the vector's entries 8 to 33, before the division by their scale: 22 scaled
+values, then the minuends of the differences tool origin - hand and ball - tool tip."""
+_DIFFERENCES = slice(22, 26)
 _FROM = _indices(HAND, TOOL_TIP)
-"""The vector's differences (entries 30 to 33): tool origin - hand, ball - tool tip."""
+"""The subtrahends of the differences."""
 
 
 def flat_observation(state: Sequence[float], grasped: bool) -> list[float]:
@@ -151,6 +152,17 @@ def add_sensor_noise(
 
 def observation_dict(flat: np.ndarray) -> dict[str, np.ndarray]:
     """The dict observation: views of a float32 ``(..., 27)`` flat observation."""
+    if flat.ndim == 1:  # one observation (every env step): plain slices, the cheapest views
+        return {
+            "joint_angles": flat[ANGLES],
+            "joint_velocities": flat[SPINS],
+            "link_positions": flat[LINK_ENDS].reshape(4, 2),
+            "tool": flat[TOOL_POINTS].reshape(2, 2),
+            "tool_velocity": flat[TOOL_VELOCITY],
+            "ball": flat[BALL],
+            "ball_velocity": flat[BALL_VELOCITY],
+            "touch": flat[TOUCH],
+        }
     lead = flat.shape[:-1]
     return {
         "joint_angles": flat[..., ANGLES],
@@ -165,11 +177,13 @@ def observation_dict(flat: np.ndarray) -> dict[str, np.ndarray]:
 
 
 @functools.lru_cache(maxsize=64)
-def _scales(half_width: float, max_joint_speed: float, dtype: np.dtype[Any]) -> np.ndarray:
-    """Divisors of the values at ``_SCALED`` in ``dtype``: what an array of it divided by each Python float uses."""
-    scales = np.array([max_joint_speed] * 4 + [half_width] * 14 + [_SPEED_SCALE] * 4, dtype=dtype)
-    scales.flags.writeable = False
-    return scales
+def _divisors(half_width: float, max_joint_speed: float, dtype: np.dtype[Any]) -> np.ndarray:
+    """Divisors of the values at ``_NUMERATORS`` in ``dtype``: what an array of it divided by each Python float uses."""
+    divisors = np.array(
+        [max_joint_speed] * 4 + [half_width] * 14 + [_SPEED_SCALE] * 4 + [half_width] * 4, dtype=dtype
+    )
+    divisors.flags.writeable = False
+    return divisors
 
 
 def vector_from_flat(flat: np.ndarray, half_width: float, max_joint_speed: float) -> np.ndarray:
@@ -179,15 +193,17 @@ def vector_from_flat(flat: np.ndarray, half_width: float, max_joint_speed: float
     The arithmetic is in ``flat``'s dtype (float32 for the env's observations) and cast to
     float32 at the end, value by value as on the dict's arrays.
     """
+    out = np.empty((*flat.shape[:-1], VECTOR_OBS_SIZE), dtype=flat.dtype)
     ja = flat[..., ANGLES]
-    parts = [
-        np.sin(ja),
-        np.cos(ja),
-        flat[..., _SCALED] / _scales(half_width, max_joint_speed, flat.dtype),
-        (flat[..., _TO] - flat[..., _FROM]) / half_width,
-        flat[..., TOUCH],
-    ]
-    return np.clip(np.concatenate(parts, axis=-1), -1.0, 1.0).astype(np.float32, copy=False)
+    out[..., 0:4] = np.sin(ja)
+    out[..., 4:8] = np.cos(ja)
+    numerators = flat[..., _NUMERATORS]
+    numerators[..., _DIFFERENCES] -= flat[..., _FROM]
+    np.divide(numerators, _divisors(half_width, max_joint_speed, flat.dtype), out=out[..., 8:34])
+    out[..., 34] = flat[..., TOUCH.start]
+    np.maximum(out, -1.0, out=out)
+    np.minimum(out, 1.0, out=out)
+    return out.astype(np.float32, copy=False)
 
 
 def vector_observation(obs: dict[str, Any], half_width: float, max_joint_speed: float) -> np.ndarray:

@@ -46,14 +46,15 @@ frame_skip  max drift (px)  steady joint-speed err
 5           0.39            0.009 %
 =========== =============== ======================
 
-so ``DEFAULT_FRAME_SKIP = 5``. After a full reversal of all joints the commanded speed is
-reached within a few steps (the motors' finite force cap).
+so ``DEFAULT_FRAME_SKIP = 5`` (in :mod:`toolreach_env.config`). After a full reversal of all
+joints the commanded speed is reached within a few steps (the motors' finite force cap).
 """
 
 from __future__ import annotations
 
-import functools
 import math
+import struct
+import types
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -61,20 +62,19 @@ import numpy as np
 import pymunk
 import pymunk.batch
 
+from toolreach_env.config import EnvConfig
+
 if TYPE_CHECKING:
-    from toolreach_env.config import EnvConfig
     from toolreach_env.layout import StartState
 
 __all__ = [
     "ANGLES",
     "BALL",
     "BALL_VELOCITY",
-    "DEFAULT_FRAME_SKIP",
     "HAND",
     "LINK_ENDS",
     "SPINS",
     "STATE_SIZE",
-    "STEP_DT",
     "TOOL_ORIGIN",
     "TOOL_POINTS",
     "TOOL_TIP",
@@ -84,9 +84,6 @@ __all__ = [
     "grasp_check_needed",
     "scene_from_start",
 ]
-
-DEFAULT_FRAME_SKIP = 5
-STEP_DT = 1.0 / 60.0  # seconds of simulated time per env step
 
 # The layout of a scene's ``state``: 26 floats, in this order (``Scene._read`` builds it).
 ANGLES = slice(0, 4)
@@ -117,6 +114,8 @@ _FIELDS = (
     | pymunk.batch.BodyFields.VELOCITY
     | pymunk.batch.BodyFields.ANGULAR_VELOCITY
 )
+_FREE_ROWS = struct.Struct("36d")  # the batch read of 6 bodies: 4 links, the tool, the ball
+_HELD_ROWS = struct.Struct("30d")  # a held tool has left the space
 _HAND_TRAVEL_SAFETY = 1.5  # x the hand-travel bound sum|w| * reach, for skipping substep grasp checks
 
 
@@ -134,7 +133,7 @@ def add_walls(space: pymunk.Space, config: EnvConfig) -> None:
 
 
 def grasp_check_needed(
-    hand_to_origin: Any, spin: Any, reach: float, tool_speed: Any, config: EnvConfig, slack: float = 1.0
+    hand_to_origin: Any, spin: Any, reach: Any, tool_speed: Any, config: EnvConfig, slack: float = 1.0
 ) -> Any:
     """Whether the hand may reach the tool origin within the next step (floats or arrays).
 
@@ -197,6 +196,8 @@ class Scene:
         if self._n != 4:
             raise ValueError(f"link_lengths={config.link_lengths!r} is invalid: expected 4 lengths (px)")
         self._sub_dt = config.step_dt / config.frame_skip
+        self._per_second = 1.0 / config.step_dt  # rad/step -> rad/s
+        self._grasp_radius_squared = config.grasp_radius**2
         self.shared = space is not None
         if space is None:
             space = pymunk.Space()
@@ -227,10 +228,11 @@ class Scene:
             + 2.0 * (self.ball_nominal_speed + self.tool_nominal_speed) * config.step_dt
             + 5.0
         )
+        self._clear = config.arena_size / 2.0 - self.wall_margin  # px from the centre: no wall within reach
         self._buffer = pymunk.batch.Buffer()
         self.state: list[float] = [] if self.shared else self._read()
 
-    def _add_arm(self, start_angles: Sequence[float]) -> None:
+    def _add_arm(self, start_angles: Sequence[float] | np.ndarray) -> None:
         """Links (body origin at the joint, angle the absolute link angle), pivots, motors, limits."""
         config, space = self.config, self.space
         self.links: list[pymunk.Body] = []
@@ -263,7 +265,7 @@ class Scene:
         self._hand_local = pymunk.Vec2d(config.link_lengths[-1], 0.0)
         # the rate property's setter, bound per motor: skips pymunk's generic __setattr__ hook
         self.rate_setters: list[Callable[[float], None]] = [
-            functools.partial(pymunk.SimpleMotor.rate.fset, m)  # type: ignore[attr-defined]
+            types.MethodType(pymunk.SimpleMotor.rate.fset, m)  # type: ignore[attr-defined]
             for m in self.motors
         ]
 
@@ -277,10 +279,12 @@ class Scene:
     ) -> tuple[pymunk.Body, pymunk.Shape]:
         """A body of infinite moment (it never spins) that bounces elastically off the walls only."""
         body = pymunk.Body(1.0, float("inf"))
-        body.position = tuple(map(float, position))
+        x, y = position
+        body.position = (float(x), float(y))
         if angle is not None:
             body.angle = angle
-        body.velocity = tuple(float(v) / self.config.step_dt for v in velocity)
+        vx, vy = velocity
+        body.velocity = (float(vx) / self.config.step_dt, float(vy) / self.config.step_dt)
         shape = make_shape(body)
         shape.elasticity, shape.friction = 1.0, 0.0
         shape.filter = pymunk.ShapeFilter(categories=category, mask=_WALL)
@@ -311,15 +315,20 @@ class Scene:
             rel_velocity = [
                 min(max(w, lo - q), hi - q) for w, q, (lo, hi) in zip(rel_velocity, rel, limits, strict=True)
             ]
-        inv = 1.0 / self.config.step_dt
-        absolute = 0.0
-        spin = 0.0
-        for set_rate, w in zip(self.rate_setters, rel_velocity, strict=True):
-            absolute += w
-            spin += abs(absolute)
-            # pymunk's SimpleMotor drives w_b - w_a towards -rate.
-            set_rate(-absolute * inv)
-        self.commanded_spin = spin
+        w0, w1, w2, w3 = rel_velocity
+        # absolute link speeds: the running sum of the relative ones, from 0.0 as a loop would
+        a0 = 0.0 + w0
+        a1 = a0 + w1
+        a2 = a1 + w2
+        a3 = a2 + w3
+        inv = self._per_second
+        set0, set1, set2, set3 = self.rate_setters
+        # pymunk's SimpleMotor drives w_b - w_a towards -rate.
+        set0(-a0 * inv)
+        set1(-a1 * inv)
+        set2(-a2 * inv)
+        set3(-a3 * inv)
+        self.commanded_spin = 0.0 + abs(a0) + abs(a1) + abs(a2) + abs(a3)
 
     def step(self) -> None:
         """Advance one env step (``frame_skip`` substeps), grasping on contact; refresh ``state``."""
@@ -351,7 +360,7 @@ class Scene:
     def try_grasp(self) -> bool:
         """Grasp the tool if the hand is within ``grasp_radius`` of its origin now (between substeps)."""
         d = self.links[-1].local_to_world(self._hand_local) - self.tool_body.position
-        if d.x * d.x + d.y * d.y <= self.config.grasp_radius**2:
+        if d.x * d.x + d.y * d.y <= self._grasp_radius_squared:
             self.attach_tool()
             return True
         return False
@@ -372,10 +381,13 @@ class Scene:
         """
         st = self.state
         # Impacts (and escapes) happen only near a wall: skip the checks elsewhere.
-        clear = self.config.arena_size / 2.0 - self.wall_margin
+        clear = self._clear
         bx, by = st[BALL]
-        if abs(bx) < clear and abs(by) < clear:
-            if self.grasped or max(map(abs, st[TOOL_POINTS])) < clear:
+        if -clear < bx < clear and -clear < by < clear:
+            if self.grasped:
+                return False
+            ox, oy, tx, ty = st[TOOL_POINTS]
+            if -clear < ox < clear and -clear < oy < clear and -clear < tx < clear and -clear < ty < clear:
                 return False
         ball = st[BALL]
         changed = self._restore(
@@ -429,14 +441,32 @@ class Scene:
         buf = self._buffer
         buf.clear()
         pymunk.batch.get_space_bodies(self.space, _FIELDS, buf)
-        v = memoryview(buf.float_buf()).cast("d").tolist()  # rows of angle, x, y, vx, vy, w
+        # rows of 6 per body in the space's order: links 0-3, the free tool, the ball
+        v = (_HELD_ROWS if self.grasped else _FREE_ROWS).unpack_from(
+            buf.float_buf()
+        )  # angle, x, y, vx, vy, w
         k = self.config.step_dt
         cos, sin = math.cos, math.sin
         l0, l1, l2, l3 = self._lengths_list
         a0, a1, a2, a3 = v[0], v[6], v[12], v[18]
-        ang = [a0, a1, a2, a3]
-        spin = [v[5] * k, v[11] * k, v[17] * k, v[23] * k]
-        ends = [
+        if self.grasped:
+            tool, tool_velocity = self._held_tool(v[18:24])
+            ball = 24  # the held tool has left the space
+        else:
+            a, x, y = v[24], v[25], v[26]
+            tl = self.config.tool_length
+            tool = [x, y, x + tl * cos(a), y + tl * sin(a)]
+            tool_velocity = [v[27] * k, v[28] * k]
+            ball = 30
+        return [
+            a0,
+            a1,
+            a2,
+            a3,
+            v[5] * k,
+            v[11] * k,
+            v[17] * k,
+            v[23] * k,
             v[1] + l0 * cos(a0),
             v[2] + l0 * sin(a0),
             v[7] + l1 * cos(a1),
@@ -445,25 +475,24 @@ class Scene:
             v[14] + l2 * sin(a2),
             v[19] + l3 * cos(a3),
             v[20] + l3 * sin(a3),
+            *tool,
+            *tool_velocity,
+            v[ball + 1],
+            v[ball + 2],
+            v[ball + 3] * k,
+            v[ball + 4] * k,
         ]
-        last = 6 * (self._n - 1)
-        if self.grasped:
-            a, x, y, vx, vy, w = v[last : last + 6]
-            c, s = math.cos(a), math.sin(a)
-            (ox, oy), (tx, ty) = self.tool_in_hand
-            tool = [x + c * ox - s * oy, y + s * ox + c * oy, x + c * tx - s * ty, y + s * tx + c * ty]
-            half = 0.5 * self._lengths_list[-1]
-            rx, ry = tool[0] - (x + half * c), tool[1] - (y + half * s)  # from the centre of gravity
-            tool_vel = [(vx - w * ry) * k, (vy + w * rx) * k]
-            b = 6 * self._n
-        else:
-            t = 6 * self._n
-            a, x, y = v[t], v[t + 1], v[t + 2]
-            tl = self.config.tool_length
-            tool = [x, y, x + tl * math.cos(a), y + tl * math.sin(a)]
-            tool_vel = [v[t + 3] * k, v[t + 4] * k]
-            b = t + 6
-        return ang + spin + ends + tool + tool_vel + [v[b + 1], v[b + 2], v[b + 3] * k, v[b + 4] * k]
+
+    def _held_tool(self, link: Sequence[float]) -> tuple[list[float], list[float]]:
+        """A held tool's origin and tip (px) and the origin's velocity (px/step), from the last link's row."""
+        a, x, y, vx, vy, w = link
+        k = self.config.step_dt
+        c, s = math.cos(a), math.sin(a)
+        (ox, oy), (tx, ty) = self.tool_in_hand
+        tool = [x + c * ox - s * oy, y + s * ox + c * oy, x + c * tx - s * ty, y + s * tx + c * ty]
+        half = 0.5 * self._lengths_list[-1]
+        rx, ry = tool[0] - (x + half * c), tool[1] - (y + half * s)  # from the centre of gravity
+        return tool, [(vx - w * ry) * k, (vy + w * rx) * k]
 
     # ------------------------------------------------------------------ state
     # Views of the cached ``state`` (refreshed by every ``step``).

@@ -142,7 +142,10 @@ def draw_trail(surface: pygame.Surface, view: View, points: np.ndarray, color: C
 
 
 def draw_scene(
-    surface: pygame.Surface, view: View, state: dict[str, np.ndarray], trails: dict | None = None
+    surface: pygame.Surface,
+    view: View,
+    state: dict[str, np.ndarray],
+    trails: dict[str, list[np.ndarray]] | None = None,
 ) -> None:
     """Arena, trails, ball, tool and arm from a ``ToolReachEnv.scene_state()`` dict."""
     surface.fill(BACKGROUND)
@@ -161,7 +164,8 @@ def draw_scene(
 def surface_to_array(surface: pygame.Surface) -> np.ndarray:
     """(H, W, 3) uint8 copy of a surface."""
     w, h = surface.get_size()
-    return np.frombuffer(pygame.image.tobytes(surface, "RGB"), dtype=np.uint8).reshape(h, w, 3).copy()
+    frame = np.frombuffer(pygame.image.tobytes(surface, "RGB"), dtype=np.uint8).reshape(h, w, 3)
+    return np.array(frame)  # a copy that owns its memory
 
 
 class Renderer:
@@ -171,16 +175,17 @@ class Renderer:
         self.view = View(arena_size, size)
         self.mode = mode
         self.fps = fps
+        self._window: pygame.Surface | None = None
+        self._clock: pygame.time.Clock | None = None
         if mode == "human":
             pygame.display.init()
             self._window = pygame.display.set_mode((size, size))
             pygame.display.set_caption("ToolReach")
             self._clock = pygame.time.Clock()
-        else:
-            self._window = None
-            self._clock = None
         self.surface = pygame.Surface((size, size))
-        self._trails: dict[str, deque] = {k: deque(maxlen=TRAIL_LENGTH) for k in ("ball", "tip", "hand")}
+        self._trails: dict[str, deque[np.ndarray]] = {
+            k: deque(maxlen=TRAIL_LENGTH) for k in ("ball", "tip", "hand")
+        }
 
     def reset(self) -> None:
         for trail in self._trails.values():
@@ -196,7 +201,7 @@ class Renderer:
 
     def render(self, state: dict[str, np.ndarray]) -> np.ndarray | None:
         surface = self.draw(state)
-        if self.mode == "human":
+        if self._window is not None and self._clock is not None:  # human mode
             pygame.event.pump()
             self._window.blit(surface, (0, 0))
             pygame.display.flip()

@@ -114,7 +114,7 @@ class BatchedScenes:
         self._reach = np.zeros(n)
         self._tool_speed = np.zeros(n)  # px/s
         self._ball_speed = np.zeros(n)  # px/s
-        self._wall_margin = np.zeros(n)
+        self._clear = np.zeros(n)  # px from the centre: no wall within reach during a step
 
     # ------------------------------------------------------------------ scenes
     def replace(self, index: int, start: StartState) -> None:
@@ -133,7 +133,7 @@ class BatchedScenes:
         self._reach[index] = scene.reach
         self._tool_speed[index] = scene.tool_nominal_speed
         self._ball_speed[index] = scene.ball_nominal_speed
-        self._wall_margin[index] = scene.wall_margin
+        self._clear[index] = self.config.arena_size / 2.0 - scene.wall_margin
         self._rows_stale = True
 
     def refresh(self) -> None:
@@ -255,20 +255,19 @@ class BatchedScenes:
     def _keep_nominal(self) -> None:
         """Scene.keep_objects_nominal for the scenes near a wall; read again if one changed."""
         st = self.state
-        h = self.config.arena_size / 2.0
-        clear = h - self._wall_margin
-        ball_clear = np.max(np.abs(st[:, BALL]), axis=1) < clear
-        tool_clear = self.grasped | (np.max(np.abs(st[:, TOOL_POINTS]), axis=1) < clear)
-        near = ~(ball_clear & tool_clear)
+        ball_extent = _largest(np.abs(st[:, BALL]))  # the farthest coordinate from the centre
+        tool_extent = _largest(np.abs(st[:, TOOL_POINTS]))
+        clear = self._clear
+        near = (ball_extent >= clear) | (~self.grasped & (tool_extent >= clear))
         if near.any():
             # Of those, only the ones the scene's method would change: a speed off its nominal
             # value (an impact) or a body outside the arena. The test is looser than the
             # method's own (half its tolerance, a margin on the walls), so it skips no change.
-            k, r = self.config.step_dt, self.config.ball_radius
+            h, k, r = self.config.arena_size / 2.0, self.config.step_dt, self.config.ball_radius
             ball_off = _off_nominal(st[:, BALL_VELOCITY], self._ball_speed, k)
-            ball_out = np.max(np.abs(st[:, BALL]), axis=1) + r >= h - 1e-6
             tool_off = _off_nominal(st[:, TOOL_VELOCITY], self._tool_speed, k)
-            tool_out = np.max(np.abs(st[:, TOOL_POINTS]), axis=1) >= h - 1e-6
+            ball_out = ball_extent + r >= h - 1e-6
+            tool_out = tool_extent >= h - 1e-6
             near &= ball_off | ball_out | (~self.grasped & (tool_off | tool_out))
         changed = False
         for i in np.flatnonzero(near).tolist():
@@ -279,10 +278,17 @@ class BatchedScenes:
             self._read()
 
 
+def _largest(values: np.ndarray) -> np.ndarray:
+    """``(n, m)`` -> ``(n,)`` the largest of each row."""
+    largest: np.ndarray = np.maximum.reduce(values, axis=1)
+    return largest
+
+
 def _off_nominal(velocity: np.ndarray, speed: np.ndarray, k: float) -> np.ndarray:
     """Whether a moving body's speed (``velocity`` px/step, nominal ``speed`` px/s) left its value."""
     n = np.hypot(velocity[:, 0], velocity[:, 1]) / k
-    return (speed > 0.0) & (n > 0.0) & (np.abs(n - speed) > 0.5e-9 * speed)
+    off: np.ndarray = (speed > 0.0) & (n > 0.0) & (np.abs(n - speed) > 0.5e-9 * speed)
+    return off
 
 
 def _conditions(conditions: str | Sequence[str] | None, condition: str | None) -> tuple[str, ...]:
@@ -326,7 +332,7 @@ def _hypot(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
     return np.array(list(map(math.hypot, dx.tolist(), dy.tolist())))
 
 
-class ToolReachVectorEnv(VectorEnv):  # type: ignore[type-arg]
+class ToolReachVectorEnv(VectorEnv):
     """``num_envs`` ToolReach envs stepped as one batch (vector or dict observations).
 
     Args:
@@ -587,7 +593,8 @@ class ToolReachVectorEnv(VectorEnv):  # type: ignore[type-arg]
         hand_to_origin = _hypot(hand_gap[:, 0], hand_gap[:, 1])
         tip_to_ball = _hypot(tip_gap[:, 0], tip_gap[:, 1])
         success = grasped & (tip_to_ball < SUCCESS_DISTANCE)
-        grip = map(grip_angle, tool[:, 0].tolist(), tool[:, 1].tolist(), st[:, ANGLES][:, -1].tolist())
+        # math.atan2, as the single env (NumPy's arctan2 can differ in the last bit)
+        tool_direction = np.array(list(map(math.atan2, tool[:, 1].tolist(), tool[:, 0].tolist())))
         reach, track = reward_terms(hand_to_origin, tip_to_ball, self._config.half_width)
         return {
             "grasped": grasped.copy(),
@@ -598,7 +605,7 @@ class ToolReachVectorEnv(VectorEnv):  # type: ignore[type-arg]
             "is_success": success.copy(),
             "tool_speed": self._tool_speed.copy(),
             "ball_speed": self._ball_speed.copy(),
-            "grip_angle": np.array(list(grip)),
+            "grip_angle": grip_angle(tool_direction, st[:, ANGLES][:, -1]),
             "reward_reach": reach,
             "reward_track": track,
             "reward_success": success.astype(np.float64),
@@ -607,8 +614,12 @@ class ToolReachVectorEnv(VectorEnv):  # type: ignore[type-arg]
 
     def _reward(self, info: Mapping[str, np.ndarray]) -> np.ndarray:
         if self._config.reward_mode == "sparse":
-            return info["reward_success"].copy()
-        return np.clip(np.where(info["grasped"], info["reward_track"], info["reward_reach"]), -2.0, 2.0)
+            success: np.ndarray = info["reward_success"].copy()
+            return success
+        reward: np.ndarray = np.where(info["grasped"], info["reward_track"], info["reward_reach"])
+        np.maximum(reward, -2.0, out=reward)  # np.clip(reward, -2.0, 2.0), cheaper
+        np.minimum(reward, 2.0, out=reward)
+        return reward
 
 
 def _row(obs: Any, i: int) -> Any:
@@ -617,7 +628,7 @@ def _row(obs: Any, i: int) -> Any:
     return obs[i].copy()
 
 
-class SingleView(gym.Env):  # type: ignore[type-arg]
+class SingleView(gym.Env):
     """One sub-env of a one-scene :class:`ToolReachVectorEnv` as a ``gym.Env``.
 
     The env checkers of Gymnasium and stable-baselines3 take a single env; this view runs

@@ -17,10 +17,10 @@ from toolreach_env.observation import VECTOR_OBS_LAYOUT, VECTOR_OBS_SIZE, vector
 __all__ = ["VECTOR_OBS_LAYOUT", "VECTOR_OBS_SIZE", "VectorObservation", "vector_observation"]
 
 
-class VectorObservation(gym.ObservationWrapper):  # type: ignore[type-arg]
+class VectorObservation(gym.ObservationWrapper):
     """Turn a dict-observation ToolReach env into the 35-value vector one (``obs_mode="vector"``)."""
 
-    def __init__(self, env: gym.Env) -> None:  # type: ignore[type-arg]
+    def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
         config = env.unwrapped.config  # type: ignore[attr-defined]
         self._half = config.half_width
