@@ -19,7 +19,7 @@ from toolreach_env import ENV_IDS, EnvConfig, ToolReachEnv
 @pytest.mark.parametrize("render_mode", [None, "rgb_array", "human"])
 def test_every_id_passes_gymnasium_check_env(env_id: str, render_mode: str | None) -> None:
     env = gym.make(env_id, render_mode=render_mode)
-    assert env.spec.max_episode_steps == 3000
+    assert env.spec.max_episode_steps == toolreach_env.MAX_EPISODE_STEPS
     assert env.unwrapped.condition == ENV_IDS[env_id]
     check_env(env.unwrapped, skip_render_check=render_mode is None)
     env.close()

@@ -119,7 +119,7 @@ class ToolReachEnv(gym.Env):
     Gaussian sensor noise is optional: `vision_noise_std` (px) on link positions, tool and ball,
     `proprio_noise_std` (rad) on joint angles, drawn from `self.np_random`; `info` always holds
     the true values. `obs_mode="vector"`: one float32 vector of 35 values in [-1, 1] for RL
-    (see `toolreach_env.wrappers.vector_observation`).
+    (see `toolreach_env.observation.vector_observation`).
 
     ## Rewards
     The reward has three terms, each in `info` every step (as Reacher's `reward_dist` and

@@ -3,7 +3,7 @@
 :class:`ToolReachGoalEnv` is the ToolReach world behind the observation layout of
 goal-conditioned tasks (gymnasium-robotics' Fetch tasks use the same one): a ``Dict`` with
 
-* ``observation``: the 35-value vector observation (:func:`toolreach_env.wrappers.vector_observation`),
+* ``observation``: the 35-value vector observation (:func:`toolreach_env.observation.vector_observation`),
 * ``achieved_goal``: ``(tip_x / D, tip_y / D, touch)``, where the tool's tip is and whether the
   tool is held,
 * ``desired_goal``: ``(ball_x / D, ball_y / D, 1)``, the ball, with the tool held,

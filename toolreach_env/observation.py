@@ -195,8 +195,8 @@ def vector_from_flat(flat: np.ndarray, half_width: float, max_joint_speed: float
     """
     out = np.empty((*flat.shape[:-1], VECTOR_OBS_SIZE), dtype=flat.dtype)
     ja = flat[..., ANGLES]
-    out[..., 0:4] = np.sin(ja)
-    out[..., 4:8] = np.cos(ja)
+    np.sin(ja, out=out[..., 0:4])
+    np.cos(ja, out=out[..., 4:8])
     numerators = flat[..., _NUMERATORS]
     numerators[..., _DIFFERENCES] -= flat[..., _FROM]
     np.divide(numerators, _divisors(half_width, max_joint_speed, flat.dtype), out=out[..., 8:34])
