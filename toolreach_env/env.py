@@ -264,9 +264,7 @@ class ToolReachEnv(gym.Env):
         self._start = start
         self._step_count = 0
         self._grasp_step = -1
-        obs = self._get_obs()
-        info = self._get_info()
-        info.update(self._get_rew(info["hand_to_origin"], info["tip_to_ball"])[1])
+        obs, _, info = self._outcome()
         if self._renderer is not None:
             self._renderer.reset()
         if self.render_mode == "human":
@@ -282,10 +280,7 @@ class ToolReachEnv(gym.Env):
         self._step_count += 1
         if scene.grasped and self._grasp_step < 0:
             self._grasp_step = self._step_count
-        obs = self._get_obs()
-        info = self._get_info()
-        reward, reward_info = self._get_rew(info["hand_to_origin"], info["tip_to_ball"])
-        info.update(reward_info)
+        obs, reward, info = self._outcome()
         if self.render_mode == "human":
             self.render()
         # truncation is the TimeLimit wrapper's job
@@ -445,6 +440,14 @@ class ToolReachEnv(gym.Env):
         speed = self._max_joint_speed
         # out-of-range values are clipped (a comparison is cheaper than min(1.0, max(-1.0, v)))
         return [(v if -1.0 <= v <= 1.0 else 1.0 if v > 1.0 else -1.0) * speed for v in values]
+
+    def _outcome(self) -> tuple[Any, float, dict[str, Any]]:
+        """The observation, the reward and the info (the reward's terms merged in, as Reacher's) of now."""
+        obs = self._get_obs()
+        info = self._get_info()
+        reward, reward_info = self._get_rew(info["hand_to_origin"], info["tip_to_ball"])
+        info.update(reward_info)
+        return obs, reward, info
 
     def _get_obs(self) -> Any:
         """The observation (dict of float32 views, or the 35-value vector), noise added."""
