@@ -16,20 +16,7 @@ from toolreach_env.benchmark.agents import agent_info
 __all__ = ["ENV_SOURCES", "code_digests", "env_code_digest", "file_sha256", "source_digest"]
 
 ENV_SOURCES: tuple[tuple[str, tuple[str, ...] | None], ...] = (
-    (
-        "toolreach_env",
-        (
-            "conditions.py",
-            "config.py",
-            "planar.py",
-            "layout.py",
-            "env.py",
-            "physics.py",
-            "observation.py",
-            "wrappers.py",
-            "vector.py",
-        ),
-    ),
+    ("toolreach_env", ("conditions.py", "planar.py", "layout.py", "env.py", "physics.py", "wrappers.py")),
     ("toolreach_env.benchmark", ("protocol.py", "episode.py")),
 )
 """(package, files) whose code determines every agent's results: the world and the loop."""
