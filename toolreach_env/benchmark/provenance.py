@@ -26,6 +26,7 @@ ENV_SOURCES: tuple[tuple[str, tuple[str, ...] | None], ...] = (
             "env.py",
             "physics.py",
             "wrappers.py",
+            "observation.py",
             "vector.py",
         ),
     ),
