@@ -83,7 +83,8 @@ def dls_step(
     def pinv(vector: np.ndarray) -> np.ndarray:
         y0 = (c * vector[:, 0] - b * vector[:, 1]) / det
         y1 = (a * vector[:, 1] - b * vector[:, 0]) / det
-        return j0 * y0[:, None] + j1 * y1[:, None]
+        combined: np.ndarray = j0 * y0[:, None] + j1 * y1[:, None]
+        return combined
 
     dtheta = pinv(error)
     if secondary is not None:
