@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import re
 import subprocess
 import sys
@@ -41,6 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from toolreach_env.benchmark import files  # noqa: E402
 from toolreach_env.benchmark.protocol import DEFAULT_CONDITIONS  # noqa: E402
 from toolreach_env.benchmark.rundir import load_records  # noqa: E402
 from toolreach_env.benchmark.stats import SPEED_BANDS, speed_band, wilson_interval  # noqa: E402
@@ -353,20 +353,9 @@ def plot(rows: Mapping[str, Mapping[str, Any]], conditions: Sequence[str], path:
     axes[0].invert_yaxis()
     fig.suptitle(f"Ablation: one departure reverted to the paper's value per row (base seed {SEED})")
     fig.tight_layout()
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    with files.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
-    os.replace(tmp, path)
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file (fsync + rename)."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def ablation_report(out: Path) -> None:
@@ -396,8 +385,8 @@ def ablation_report(out: Path) -> None:
         " paper's value; every row faces the same trials. Regenerate with"
         f" `python scripts/ablation.py --trials {sizes[0] if sizes else 150}`."
     )
-    write_atomic(out / "table.md", markdown(rows, conditions, title, notes, perception))
-    write_atomic(
+    files.write_atomic(out / "table.md", markdown(rows, conditions, title, notes, perception))
+    files.write_atomic(
         out / "ablation.json", json.dumps({"seed": SEED, "rows": rows, "perception": perception}, indent=1)
     )
     if rows:
@@ -444,8 +433,8 @@ def fresh_report(base: Path) -> None:
                 a, o = by_agent["aif"].get(c, {}).get(g), by_agent["oracle"].get(c, {}).get(g)
                 cells.append(f"{a['value'] / o['value']:.3f}" if a and o and o["value"] else "-")
             text += f"| {c} | " + " | ".join(cells) + " |\n"
-    write_atomic(base / "table.md", text)
-    write_atomic(base / "pooled.json", json.dumps({"seeds": seeds, "rows": by_agent}, indent=1))
+    files.write_atomic(base / "table.md", text)
+    files.write_atomic(base / "pooled.json", json.dumps({"seeds": seeds, "rows": by_agent}, indent=1))
     print(text)
 
 

@@ -23,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aif_agent import AgentConfig, make_policy  # noqa: E402
 from toolreach_env import ToolReachEnv  # noqa: E402
+from toolreach_env.benchmark import files  # noqa: E402
 from toolreach_env.benchmark.episode import play_episodes  # noqa: E402
 from toolreach_env.benchmark.policy import stack_observations  # noqa: E402
 from toolreach_env.benchmark.protocol import ProtocolConfig, make_trial  # noqa: E402
@@ -92,7 +93,7 @@ def main(argv: list[str] | None = None) -> None:
     }
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(out, indent=1, default=str))
+        files.write_atomic(args.json, json.dumps(out, indent=1, default=str))
         print(f"wrote {args.json}")
 
 

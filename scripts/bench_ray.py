@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import subprocess
 import sys
@@ -37,6 +36,7 @@ from typing import Any
 
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
+from toolreach_env.benchmark import files  # noqa: E402
 from toolreach_env.benchmark.protocol import DEFAULT_CONDITIONS, ProtocolConfig, records_equal  # noqa: E402
 from toolreach_env.benchmark.ray_backend import SHUTDOWN_THREAD, ray_session  # noqa: E402
 from toolreach_env.benchmark.rundir import load_records  # noqa: E402
@@ -171,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         "records_identical": identical,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2) + "\n")
+    files.write_json(args.out, report)
     print(f"written: {args.out}")
     return 0 if identical else 1
 

@@ -45,6 +45,7 @@ import numpy as np
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
 from toolreach_env import MAX_EPISODE_STEPS  # noqa: E402
+from toolreach_env.benchmark import files  # noqa: E402
 from toolreach_env.benchmark.protocol import (  # noqa: E402
     DEFAULT_CONDITIONS,
     DEFAULT_N_TRIALS,
@@ -298,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
     report["load_average"] = [load_before[0], load_after[0]]
     print(f"load average {load_before[0]:.1f} -> {load_after[0]:.1f}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report, indent=2) + "\n")
+    files.write_json(args.out, report)
     print(f"written: {args.out}")
     return 0
 

@@ -53,6 +53,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from toolreach_env.benchmark import files  # noqa: E402
 from toolreach_env.benchmark.agents import agent_available  # noqa: E402
 from toolreach_env.benchmark.protocol import DEFAULT_CONDITIONS, ProtocolConfig  # noqa: E402
 from toolreach_env.benchmark.report import plot_scores  # noqa: E402
@@ -213,7 +214,8 @@ def plot_learning_curves(model_dirs: Sequence[Path], path: Path) -> bool:
     axes[0].legend(fontsize="x-small")
     axes[1].legend(fontsize="small")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with files.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return True
 
@@ -295,7 +297,8 @@ def sample_efficiency(
     ax.grid(alpha=0.3)
     ax.legend(fontsize="small", loc="lower right")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with files.atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return result
 
@@ -421,7 +424,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 lines[name] = _mean_accuracy(summarize(records), conditions)
         plot_learning_curves(rl_dirs["ppo"], out / "learning_curves.png")
         numbers = sample_efficiency(rl_dirs, lines, out / "sample_efficiency.png")
-        (out / "sample_efficiency.json").write_text(json.dumps(numbers, indent=1) + "\n")
+        files.write_json(out / "sample_efficiency.json", numbers, indent=1)
         print(
             json.dumps(
                 {
@@ -484,19 +487,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         name: _mean_accuracy(summaries[name], conditions) for name in ("aif", "oracle") if name in summaries
     }
     numbers = sample_efficiency(rl_dirs, lines, out / "sample_efficiency.png")
-    (out / "sample_efficiency.json").write_text(json.dumps(numbers, indent=1) + "\n")
+    files.write_json(out / "sample_efficiency.json", numbers, indent=1)
     if not rows:
         print("compare_agents: nothing to compare", file=sys.stderr)
         return 1
     table = markdown_table(rows, conditions, protocol)
     if notes:
         table += "\nNotes:\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
-    (out / "table.md").write_text(table)
-    (out / "comparison.json").write_text(
+    files.write_atomic(out / "table.md", table)
+    files.write_atomic(
+        out / "comparison.json",
         json.dumps(
             {"protocol": protocol.to_dict(), "rows": rows, "notes": notes}, indent=1, default=_json_default
         )
-        + "\n"
+        + "\n",
     )
     plot_scores(summaries, out / "scores.png")
     print(table)

@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from aif_agent import make_policy  # noqa: E402
 from toolreach_env import MAX_EPISODE_STEPS  # noqa: E402
+from toolreach_env.benchmark import files  # noqa: E402
 from toolreach_env.benchmark.episode import DEFAULT_ENV, make_env_batch, play_episodes  # noqa: E402
 from toolreach_env.benchmark.policy import SummarizingPolicy, obs_mode_of  # noqa: E402
 from toolreach_env.benchmark.protocol import FINAL_WINDOW, ProtocolConfig, make_trial  # noqa: E402
@@ -217,7 +218,7 @@ def main(argv=None):
             print(json.dumps(summary), flush=True)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(out, indent=1))
+        files.write_json(args.json, out, indent=1)
 
 
 if __name__ == "__main__":

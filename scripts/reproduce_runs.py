@@ -37,6 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from toolreach_env.benchmark import files  # noqa: E402
 from toolreach_env.benchmark.protocol import ProtocolConfig, make_trials, records_equal  # noqa: E402
 from toolreach_env.benchmark.rundir import CONFIG_FILE, TRIALS_FILE, load_records  # noqa: E402
 from toolreach_env.benchmark.runner import RunConfig, run, run_trials  # noqa: E402
@@ -130,7 +131,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         failed |= differing > 0
         print(f"| {name} | {n} | {differing} | {wall:.0f} |", flush=True)
     if args.dump is not None:
-        args.dump.write_text("".join(json.dumps(row) + "\n" for row in dumped))
+        files.write_atomic(args.dump, "".join(json.dumps(row) + "\n" for row in dumped))
     print("every record reproduced" if not failed else "SOME RECORDS DIFFER")
     return 1 if failed else 0
 

@@ -35,6 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from toolreach_env.benchmark import files  # noqa: E402
 from toolreach_env.conditions import CONDITIONS, DEFAULT_GEOMETRY, MAX_SPEED, moving  # noqa: E402
 from toolreach_env.env import ToolReachEnv  # noqa: E402
 
@@ -166,8 +167,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(
-            json.dumps({"steps": total, "seed": args.seed, "wall_s": wall, "conditions": stats}, indent=2)
+        files.write_atomic(
+            args.json,
+            json.dumps({"steps": total, "seed": args.seed, "wall_s": wall, "conditions": stats}, indent=2),
         )
     return 1 if failures else 0
 

@@ -54,13 +54,11 @@ __all__ = [
     "TRIALS_FILE",
     "RunContents",
     "append_records",
-    "atomic_path",
     "check_run_dir",
     "load_records",
     "load_run",
     "locked",
     "read_run",
-    "write_atomic",
     "write_config",
     "write_outputs",
 ]
@@ -73,10 +71,6 @@ PLOT_FILE = "scores.png"
 RECORD_KEYS = ("condition", "trial", "speed", "picked", "success", "time", "error", "spec")
 """Keys every trial record holds (what the statistics read)."""
 _CONFIG_KEYS = ("protocol", "agent", "agent_options", "env", "code")
-
-# re-exported for callers of earlier versions (import them from benchmark.files)
-atomic_path = files.atomic_path
-write_atomic = files.write_atomic
 
 
 def _write_error(path: Path, exc: OSError, kept: str) -> RunError:
