@@ -233,3 +233,18 @@ def test_a_package_registers_its_agent_the_way_the_built_in_ones_do(tmp_path):
     )  # fmt: skip
     assert evaluated.returncode == 0, evaluated.stderr
     assert (tmp_path / "run" / "trials.jsonl").read_text().count("\n") == 1
+
+
+MAX_FUNCTION_LINES = 60
+"""A function of the three packages fits on a screen: longer ones are split by meaning."""
+
+
+def test_every_function_of_the_packages_fits_on_a_screen():
+    long = []
+    for module, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                lines = (node.end_lineno or node.lineno) - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    long.append(f"{module}.{node.name} ({lines} lines, line {node.lineno})")
+    assert not long, f"functions over {MAX_FUNCTION_LINES} lines: {long}"
