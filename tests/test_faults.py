@@ -34,6 +34,8 @@ REPO = TESTS.parent
 ENV = {**os.environ, "SDL_VIDEODRIVER": "dummy", "PYTHONPATH": str(REPO)}
 SMALL = ["--conditions", "static", "moving_ball", "--trials", "6", "--steps", "40", "--no-progress"]
 """12 trials, in batches of 2 (6 batches) when run with --batch-size 2."""
+ORACLE_SMALL = ["evaluate", "--agent", "oracle", "--workers", "1", "--batch-size", "2", *SMALL]
+"""The oracle on SMALL in one process, 6 batches: the run the fault tests interrupt (add --out)."""
 
 
 def _cli(*args: str, timeout: float = 120, stage: str | None = None, **kwargs) -> subprocess.CompletedProcess:
@@ -81,23 +83,7 @@ def _keys(records):
 def reference(tmp_path_factory) -> Path:
     """An uninterrupted oracle run of SMALL: what every interrupted-and-resumed run must equal."""
     out = tmp_path_factory.mktemp("reference") / "run"
-    assert (
-        main(
-            [
-                "evaluate",
-                "--agent",
-                "oracle",
-                "--out",
-                str(out),
-                "--workers",
-                "1",
-                "--batch-size",
-                "2",
-                *SMALL,
-            ]
-        )
-        == 0
-    )
+    assert main([*ORACLE_SMALL, "--out", str(out)]) == 0
     return out
 
 
@@ -116,15 +102,7 @@ def _assert_same_run(out: Path, reference: Path) -> None:
 
 def test_concurrent_resumes_on_one_directory_write_every_trial_once(tmp_path):
     out = tmp_path / "run"
-    args = [
-        "evaluate",
-        "--agent",
-        "fault_tools:make_slow_start_policy",
-        "--conditions",
-        "static",
-        "--trials",
-        "3",
-    ]
+    args = "evaluate --agent fault_tools:make_slow_start_policy --conditions static --trials 3".split()
     args += [
         "--steps",
         "30",
@@ -277,19 +255,7 @@ def test_a_billion_trials_is_refused_in_one_line_at_once():
 
 def test_a_start_that_fails_before_any_trial_does_not_block_the_corrected_rerun(tmp_path, capsys):
     out = tmp_path / "run"
-    base = [
-        "evaluate",
-        "--agent",
-        "aif",
-        "--conditions",
-        "static",
-        "--trials",
-        "1",
-        "--steps",
-        "5",
-        "--workers",
-        "1",
-    ]
+    base = "evaluate --agent aif --conditions static --trials 1 --steps 5 --workers 1".split()
     base += ["--no-progress", "--out", str(out)]
     assert "gain_evidence" in _in_process_error([*base, "--agent-option", "gain_evidence=abc"], capsys)
     assert not (out / "config.json").exists()
@@ -320,19 +286,7 @@ def test_an_empty_config_left_by_a_full_disk_does_not_block_a_directory_without_
     ],
 )
 def test_ill_typed_agent_options_give_one_error_line(option, name, tmp_path, capsys):
-    argv = [
-        "evaluate",
-        "--agent",
-        "aif",
-        "--conditions",
-        "static",
-        "--trials",
-        "1",
-        "--steps",
-        "5",
-        "--workers",
-        "1",
-    ]
+    argv = "evaluate --agent aif --conditions static --trials 1 --steps 5 --workers 1".split()
     argv += ["--no-progress", "--out", str(tmp_path / "run"), "--agent-option", option]
     assert name in _in_process_error(argv, capsys)
     assert not (tmp_path / "run").exists()
@@ -347,18 +301,7 @@ def test_ill_typed_agent_options_give_one_error_line(option, name, tmp_path, cap
     ],
 )
 def test_extreme_arguments_give_one_error_line(argv, name, tmp_path):
-    base = [
-        "evaluate",
-        "--agent",
-        "oracle",
-        "--trials",
-        "1",
-        "--steps",
-        "5",
-        "--workers",
-        "1",
-        "--no-progress",
-    ]
+    base = "evaluate --agent oracle --trials 1 --steps 5 --workers 1 --no-progress".split()
     assert name in _error_line(_cli(*base, "--out", str(tmp_path / "run"), *argv, timeout=60))
 
 
@@ -463,19 +406,7 @@ def test_a_horizon_of_20_is_refused_before_any_memory_is_spent(tmp_path):
     def cap_memory() -> None:
         resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
-    args = [
-        "evaluate",
-        "--agent",
-        "aif",
-        "--conditions",
-        "static",
-        "--trials",
-        "1",
-        "--steps",
-        "5",
-        "--workers",
-        "1",
-    ]
+    args = "evaluate --agent aif --conditions static --trials 1 --steps 5 --workers 1".split()
     args += ["--no-progress", "--out", str(tmp_path / "run"), "--agent-option", "horizon=20"]
     message = _error_line(_cli(*args, timeout=120, preexec_fn=cap_memory))
     assert "horizon=20" in message and "[1, 6]" in message
@@ -707,18 +638,7 @@ def _tmpfs(path: Path, size: str):
 def test_a_full_disk_stops_the_run_in_one_line_keeps_whole_records_and_resume_completes(tmp_path, reference):
     with _tmpfs(tmp_path / "disk", "12k") as disk:
         out = disk / "run"
-        args = [
-            "evaluate",
-            "--agent",
-            "oracle",
-            "--out",
-            str(out),
-            "--workers",
-            "1",
-            "--batch-size",
-            "2",
-            *SMALL,
-        ]
+        args = [*ORACLE_SMALL, "--out", str(out)]
         message = _error_line(_cli(*args))
         assert "No space left on device" in message and "--resume" in message
         written = load_records(out / "trials.jsonl")
@@ -734,18 +654,7 @@ def test_a_full_disk_stops_the_run_in_one_line_keeps_whole_records_and_resume_co
 def test_a_full_disk_while_writing_the_summary_keeps_every_trial(tmp_path, reference):
     with _tmpfs(tmp_path / "disk", "40k") as disk:
         out = disk / "run"
-        args = [
-            "evaluate",
-            "--agent",
-            "oracle",
-            "--out",
-            str(out),
-            "--workers",
-            "1",
-            "--batch-size",
-            "2",
-            *SMALL,
-        ]
+        args = [*ORACLE_SMALL, "--out", str(out)]
         message = _error_line(_cli(*args))  # the records fit, the plot does not
         assert "No space left on device" in message and "every trial result is kept" in message
         assert len(load_records(out / "trials.jsonl")) == 12
