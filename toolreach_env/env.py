@@ -15,8 +15,9 @@ from toolreach_env.config import DEFAULT_FRAME_SKIP, STEP_DT, EnvConfig, check_s
 from toolreach_env.layout import StartState, sample_start
 from toolreach_env.observation import (
     add_sensor_noise,
+    dict_observation,
+    flat_array,
     flat_observation,
-    observation_dict,
     observation_space,
     vector_from_flat,
 )
@@ -25,9 +26,7 @@ from toolreach_env.physics import (
     BALL,
     HAND,
     LINK_ENDS,
-    TOOL_ORIGIN,
     TOOL_POINTS,
-    TOOL_TIP,
     Scene,
     scene_from_start,
 )
@@ -61,6 +60,9 @@ def drawing_state(
     }
 
 
+_HAND_TO_BALL = slice(HAND.start, BALL.stop)
+"""Hand, tool origin, tool tip, tool velocity, ball: adjacent in the state's layout, read in one slice."""
+_LAST_LINK_ANGLE = ANGLES.stop - 1
 _DEGREES_PER_RADIAN = math.degrees(1.0)  # x * this is math.degrees(x), bit for bit, on floats and arrays
 
 
@@ -421,6 +423,7 @@ class ToolReachEnv(gym.Env):
             )
 
     # ------------------------------------------------------------------ step parts
+    # These run every step: they bind what they read to locals and write the short loops out.
     def _joint_velocities(self, action: Any) -> list[float]:
         """The commanded joint velocities (rad/step) of ``action``, clipped to [-1, 1] first."""
         try:
@@ -433,47 +436,46 @@ class ToolReachEnv(gym.Env):
             raise ValueError(f"action has shape {a.shape}: expected shape (4,) of finite floats in [-1, 1]")
         values = a.tolist()
         w0, w1, w2, w3 = values
+        speed = self._max_joint_speed
+        if -1.0 <= w0 <= 1.0 and -1.0 <= w1 <= 1.0 and -1.0 <= w2 <= 1.0 and -1.0 <= w3 <= 1.0:
+            return [w0 * speed, w1 * speed, w2 * speed, w3 * speed]  # the usual case, finite and in range
         if not w0 - w0 == w1 - w1 == w2 - w2 == w3 - w3 == 0.0:  # inf - inf and NaN - NaN are NaN
             raise ValueError(
                 f"action={values} is invalid: expected finite floats in [-1, 1] (got NaN or inf)"
             )
-        speed = self._max_joint_speed
         # out-of-range values are clipped (a comparison is cheaper than min(1.0, max(-1.0, v)))
         return [(v if -1.0 <= v <= 1.0 else 1.0 if v > 1.0 else -1.0) * speed for v in values]
 
     def _outcome(self) -> tuple[Any, float, dict[str, Any]]:
         """The observation, the reward and the info (the reward's terms merged in, as Reacher's) of now."""
-        obs = self._get_obs()
-        info = self._get_info()
-        reward, reward_info = self._get_rew(info["hand_to_origin"], info["tip_to_ball"])
+        s = self._scene
+        assert s is not None
+        state, grasped = s.state, s.grasped
+        obs = self._get_obs(state, grasped)
+        info = self._get_info(state, grasped)
+        reward, reward_info = self._get_rew(info["hand_to_origin"], info["tip_to_ball"], grasped)
         info.update(reward_info)
         return obs, reward, info
 
-    def _get_obs(self) -> Any:
-        """The observation (dict of float32 views, or the 35-value vector), noise added."""
-        s = self._scene
-        assert s is not None
-        flat = flat_observation(s.state, s.grasped)
+    def _get_obs(self, state: list[float], grasped: bool) -> Any:
+        """The observation (dict of float32 arrays, or the 35-value vector) of a scene state, noise added."""
+        flat = flat_observation(state, grasped)
         if self._noisy:
             cfg = self._config
             values = np.array(flat)
             add_sensor_noise(values, self.np_random, cfg.vision_noise_std, cfg.proprio_noise_std)
-            buf = values.astype(np.float32)
-        else:
-            buf = np.array(flat, dtype=np.float32)
+            flat = values.tolist()
         if self._vector:
-            return vector_from_flat(buf, self._half, self._max_joint_speed)
-        return observation_dict(buf)
+            return vector_from_flat(flat_array(flat), self._half, self._max_joint_speed)
+        return dict_observation(flat)
 
-    def _get_info(self) -> dict[str, Any]:
-        """The true (noise-free) distances, grasp and speeds of this step (the reward's terms are added by the caller)."""
-        s = self._scene
-        assert s is not None and self._start is not None
-        st = s.state
-        (hx, hy), (ox, oy), (tx, ty), (bx, by) = st[HAND], st[TOOL_ORIGIN], st[TOOL_TIP], st[BALL]
-        grasped = s.grasped
+    def _get_info(self, state: list[float], grasped: bool) -> dict[str, Any]:
+        """The true (noise-free) distances, grasp and speeds of a scene state (the reward's terms are added by the caller)."""
+        start = self._start
+        assert start is not None
+        hx, hy, ox, oy, tx, ty, _, _, bx, by = state[_HAND_TO_BALL]
         tip_to_ball = math.hypot(tx - bx, ty - by)
-        success = bool(grasped and tip_to_ball < SUCCESS_DISTANCE)
+        success = grasped and tip_to_ball < SUCCESS_DISTANCE
         return {
             "grasped": grasped,
             "grasp_step": self._grasp_step,
@@ -482,19 +484,21 @@ class ToolReachEnv(gym.Env):
             "success_now": success,
             # the key SB3's Monitor/EvalCallback, rl-zoo and HER read
             "is_success": success,
-            "tool_speed": self._start.tool_speed,
-            "ball_speed": self._start.ball_speed,
-            "grip_angle": grip_angle(math.atan2(ty - oy, tx - ox), st[ANGLES][-1]),
+            "tool_speed": start.tool_speed,
+            "ball_speed": start.ball_speed,
+            "grip_angle": grip_angle(math.atan2(ty - oy, tx - ox), state[_LAST_LINK_ANGLE]),
         }
 
-    def _get_rew(self, hand_to_origin: float, tip_to_ball: float) -> tuple[float, dict[str, float]]:
+    def _get_rew(
+        self, hand_to_origin: float, tip_to_ball: float, grasped: bool
+    ) -> tuple[float, dict[str, float]]:
         """The reward and its terms (``reward_reach``, ``reward_track``, ``reward_success``; see Rewards)."""
-        s = self._scene
-        assert s is not None
         reach, track = reward_terms(hand_to_origin, tip_to_ball, self._half)
-        success = 1.0 if s.grasped and tip_to_ball < SUCCESS_DISTANCE else 0.0
+        success = 1.0 if grasped and tip_to_ball < SUCCESS_DISTANCE else 0.0
         if self._dense:
-            reward = float(min(2.0, max(-2.0, track if s.grasped else reach)))
+            # min(2.0, max(-2.0, r)), NaN included, in comparisons
+            r = track if grasped else reach
+            reward = r if -2.0 <= r <= 2.0 else 2.0 if r > 2.0 else -2.0
         else:
             reward = success
         return reward, {"reward_reach": reach, "reward_track": track, "reward_success": success}

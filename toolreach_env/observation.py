@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import functools
 import math
+import operator
+import struct
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -43,6 +45,8 @@ __all__ = [
     "VECTOR_OBS_LAYOUT",
     "VECTOR_OBS_SIZE",
     "add_sensor_noise",
+    "dict_observation",
+    "flat_array",
     "flat_observation",
     "flat_observations",
     "observation_dict",
@@ -54,6 +58,8 @@ __all__ = [
 TOUCH = slice(26, 27)
 """1 once the tool is grasped, else 0 (after the scene state's 26 values)."""
 FLAT_SIZE = 27
+_AS_OBSERVED = slice(LINK_ENDS.start, BALL_VELOCITY.stop)
+"""The state's values the observation holds as they are: link ends to ball velocity."""
 _SEEN_ARM_AND_TOOL = slice(LINK_ENDS.start, TOOL_POINTS.stop)
 """Link ends and tool points: one draw of vision noise (the ball gets the next one)."""
 
@@ -85,6 +91,26 @@ _DICT_KEYS = (
     "touch",
 )
 """The dict observation's keys, in the flat layout's order."""
+_DICT_SLICES = (ANGLES, SPINS, LINK_ENDS, TOOL_POINTS, TOOL_VELOCITY, BALL, BALL_VELOCITY, TOUCH)
+_DICT_SHAPES = ((4,), (4,), (4, 2), (2, 2), (2,), (2,), (2,), (1,))
+_RECORD = np.dtype(
+    {
+        "names": list(_DICT_KEYS),
+        "formats": [(np.float32, shape) for shape in _DICT_SHAPES],
+        "offsets": [4 * part.start for part in _DICT_SLICES],
+        "itemsize": 4 * FLAT_SIZE,
+    }
+)
+"""One flat float32 observation as a record of the dict's arrays (fields at the flat layout's offsets)."""
+_FLAT_FLOAT32 = struct.Struct(f"{FLAT_SIZE}f")
+_NUMERATORS_FLOAT32 = struct.Struct(f"{VECTOR_OBS_SIZE - 8}f")
+"""One vector's values 8 to 34 before their division, packed as float32."""
+_FLOAT32 = np.dtype(np.float32)
+_MINUS_ONE = np.array(-1.0, dtype=_FLOAT32)
+_MINUS_ONE.flags.writeable = False
+_ONE = np.array(1.0, dtype=_FLOAT32)
+_ONE.flags.writeable = False
+_ONE_FLAT = (FLAT_SIZE,)
 
 
 def _indices(*slices: slice) -> np.ndarray:
@@ -97,6 +123,10 @@ values, then the minuends of the differences tool origin - hand and ball - tool 
 _DIFFERENCES = slice(22, 26)
 _FROM = _indices(HAND, TOOL_TIP)
 """The subtrahends of the differences."""
+_HAND_TO_TIP = slice(HAND.start, TOOL_TIP.stop)
+"""Hand, tool origin and tool tip: adjacent in the layout."""
+_SCALED = operator.itemgetter(*_NUMERATORS[: _DIFFERENCES.start].tolist())
+"""The 22 scaled values of a flat list (the one-observation path)."""
 
 
 def flat_observation(state: Sequence[float], grasped: bool) -> list[float]:
@@ -116,7 +146,7 @@ def flat_observation(state: Sequence[float], grasped: bool) -> list[float]:
         w1 - w0,
         w2 - w1,
         w3 - w2,
-        *state[LINK_ENDS.start : BALL_VELOCITY.stop],
+        *state[_AS_OBSERVED],
         1.0 if grasped else 0.0,
     ]
 
@@ -130,7 +160,7 @@ def flat_observations(states: np.ndarray, grasped: np.ndarray) -> np.ndarray:
     joint_angles[:, 1:] = wrap_angle(a[:, 1:] - a[:, :-1])
     joint_velocities[:, 0] = w[:, 0]
     joint_velocities[:, 1:] = w[:, 1:] - w[:, :-1]
-    flat[:, LINK_ENDS.start : BALL_VELOCITY.stop] = states[:, LINK_ENDS.start : BALL_VELOCITY.stop]
+    flat[:, _AS_OBSERVED] = states[:, _AS_OBSERVED]
     flat[:, TOUCH.start] = grasped
     return flat
 
@@ -148,6 +178,39 @@ def add_sensor_noise(
     if vision_noise_std > 0.0:
         values[_SEEN_ARM_AND_TOOL] += rng.normal(0.0, vision_noise_std, size=12)
         values[BALL] += rng.normal(0.0, vision_noise_std, size=2)
+
+
+def _float32_bytes(packer: struct.Struct, values: Sequence[float]) -> bytearray:
+    """``values`` rounded to float32 (C's double-to-float cast, as NumPy's ``astype``), in a fresh buffer."""
+    try:
+        return bytearray(packer.pack(*values))
+    except OverflowError:  # struct refuses a finite double beyond float32's range, NumPy makes it inf
+        return bytearray(np.array(values, dtype=np.float32).tobytes())
+
+
+def flat_array(values: Sequence[float]) -> np.ndarray:
+    """One flat observation's 27 values (floats) as a new float32 array, ``np.array(values, np.float32)``'s bits."""
+    flat: np.ndarray = np.ndarray((FLAT_SIZE,), np.float32, _float32_bytes(_FLAT_FLOAT32, values))
+    return flat
+
+
+def dict_observation(values: Sequence[float]) -> dict[str, np.ndarray]:
+    """The dict observation of one step's 27 flat values (floats): ``observation_dict(flat_array(values))``.
+
+    The same float32 arrays (values, shapes, fresh memory every call), made as the fields of
+    one record: a field is a cheaper view than a slice (this runs every env step).
+    """
+    record = np.ndarray((), _RECORD, _float32_bytes(_FLAT_FLOAT32, values))
+    return {
+        "joint_angles": record["joint_angles"],
+        "joint_velocities": record["joint_velocities"],
+        "link_positions": record["link_positions"],
+        "tool": record["tool"],
+        "tool_velocity": record["tool_velocity"],
+        "ball": record["ball"],
+        "ball_velocity": record["ball_velocity"],
+        "touch": record["touch"],
+    }
 
 
 def observation_dict(flat: np.ndarray) -> dict[str, np.ndarray]:
@@ -193,6 +256,11 @@ def vector_from_flat(flat: np.ndarray, half_width: float, max_joint_speed: float
     The arithmetic is in ``flat``'s dtype (float32 for the env's observations) and cast to
     float32 at the end, value by value as on the dict's arrays.
     """
+    if flat.shape == _ONE_FLAT and flat.dtype == _FLOAT32:  # every env step: the same bits, faster
+        try:
+            return _vector_from_one(flat, half_width, max_joint_speed)
+        except OverflowError:  # a difference beyond float32's range: NumPy's arithmetic makes it inf
+            pass
     out = np.empty((*flat.shape[:-1], VECTOR_OBS_SIZE), dtype=flat.dtype)
     ja = flat[..., ANGLES]
     np.sin(ja, out=out[..., 0:4])
@@ -204,6 +272,41 @@ def vector_from_flat(flat: np.ndarray, half_width: float, max_joint_speed: float
     np.maximum(out, -1.0, out=out)
     np.minimum(out, 1.0, out=out)
     return out.astype(np.float32, copy=False)
+
+
+@functools.lru_cache(maxsize=64)
+def _one_divisors(half_width: float, max_joint_speed: float) -> np.ndarray:
+    """:func:`_divisors` in float32, then 1 for touch: the divisors of one vector's values 8 to 34."""
+    divisors = np.append(_divisors(half_width, max_joint_speed, _FLOAT32), np.float32(1.0))
+    divisors.flags.writeable = False
+    return divisors
+
+
+def _vector_from_one(flat: np.ndarray, half_width: float, max_joint_speed: float) -> np.ndarray:
+    """:func:`vector_from_flat` of one float32 ``(27,)`` observation: the same bits in fewer NumPy calls.
+
+    The numerators are gathered in Python and packed as float32 into the result, the
+    differences computed as floats: the float32 rounding of a difference of two float32
+    values computed in double is the float32 difference, NumPy's (53 bits >= 2 x 24 + 2).
+    The division (touch divided by 1), sin, cos and the clip are NumPy's float32 calls.
+    Raises ``OverflowError`` for a difference beyond float32's range.
+    """
+    values = flat.tolist()
+    hx, hy, ox, oy, tx, ty = values[_HAND_TO_TIP]
+    bx, by = values[BALL]
+    out = np.empty(VECTOR_OBS_SIZE, _FLOAT32)
+    numerators = (*_SCALED(values), ox - hx, oy - hy, bx - tx, by - ty, values[TOUCH.start])
+    # an ndarray is a writable buffer (NumPy's type stubs do not say so)
+    _NUMERATORS_FLOAT32.pack_into(out, 8 * 4, *numerators)  # type: ignore[arg-type]
+    quotients = out[8:]
+    np.divide(quotients, _one_divisors(half_width, max_joint_speed), out=quotients)
+    angles = flat[ANGLES]
+    np.sin(angles, out=out[0:4])
+    np.cos(angles, out=out[4:8])
+    # bounds as float32 arrays: cheaper for NumPy than the Python floats, the same float32 comparisons
+    np.maximum(out, _MINUS_ONE, out=out)
+    np.minimum(out, _ONE, out=out)
+    return out
 
 
 def vector_observation(obs: dict[str, Any], half_width: float, max_joint_speed: float) -> np.ndarray:

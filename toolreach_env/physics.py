@@ -116,6 +116,7 @@ _FIELDS = (
 )
 _FREE_ROWS = struct.Struct("36d")  # the batch read of 6 bodies: 4 links, the tool, the ball
 _HELD_ROWS = struct.Struct("30d")  # a held tool has left the space
+_HAND_AND_ORIGIN = slice(HAND.start, TOOL_ORIGIN.stop)  # adjacent in the layout: one slice reads both
 _HAND_TRAVEL_SAFETY = 1.5  # x the hand-travel bound sum|w| * reach, for skipping substep grasp checks
 
 
@@ -196,6 +197,11 @@ class Scene:
         if self._n != 4:
             raise ValueError(f"link_lengths={config.link_lengths!r} is invalid: expected 4 lengths (px)")
         self._sub_dt = config.step_dt / config.frame_skip
+        # read every step: kept as plain attributes
+        self._frame_skip = config.frame_skip
+        self._step_dt = config.step_dt
+        self._tool_length = config.tool_length
+        self._limits = config.joint_limit_radians
         self._per_second = 1.0 / config.step_dt  # rad/step -> rad/s
         self._grasp_radius_squared = config.grasp_radius**2
         self.shared = space is not None
@@ -308,7 +314,7 @@ class Scene:
         is reduced to reach the limit exactly (the motors drive absolute link speeds, so they
         must agree with the limits instead of fighting them).
         """
-        limits = self.config.joint_limit_radians
+        limits = self._limits
         if limits is not None:
             a0, a1, a2, a3 = self.state[ANGLES]
             rel = [a0, a1 - a0, a2 - a1, a3 - a2]
@@ -334,28 +340,30 @@ class Scene:
         """Advance one env step (``frame_skip`` substeps), grasping on contact; refresh ``state``."""
         if self.shared:
             raise RuntimeError("a scene in a shared space is stepped by the space's owner")
-        cfg = self.config
-        check = False
-        if not self.grasped:
-            st = self.state
-            (hx, hy), (ox, oy) = st[HAND], st[TOOL_ORIGIN]
-            w0, w1, w2, w3 = st[SPINS]
-            spin = max(self.commanded_spin, abs(w0) + abs(w1) + abs(w2) + abs(w3))
-            check = grasp_check_needed(
-                math.hypot(hx - ox, hy - oy), spin, self.reach, self.tool_nominal_speed, cfg
-            )
-        if check:
-            for _ in range(cfg.frame_skip):
-                self.space.step(self._sub_dt)
+        step, dt = self.space.step, self._sub_dt
+        if not self.grasped and self._grasp_possible():
+            for _ in range(self._frame_skip):
+                step(dt)
                 if not self.grasped:
                     self.try_grasp()
         else:
-            step, dt = self.space.step, self._sub_dt
-            for _ in range(cfg.frame_skip):
+            for _ in range(self._frame_skip):
                 step(dt)
         self.state = self._read()
         if self.keep_objects_nominal():
             self.state = self._read()
+
+    def _grasp_possible(self) -> bool:
+        """Whether the hand may reach the free tool's origin within the next step (:func:`grasp_check_needed`)."""
+        st = self.state
+        hx, hy, ox, oy = st[_HAND_AND_ORIGIN]
+        w0, w1, w2, w3 = st[SPINS]
+        spin = max(self.commanded_spin, abs(w0) + abs(w1) + abs(w2) + abs(w3))
+        return bool(
+            grasp_check_needed(
+                math.hypot(hx - ox, hy - oy), spin, self.reach, self.tool_nominal_speed, self.config
+            )
+        )
 
     def try_grasp(self) -> bool:
         """Grasp the tool if the hand is within ``grasp_radius`` of its origin now (between substeps)."""
@@ -441,20 +449,19 @@ class Scene:
         buf = self._buffer
         buf.clear()
         pymunk.batch.get_space_bodies(self.space, _FIELDS, buf)
+        grasped = self.grasped
         # rows of 6 per body in the space's order: links 0-3, the free tool, the ball
-        v = (_HELD_ROWS if self.grasped else _FREE_ROWS).unpack_from(
-            buf.float_buf()
-        )  # angle, x, y, vx, vy, w
-        k = self.config.step_dt
+        v = (_HELD_ROWS if grasped else _FREE_ROWS).unpack_from(buf.float_buf())  # angle, x, y, vx, vy, w
+        k = self._step_dt
         cos, sin = math.cos, math.sin
         l0, l1, l2, l3 = self._lengths_list
         a0, a1, a2, a3 = v[0], v[6], v[12], v[18]
-        if self.grasped:
+        if grasped:
             tool, tool_velocity = self._held_tool(v[18:24])
             ball = 24  # the held tool has left the space
         else:
             a, x, y = v[24], v[25], v[26]
-            tl = self.config.tool_length
+            tl = self._tool_length
             tool = [x, y, x + tl * cos(a), y + tl * sin(a)]
             tool_velocity = [v[27] * k, v[28] * k]
             ball = 30
@@ -486,7 +493,7 @@ class Scene:
     def _held_tool(self, link: Sequence[float]) -> tuple[list[float], list[float]]:
         """A held tool's origin and tip (px) and the origin's velocity (px/step), from the last link's row."""
         a, x, y, vx, vy, w = link
-        k = self.config.step_dt
+        k = self._step_dt
         c, s = math.cos(a), math.sin(a)
         (ox, oy), (tx, ty) = self.tool_in_hand
         tool = [x + c * ox - s * oy, y + s * ox + c * oy, x + c * tx - s * ty, y + s * tx + c * ty]
