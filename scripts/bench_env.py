@@ -13,6 +13,7 @@ machine.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import platform
@@ -33,16 +34,20 @@ def _stepper(**kwargs: object) -> tuple[ToolReachEnv, Callable[[int], None]]:
     """An env (objects moving, never grasped) and a function stepping it ``n`` times with random actions."""
     env = ToolReachEnv(condition="moving_both", tool_speed=4.0, ball_speed=4.0, grasp_radius=1e-9, **kwargs)
     env.reset(seed=0)
-    actions = np.random.default_rng(0).uniform(-1, 1, size=(1000, 4)).astype(np.float32)
-    render = env.render_mode == "rgb_array"
+    # the rows made beforehand: the loop times env.step, not the indexing of an action array
+    actions = list(np.random.default_rng(0).uniform(-1, 1, size=(1000, 4)).astype(np.float32))
+    step = env.step
 
     def run(n: int) -> None:
-        for i in range(n):
-            env.step(actions[i % len(actions)])
-            if render:
-                env.render()
+        for action in itertools.islice(itertools.cycle(actions), n):
+            step(action)
 
-    return env, run
+    def run_and_render(n: int) -> None:
+        for action in itertools.islice(itertools.cycle(actions), n):
+            step(action)
+            env.render()
+
+    return env, run_and_render if env.render_mode == "rgb_array" else run
 
 
 def _bare_stepper() -> Callable[[int], None]:

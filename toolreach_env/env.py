@@ -16,10 +16,9 @@ from toolreach_env.layout import StartState, sample_start
 from toolreach_env.observation import (
     add_sensor_noise,
     dict_observation,
-    flat_array,
     flat_observation,
     observation_space,
-    vector_from_flat,
+    vector_of_values,
 )
 from toolreach_env.physics import (
     ANGLES,
@@ -466,7 +465,7 @@ class ToolReachEnv(gym.Env):
             add_sensor_noise(values, self.np_random, cfg.vision_noise_std, cfg.proprio_noise_std)
             flat = values.tolist()
         if self._vector:
-            return vector_from_flat(flat_array(flat), self._half, self._max_joint_speed)
+            return vector_of_values(flat, self._half, self._max_joint_speed)
         return dict_observation(flat)
 
     def _get_info(self, state: list[float], grasped: bool) -> dict[str, Any]:

@@ -46,13 +46,13 @@ __all__ = [
     "VECTOR_OBS_SIZE",
     "add_sensor_noise",
     "dict_observation",
-    "flat_array",
     "flat_observation",
     "flat_observations",
     "observation_dict",
     "observation_space",
     "vector_from_flat",
     "vector_observation",
+    "vector_of_values",
 ]
 
 TOUCH = slice(26, 27)
@@ -91,26 +91,6 @@ _DICT_KEYS = (
     "touch",
 )
 """The dict observation's keys, in the flat layout's order."""
-_DICT_SLICES = (ANGLES, SPINS, LINK_ENDS, TOOL_POINTS, TOOL_VELOCITY, BALL, BALL_VELOCITY, TOUCH)
-_DICT_SHAPES = ((4,), (4,), (4, 2), (2, 2), (2,), (2,), (2,), (1,))
-_RECORD = np.dtype(
-    {
-        "names": list(_DICT_KEYS),
-        "formats": [(np.float32, shape) for shape in _DICT_SHAPES],
-        "offsets": [4 * part.start for part in _DICT_SLICES],
-        "itemsize": 4 * FLAT_SIZE,
-    }
-)
-"""One flat float32 observation as a record of the dict's arrays (fields at the flat layout's offsets)."""
-_FLAT_FLOAT32 = struct.Struct(f"{FLAT_SIZE}f")
-_NUMERATORS_FLOAT32 = struct.Struct(f"{VECTOR_OBS_SIZE - 8}f")
-"""One vector's values 8 to 34 before their division, packed as float32."""
-_FLOAT32 = np.dtype(np.float32)
-_MINUS_ONE = np.array(-1.0, dtype=_FLOAT32)
-_MINUS_ONE.flags.writeable = False
-_ONE = np.array(1.0, dtype=_FLOAT32)
-_ONE.flags.writeable = False
-_ONE_FLAT = (FLAT_SIZE,)
 
 
 def _indices(*slices: slice) -> np.ndarray:
@@ -123,10 +103,6 @@ values, then the minuends of the differences tool origin - hand and ball - tool 
 _DIFFERENCES = slice(22, 26)
 _FROM = _indices(HAND, TOOL_TIP)
 """The subtrahends of the differences."""
-_HAND_TO_TIP = slice(HAND.start, TOOL_TIP.stop)
-"""Hand, tool origin and tool tip: adjacent in the layout."""
-_SCALED = operator.itemgetter(*_NUMERATORS[: _DIFFERENCES.start].tolist())
-"""The 22 scaled values of a flat list (the one-observation path)."""
 
 
 def flat_observation(state: Sequence[float], grasped: bool) -> list[float]:
@@ -180,39 +156,6 @@ def add_sensor_noise(
         values[BALL] += rng.normal(0.0, vision_noise_std, size=2)
 
 
-def _float32_bytes(packer: struct.Struct, values: Sequence[float]) -> bytearray:
-    """``values`` rounded to float32 (C's double-to-float cast, as NumPy's ``astype``), in a fresh buffer."""
-    try:
-        return bytearray(packer.pack(*values))
-    except OverflowError:  # struct refuses a finite double beyond float32's range, NumPy makes it inf
-        return bytearray(np.array(values, dtype=np.float32).tobytes())
-
-
-def flat_array(values: Sequence[float]) -> np.ndarray:
-    """One flat observation's 27 values (floats) as a new float32 array, ``np.array(values, np.float32)``'s bits."""
-    flat: np.ndarray = np.ndarray((FLAT_SIZE,), np.float32, _float32_bytes(_FLAT_FLOAT32, values))
-    return flat
-
-
-def dict_observation(values: Sequence[float]) -> dict[str, np.ndarray]:
-    """The dict observation of one step's 27 flat values (floats): ``observation_dict(flat_array(values))``.
-
-    The same float32 arrays (values, shapes, fresh memory every call), made as the fields of
-    one record: a field is a cheaper view than a slice (this runs every env step).
-    """
-    record = np.ndarray((), _RECORD, _float32_bytes(_FLAT_FLOAT32, values))
-    return {
-        "joint_angles": record["joint_angles"],
-        "joint_velocities": record["joint_velocities"],
-        "link_positions": record["link_positions"],
-        "tool": record["tool"],
-        "tool_velocity": record["tool_velocity"],
-        "ball": record["ball"],
-        "ball_velocity": record["ball_velocity"],
-        "touch": record["touch"],
-    }
-
-
 def observation_dict(flat: np.ndarray) -> dict[str, np.ndarray]:
     """The dict observation: views of a float32 ``(..., 27)`` flat observation."""
     if flat.ndim == 1:  # one observation (every env step): plain slices, the cheapest views
@@ -256,11 +199,16 @@ def vector_from_flat(flat: np.ndarray, half_width: float, max_joint_speed: float
     The arithmetic is in ``flat``'s dtype (float32 for the env's observations) and cast to
     float32 at the end, value by value as on the dict's arrays.
     """
-    if flat.shape == _ONE_FLAT and flat.dtype == _FLOAT32:  # every env step: the same bits, faster
+    if flat.shape == _ONE_FLAT and flat.dtype == _FLOAT32:  # one observation: the same bits, faster
         try:
-            return _vector_from_one(flat, half_width, max_joint_speed)
+            return _vector_of_values(flat.tolist(), half_width, max_joint_speed)
         except OverflowError:  # a difference beyond float32's range: NumPy's arithmetic makes it inf
             pass
+    return _vector_from_arrays(flat, half_width, max_joint_speed)
+
+
+def _vector_from_arrays(flat: np.ndarray, half_width: float, max_joint_speed: float) -> np.ndarray:
+    """:func:`vector_from_flat` in NumPy calls, for any leading shape and dtype."""
     out = np.empty((*flat.shape[:-1], VECTOR_OBS_SIZE), dtype=flat.dtype)
     ja = flat[..., ANGLES]
     np.sin(ja, out=out[..., 0:4])
@@ -274,41 +222,6 @@ def vector_from_flat(flat: np.ndarray, half_width: float, max_joint_speed: float
     return out.astype(np.float32, copy=False)
 
 
-@functools.lru_cache(maxsize=64)
-def _one_divisors(half_width: float, max_joint_speed: float) -> np.ndarray:
-    """:func:`_divisors` in float32, then 1 for touch: the divisors of one vector's values 8 to 34."""
-    divisors = np.append(_divisors(half_width, max_joint_speed, _FLOAT32), np.float32(1.0))
-    divisors.flags.writeable = False
-    return divisors
-
-
-def _vector_from_one(flat: np.ndarray, half_width: float, max_joint_speed: float) -> np.ndarray:
-    """:func:`vector_from_flat` of one float32 ``(27,)`` observation: the same bits in fewer NumPy calls.
-
-    The numerators are gathered in Python and packed as float32 into the result, the
-    differences computed as floats: the float32 rounding of a difference of two float32
-    values computed in double is the float32 difference, NumPy's (53 bits >= 2 x 24 + 2).
-    The division (touch divided by 1), sin, cos and the clip are NumPy's float32 calls.
-    Raises ``OverflowError`` for a difference beyond float32's range.
-    """
-    values = flat.tolist()
-    hx, hy, ox, oy, tx, ty = values[_HAND_TO_TIP]
-    bx, by = values[BALL]
-    out = np.empty(VECTOR_OBS_SIZE, _FLOAT32)
-    numerators = (*_SCALED(values), ox - hx, oy - hy, bx - tx, by - ty, values[TOUCH.start])
-    # an ndarray is a writable buffer (NumPy's type stubs do not say so)
-    _NUMERATORS_FLOAT32.pack_into(out, 8 * 4, *numerators)  # type: ignore[arg-type]
-    quotients = out[8:]
-    np.divide(quotients, _one_divisors(half_width, max_joint_speed), out=quotients)
-    angles = flat[ANGLES]
-    np.sin(angles, out=out[0:4])
-    np.cos(angles, out=out[4:8])
-    # bounds as float32 arrays: cheaper for NumPy than the Python floats, the same float32 comparisons
-    np.maximum(out, _MINUS_ONE, out=out)
-    np.minimum(out, _ONE, out=out)
-    return out
-
-
 def vector_observation(obs: dict[str, Any], half_width: float, max_joint_speed: float) -> np.ndarray:
     """Flatten a dict observation into 35 float32 values clipped to [-1, 1].
 
@@ -318,6 +231,119 @@ def vector_observation(obs: dict[str, Any], half_width: float, max_joint_speed: 
     lead = np.shape(obs["joint_angles"])[:-1]
     flat = np.concatenate([np.reshape(obs[key], (*lead, -1)) for key in _DICT_KEYS], axis=-1)
     return vector_from_flat(flat, half_width, max_joint_speed)
+
+
+# ---------------------------------------------------------------- one observation, every env step
+# The env builds one observation per step from the floats of :func:`flat_observation`. Packed
+# into float32 by ``struct`` (C's double-to-float cast, NumPy's ``astype``), they give the same
+# bits as ``np.array(values, np.float32)`` and the functions above, in fewer NumPy calls.
+_FLAT_FLOAT32 = struct.Struct(f"{FLAT_SIZE}f")
+_RECORD = np.dtype(
+    {
+        "names": list(_DICT_KEYS),
+        "formats": [
+            (np.float32, (4,)),
+            (np.float32, (4,)),
+            (np.float32, (4, 2)),
+            (np.float32, (2, 2)),
+            (np.float32, (2,)),
+            (np.float32, (2,)),
+            (np.float32, (2,)),
+            (np.float32, (1,)),
+        ],
+        "offsets": [
+            4 * part.start
+            for part in (ANGLES, SPINS, LINK_ENDS, TOOL_POINTS, TOOL_VELOCITY, BALL, BALL_VELOCITY, TOUCH)
+        ],
+        "itemsize": 4 * FLAT_SIZE,
+    }
+)
+"""A flat float32 observation as one record whose fields are the dict's arrays."""
+_FLOAT32 = np.dtype(np.float32)
+_ONE_FLAT = (FLAT_SIZE,)
+_ANGLES_FLOAT32 = struct.Struct("4f")
+_DIFFERENCE_ENDS = struct.Struct("8f")
+_QUOTIENTS = struct.Struct(f"{VECTOR_OBS_SIZE - 8}f")
+_HAND_TO_TIP = slice(HAND.start, TOOL_TIP.stop)
+"""Hand, tool origin and tool tip: adjacent in the layout, read in one slice."""
+_SCALED = operator.itemgetter(*_NUMERATORS[: _DIFFERENCES.start].tolist())
+"""The 22 values of a flat list that the vector scales, in its order."""
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
+
+
+_MINUS_ONE, _ONE = _frozen(np.array(-1.0, _FLOAT32)), _frozen(np.array(1.0, _FLOAT32))
+"""The clip's bounds as float32 arrays: the same comparisons as with Python floats, cheaper for NumPy."""
+
+
+def dict_observation(values: Sequence[float]) -> dict[str, np.ndarray]:
+    """The dict observation of one step's 27 flat values (floats): ``observation_dict(np.array(values, np.float32))``.
+
+    The same float32 arrays (values, shapes, fresh memory every call), made as the fields of
+    one record: a field is a cheaper view than a slice. (The keys are written out: a literal
+    is cheaper than building the dict from ``_DICT_KEYS``.)
+    """
+    try:
+        memory = bytearray(_FLAT_FLOAT32.pack(*values))
+    except OverflowError:  # struct refuses a finite double beyond float32's range, NumPy makes it inf
+        memory = bytearray(np.array(values, dtype=np.float32).tobytes())
+    record = np.ndarray((), _RECORD, memory)
+    return {
+        "joint_angles": record["joint_angles"],
+        "joint_velocities": record["joint_velocities"],
+        "link_positions": record["link_positions"],
+        "tool": record["tool"],
+        "tool_velocity": record["tool_velocity"],
+        "ball": record["ball"],
+        "ball_velocity": record["ball_velocity"],
+        "touch": record["touch"],
+    }
+
+
+def vector_of_values(values: Sequence[float], half_width: float, max_joint_speed: float) -> np.ndarray:
+    """The vector observation of one step's 27 flat values (floats): ``vector_from_flat(np.array(values, np.float32), ...)``."""
+    try:
+        return _vector_of_values(values, half_width, max_joint_speed)
+    except OverflowError:  # a value or difference beyond float32's range: NumPy's arithmetic makes it inf
+        return _vector_from_arrays(np.array(values, dtype=np.float32), half_width, max_joint_speed)
+
+
+@functools.lru_cache(maxsize=64)
+def _one_divisors(half_width: float, max_joint_speed: float) -> np.ndarray:
+    """:func:`_divisors` in float32, then 1 for touch: the divisors of one vector's values 8 to 34."""
+    return _frozen(np.append(_divisors(half_width, max_joint_speed, _FLOAT32), np.float32(1.0)))
+
+
+def _vector_of_values(values: Sequence[float], half_width: float, max_joint_speed: float) -> np.ndarray:
+    """:func:`vector_from_flat`'s arithmetic on one observation's floats, each value first rounded to float32.
+
+    The values are packed into the result as float32, the numerators gathered in Python and
+    the two differences taken between float32 values as floats: their rounding to float32 is
+    the float32 difference, NumPy's (53 bits >= 2 x 24 + 2). sin, cos, the division (touch
+    by 1) and the clip are NumPy's float32 calls. Raises ``OverflowError`` for a value beyond
+    float32's range.
+    """
+    out = np.empty(VECTOR_OBS_SIZE, _FLOAT32)
+    # an ndarray is a writable buffer (NumPy's type stubs do not say so)
+    _ANGLES_FLOAT32.pack_into(out, 0, *values[ANGLES])  # type: ignore[arg-type]
+    angles = out[0:4]
+    np.cos(angles, out=out[4:8])
+    np.sin(angles, out=angles)
+    hx, hy, ox, oy, tx, ty = values[_HAND_TO_TIP]
+    bx, by = values[BALL]
+    hx, hy, ox, oy, tx, ty, bx, by = _DIFFERENCE_ENDS.unpack(
+        _DIFFERENCE_ENDS.pack(hx, hy, ox, oy, tx, ty, bx, by)
+    )
+    numerators = (*_SCALED(values), ox - hx, oy - hy, bx - tx, by - ty, values[TOUCH.start])
+    _QUOTIENTS.pack_into(out, 8 * 4, *numerators)  # type: ignore[arg-type]
+    quotients = out[8:]
+    np.divide(quotients, _one_divisors(half_width, max_joint_speed), out=quotients)
+    np.maximum(out, _MINUS_ONE, out=out)
+    np.minimum(out, _ONE, out=out)
+    return out
 
 
 def observation_space(config: EnvConfig) -> spaces.Space[Any]:

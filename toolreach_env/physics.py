@@ -133,6 +133,11 @@ def add_walls(space: pymunk.Space, config: EnvConfig) -> None:
         space.add(wall)
 
 
+def _inward_shift(a: float, b: float, radius: float, half: float) -> float:
+    """Along one axis, how far the extent ``[min(a, b) - radius, max(a, b) + radius]`` lies outside ``[-half, half]``, signed inwards."""
+    return max(-half - (min(a, b) - radius), 0.0) - max((max(a, b) + radius) - half, 0.0)
+
+
 def grasp_check_needed(
     hand_to_origin: Any, spin: Any, reach: Any, tool_speed: Any, config: EnvConfig, slack: float = 1.0
 ) -> Any:
@@ -202,6 +207,7 @@ class Scene:
         self._step_dt = config.step_dt
         self._tool_length = config.tool_length
         self._limits = config.joint_limit_radians
+        self._half_width = config.arena_size / 2.0
         self._per_second = 1.0 / config.step_dt  # rad/step -> rad/s
         self._grasp_radius_squared = config.grasp_radius**2
         self.shared = space is not None
@@ -359,11 +365,10 @@ class Scene:
         hx, hy, ox, oy = st[_HAND_AND_ORIGIN]
         w0, w1, w2, w3 = st[SPINS]
         spin = max(self.commanded_spin, abs(w0) + abs(w1) + abs(w2) + abs(w3))
-        return bool(
-            grasp_check_needed(
-                math.hypot(hx - ox, hy - oy), spin, self.reach, self.tool_nominal_speed, self.config
-            )
+        possible: bool = grasp_check_needed(
+            math.hypot(hx - ox, hy - oy), spin, self.reach, self.tool_nominal_speed, self.config
         )
+        return possible
 
     def try_grasp(self) -> bool:
         """Grasp the tool if the hand is within ``grasp_radius`` of its origin now (between substeps)."""
@@ -418,23 +423,22 @@ class Scene:
     ) -> bool:
         """One free body: its nominal ``speed`` (px/s) back, and reflected into the arena if its
         extent (the segment ``end_a``-``end_b`` widened by ``radius``) got outside."""
-        h, k = self.config.arena_size / 2.0, self.config.step_dt
+        h = self._half_width
         changed = False
-        n = math.hypot(velocity[0], velocity[1]) / k
+        n = math.hypot(velocity[0], velocity[1]) / self._step_dt
         if speed > 0.0 and n > 0.0 and abs(n - speed) > 1e-9 * speed:
             body.velocity = body.velocity * (speed / n)
             changed = True
-        shift = [
-            max(-h - (min(a, b) - radius), 0.0) - max((max(a, b) + radius) - h, 0.0)
-            for a, b in zip(end_a, end_b, strict=True)
-        ]
-        if shift[0] != 0.0 or shift[1] != 0.0:
+        ax, ay = end_a
+        bx, by = end_b
+        shift_x, shift_y = _inward_shift(ax, bx, radius, h), _inward_shift(ay, by, radius, h)
+        if shift_x != 0.0 or shift_y != 0.0:
             vx, vy = body.velocity
-            if shift[0] != 0.0:
-                vx = math.copysign(vx, shift[0])
-            if shift[1] != 0.0:
-                vy = math.copysign(vy, shift[1])
-            body.position = body.position + (2.0 * shift[0], 2.0 * shift[1])
+            if shift_x != 0.0:
+                vx = math.copysign(vx, shift_x)
+            if shift_y != 0.0:
+                vy = math.copysign(vy, shift_y)
+            body.position = body.position + (2.0 * shift_x, 2.0 * shift_y)
             body.velocity = (vx, vy)
             changed = True
         return changed
