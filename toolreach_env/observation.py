@@ -1,12 +1,15 @@
-"""The observation: its flat layout, sensor noise, the dict of views and the 35-value vector.
+"""The observation: its flat layout, sensor noise, the dict of arrays and the 35-value vector.
 
-One step's observation is built once, as a flat float32 array of 27 values in the layout of
-the scene state (:mod:`toolreach_env.physics`: :data:`~toolreach_env.physics.ANGLES` ...
-:data:`~toolreach_env.physics.BALL_VELOCITY`, the angles and angular velocities made
-relative, joint by joint) followed by :data:`TOUCH`. The dict observation is views of that
-array, and the vector observation is computed from it in a few NumPy calls; the single env
-and the batched env share these functions, so both give the same numbers. Every function
-takes one observation or a batch (a leading axis).
+An observation is 27 values in the layout of the scene state (:mod:`toolreach_env.physics`:
+:data:`~toolreach_env.physics.ANGLES` ... :data:`~toolreach_env.physics.BALL_VELOCITY`, the
+angles and angular velocities made relative, joint by joint) followed by :data:`TOUCH`: the
+flat observation, in float32. The batched env builds it as an ``(n, 27)`` array
+(:func:`flat_observations`), takes the dict's arrays as views of it (:func:`observation_dict`)
+and computes the vector in NumPy calls (:func:`vector_from_flat`). The single env builds it
+every step as floats (:func:`flat_observation`) and packs them into float32 once
+(:func:`dict_observation`, :func:`vector_of_values`): fewer NumPy calls, the same bits (the
+packing rounds as NumPy's cast, and the arithmetic is NumPy's float32 arithmetic;
+``tests/test_env_observation.py`` checks both paths against each other).
 """
 
 from __future__ import annotations
@@ -234,9 +237,9 @@ def vector_observation(obs: dict[str, Any], half_width: float, max_joint_speed: 
 
 
 # ---------------------------------------------------------------- one observation, every env step
-# The env builds one observation per step from the floats of :func:`flat_observation`. Packed
-# into float32 by ``struct`` (C's double-to-float cast, NumPy's ``astype``), they give the same
-# bits as ``np.array(values, np.float32)`` and the functions above, in fewer NumPy calls.
+# The single env's path, from the floats of :func:`flat_observation`: ``struct`` packs them into
+# float32 with C's double-to-float cast, NumPy's ``astype``, so they are the bits of
+# ``np.array(values, np.float32)``; what follows repeats the functions above in fewer NumPy calls.
 _FLAT_FLOAT32 = struct.Struct(f"{FLAT_SIZE}f")
 _RECORD = np.dtype(
     {
