@@ -448,62 +448,49 @@ class Scene:
 
         In the layout of :data:`ANGLES` ... :data:`BALL_VELOCITY` (26 floats): link angles
         and angular velocities, link ends, tool origin and tip, the tool origin's velocity,
-        ball, ball velocity. Plain floats: for 6 bodies Python arithmetic beats NumPy's overhead.
+        ball, ball velocity. Plain floats: for 6 bodies Python arithmetic beats NumPy's overhead,
+        and rows unpacked to names with one list written out beat indexing (this runs every step).
         """
         buf = self._buffer
         buf.clear()
         pymunk.batch.get_space_bodies(self.space, _FIELDS, buf)
         grasped = self.grasped
-        # rows of 6 per body in the space's order: links 0-3, the free tool, the ball
-        v = (_HELD_ROWS if grasped else _FREE_ROWS).unpack_from(buf.float_buf())  # angle, x, y, vx, vy, w
+        # a row of (angle, x, y, vx, vy, w) per body in the space's order: links 0-3, the free tool, the ball
+        rows = (_HELD_ROWS if grasped else _FREE_ROWS).unpack_from(buf.float_buf())
+        # fmt: off
+        (a0, x0, y0, _, _, w0,
+         a1, x1, y1, _, _, w1,
+         a2, x2, y2, _, _, w2,
+         a3, x3, y3, vx3, vy3, w3) = rows[:24]
+        # fmt: on
         k = self._step_dt
         cos, sin = math.cos, math.sin
-        l0, l1, l2, l3 = self._lengths_list
-        a0, a1, a2, a3 = v[0], v[6], v[12], v[18]
-        if grasped:
-            tool, tool_velocity = self._held_tool(v[18:24])
-            ball = 24  # the held tool has left the space
+        if grasped:  # the held tool has left the space: the ball's row follows the links'
+            ox, oy, tx, ty, tvx, tvy = self._held_tool(a3, x3, y3, vx3, vy3, w3)
+            _, xb, yb, vxb, vyb, _ = rows[24:]
         else:
-            a, x, y = v[24], v[25], v[26]
+            at, ox, oy, vxt, vyt, _, _, xb, yb, vxb, vyb, _ = rows[24:]
             tl = self._tool_length
-            tool = [x, y, x + tl * cos(a), y + tl * sin(a)]
-            tool_velocity = [v[27] * k, v[28] * k]
-            ball = 30
+            tx, ty, tvx, tvy = ox + tl * cos(at), oy + tl * sin(at), vxt * k, vyt * k
+        l0, l1, l2, l3 = self._lengths_list
+        # fmt: off
         return [
-            a0,
-            a1,
-            a2,
-            a3,
-            v[5] * k,
-            v[11] * k,
-            v[17] * k,
-            v[23] * k,
-            v[1] + l0 * cos(a0),
-            v[2] + l0 * sin(a0),
-            v[7] + l1 * cos(a1),
-            v[8] + l1 * sin(a1),
-            v[13] + l2 * cos(a2),
-            v[14] + l2 * sin(a2),
-            v[19] + l3 * cos(a3),
-            v[20] + l3 * sin(a3),
-            *tool,
-            *tool_velocity,
-            v[ball + 1],
-            v[ball + 2],
-            v[ball + 3] * k,
-            v[ball + 4] * k,
+            a0, a1, a2, a3, w0 * k, w1 * k, w2 * k, w3 * k,
+            x0 + l0 * cos(a0), y0 + l0 * sin(a0), x1 + l1 * cos(a1), y1 + l1 * sin(a1),
+            x2 + l2 * cos(a2), y2 + l2 * sin(a2), x3 + l3 * cos(a3), y3 + l3 * sin(a3),
+            ox, oy, tx, ty, tvx, tvy, xb, yb, vxb * k, vyb * k,
         ]
+        # fmt: on
 
-    def _held_tool(self, link: Sequence[float]) -> tuple[list[float], list[float]]:
+    def _held_tool(self, a: float, x: float, y: float, vx: float, vy: float, w: float) -> tuple[float, ...]:
         """A held tool's origin and tip (px) and the origin's velocity (px/step), from the last link's row."""
-        a, x, y, vx, vy, w = link
         k = self._step_dt
         c, s = math.cos(a), math.sin(a)
         (ox, oy), (tx, ty) = self.tool_in_hand
-        tool = [x + c * ox - s * oy, y + s * ox + c * oy, x + c * tx - s * ty, y + s * tx + c * ty]
+        tool = (x + c * ox - s * oy, y + s * ox + c * oy, x + c * tx - s * ty, y + s * tx + c * ty)
         half = 0.5 * self._lengths_list[-1]
         rx, ry = tool[0] - (x + half * c), tool[1] - (y + half * s)  # from the centre of gravity
-        return tool, [(vx - w * ry) * k, (vy + w * rx) * k]
+        return (*tool, (vx - w * ry) * k, (vy + w * rx) * k)
 
     # ------------------------------------------------------------------ state
     # Views of the cached ``state`` (refreshed by every ``step``).
