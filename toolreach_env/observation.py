@@ -1,18 +1,23 @@
-"""The observation: its flat layout, sensor noise, the dict of views and the 35-value vector.
+"""The observation: its flat layout, sensor noise, the dict of arrays and the 35-value vector.
 
-One step's observation is built once, as a flat float32 array of 27 values in the layout of
-the scene state (:mod:`toolreach_env.physics`: :data:`~toolreach_env.physics.ANGLES` ...
-:data:`~toolreach_env.physics.BALL_VELOCITY`, the angles and angular velocities made
-relative, joint by joint) followed by :data:`TOUCH`. The dict observation is views of that
-array, and the vector observation is computed from it in a few NumPy calls; the single env
-and the batched env share these functions, so both give the same numbers. Every function
-takes one observation or a batch (a leading axis).
+An observation is 27 values in the layout of the scene state (:mod:`toolreach_env.physics`:
+:data:`~toolreach_env.physics.ANGLES` ... :data:`~toolreach_env.physics.BALL_VELOCITY`, the
+angles and angular velocities made relative, joint by joint) followed by :data:`TOUCH`: the
+flat observation, in float32. The batched env builds it as an ``(n, 27)`` array
+(:func:`flat_observations`), takes the dict's arrays as views of it (:func:`observation_dict`)
+and computes the vector in NumPy calls (:func:`vector_from_flat`). The single env builds it
+every step as floats (:func:`flat_observation`) and packs them into float32 once
+(:func:`dict_observation`, :func:`vector_of_values`): fewer NumPy calls, the same bits (the
+packing rounds as NumPy's cast, and the arithmetic is NumPy's float32 arithmetic;
+``tests/test_env_observation.py`` checks both paths against each other).
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import operator
+import struct
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -43,17 +48,21 @@ __all__ = [
     "VECTOR_OBS_LAYOUT",
     "VECTOR_OBS_SIZE",
     "add_sensor_noise",
+    "dict_observation",
     "flat_observation",
     "flat_observations",
     "observation_dict",
     "observation_space",
     "vector_from_flat",
     "vector_observation",
+    "vector_of_values",
 ]
 
 TOUCH = slice(26, 27)
 """1 once the tool is grasped, else 0 (after the scene state's 26 values)."""
 FLAT_SIZE = 27
+_AS_OBSERVED = slice(LINK_ENDS.start, BALL_VELOCITY.stop)
+"""The state's values the observation holds as they are: link ends to ball velocity."""
 _SEEN_ARM_AND_TOOL = slice(LINK_ENDS.start, TOOL_POINTS.stop)
 """Link ends and tool points: one draw of vision noise (the ball gets the next one)."""
 
@@ -116,7 +125,7 @@ def flat_observation(state: Sequence[float], grasped: bool) -> list[float]:
         w1 - w0,
         w2 - w1,
         w3 - w2,
-        *state[LINK_ENDS.start : BALL_VELOCITY.stop],
+        *state[_AS_OBSERVED],
         1.0 if grasped else 0.0,
     ]
 
@@ -130,7 +139,7 @@ def flat_observations(states: np.ndarray, grasped: np.ndarray) -> np.ndarray:
     joint_angles[:, 1:] = wrap_angle(a[:, 1:] - a[:, :-1])
     joint_velocities[:, 0] = w[:, 0]
     joint_velocities[:, 1:] = w[:, 1:] - w[:, :-1]
-    flat[:, LINK_ENDS.start : BALL_VELOCITY.stop] = states[:, LINK_ENDS.start : BALL_VELOCITY.stop]
+    flat[:, _AS_OBSERVED] = states[:, _AS_OBSERVED]
     flat[:, TOUCH.start] = grasped
     return flat
 
@@ -193,6 +202,16 @@ def vector_from_flat(flat: np.ndarray, half_width: float, max_joint_speed: float
     The arithmetic is in ``flat``'s dtype (float32 for the env's observations) and cast to
     float32 at the end, value by value as on the dict's arrays.
     """
+    if flat.shape == _ONE_FLAT and flat.dtype == _FLOAT32:  # one observation: the same bits, faster
+        try:
+            return _vector_of_values(flat.tolist(), half_width, max_joint_speed)
+        except OverflowError:  # a difference beyond float32's range: NumPy's arithmetic makes it inf
+            pass
+    return _vector_from_arrays(flat, half_width, max_joint_speed)
+
+
+def _vector_from_arrays(flat: np.ndarray, half_width: float, max_joint_speed: float) -> np.ndarray:
+    """:func:`vector_from_flat` in NumPy calls, for any leading shape and dtype."""
     out = np.empty((*flat.shape[:-1], VECTOR_OBS_SIZE), dtype=flat.dtype)
     ja = flat[..., ANGLES]
     np.sin(ja, out=out[..., 0:4])
@@ -215,6 +234,119 @@ def vector_observation(obs: dict[str, Any], half_width: float, max_joint_speed: 
     lead = np.shape(obs["joint_angles"])[:-1]
     flat = np.concatenate([np.reshape(obs[key], (*lead, -1)) for key in _DICT_KEYS], axis=-1)
     return vector_from_flat(flat, half_width, max_joint_speed)
+
+
+# ---------------------------------------------------------------- one observation, every env step
+# The single env's path, from the floats of :func:`flat_observation`: ``struct`` packs them into
+# float32 with C's double-to-float cast, NumPy's ``astype``, so they are the bits of
+# ``np.array(values, np.float32)``; what follows repeats the functions above in fewer NumPy calls.
+_FLAT_FLOAT32 = struct.Struct(f"{FLAT_SIZE}f")
+_RECORD = np.dtype(
+    {
+        "names": list(_DICT_KEYS),
+        "formats": [
+            (np.float32, (4,)),
+            (np.float32, (4,)),
+            (np.float32, (4, 2)),
+            (np.float32, (2, 2)),
+            (np.float32, (2,)),
+            (np.float32, (2,)),
+            (np.float32, (2,)),
+            (np.float32, (1,)),
+        ],
+        "offsets": [
+            4 * part.start
+            for part in (ANGLES, SPINS, LINK_ENDS, TOOL_POINTS, TOOL_VELOCITY, BALL, BALL_VELOCITY, TOUCH)
+        ],
+        "itemsize": 4 * FLAT_SIZE,
+    }
+)
+"""A flat float32 observation as one record whose fields are the dict's arrays."""
+_FLOAT32 = np.dtype(np.float32)
+_ONE_FLAT = (FLAT_SIZE,)
+_ANGLES_FLOAT32 = struct.Struct("4f")
+_DIFFERENCE_ENDS = struct.Struct("8f")
+_QUOTIENTS = struct.Struct(f"{VECTOR_OBS_SIZE - 8}f")
+_HAND_TO_TIP = slice(HAND.start, TOOL_TIP.stop)
+"""Hand, tool origin and tool tip: adjacent in the layout, read in one slice."""
+_SCALED = operator.itemgetter(*_NUMERATORS[: _DIFFERENCES.start].tolist())
+"""The 22 values of a flat list that the vector scales, in its order."""
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
+
+
+_MINUS_ONE, _ONE = _frozen(np.array(-1.0, _FLOAT32)), _frozen(np.array(1.0, _FLOAT32))
+"""The clip's bounds as float32 arrays: the same comparisons as with Python floats, cheaper for NumPy."""
+
+
+def dict_observation(values: Sequence[float]) -> dict[str, np.ndarray]:
+    """The dict observation of one step's 27 flat values (floats): ``observation_dict(np.array(values, np.float32))``.
+
+    The same float32 arrays (values, shapes, fresh memory every call), made as the fields of
+    one record: a field is a cheaper view than a slice. (The keys are written out: a literal
+    is cheaper than building the dict from ``_DICT_KEYS``.)
+    """
+    try:
+        memory = bytearray(_FLAT_FLOAT32.pack(*values))
+    except OverflowError:  # struct refuses a finite double beyond float32's range, NumPy makes it inf
+        memory = bytearray(np.array(values, dtype=np.float32).tobytes())
+    record = np.ndarray((), _RECORD, memory)
+    return {
+        "joint_angles": record["joint_angles"],
+        "joint_velocities": record["joint_velocities"],
+        "link_positions": record["link_positions"],
+        "tool": record["tool"],
+        "tool_velocity": record["tool_velocity"],
+        "ball": record["ball"],
+        "ball_velocity": record["ball_velocity"],
+        "touch": record["touch"],
+    }
+
+
+def vector_of_values(values: Sequence[float], half_width: float, max_joint_speed: float) -> np.ndarray:
+    """The vector observation of one step's 27 flat values (floats): ``vector_from_flat(np.array(values, np.float32), ...)``."""
+    try:
+        return _vector_of_values(values, half_width, max_joint_speed)
+    except OverflowError:  # a value or difference beyond float32's range: NumPy's arithmetic makes it inf
+        return _vector_from_arrays(np.array(values, dtype=np.float32), half_width, max_joint_speed)
+
+
+@functools.lru_cache(maxsize=64)
+def _one_divisors(half_width: float, max_joint_speed: float) -> np.ndarray:
+    """:func:`_divisors` in float32, then 1 for touch: the divisors of one vector's values 8 to 34."""
+    return _frozen(np.append(_divisors(half_width, max_joint_speed, _FLOAT32), np.float32(1.0)))
+
+
+def _vector_of_values(values: Sequence[float], half_width: float, max_joint_speed: float) -> np.ndarray:
+    """:func:`vector_from_flat`'s arithmetic on one observation's floats, each value first rounded to float32.
+
+    The values are packed into the result as float32, the numerators gathered in Python and
+    the two differences taken between float32 values as floats: their rounding to float32 is
+    the float32 difference, NumPy's (53 bits >= 2 x 24 + 2). sin, cos, the division (touch
+    by 1) and the clip are NumPy's float32 calls. Raises ``OverflowError`` for a value beyond
+    float32's range.
+    """
+    out = np.empty(VECTOR_OBS_SIZE, _FLOAT32)
+    # an ndarray is a writable buffer (NumPy's type stubs do not say so)
+    _ANGLES_FLOAT32.pack_into(out, 0, *values[ANGLES])  # type: ignore[arg-type]
+    angles = out[0:4]
+    np.cos(angles, out=out[4:8])
+    np.sin(angles, out=angles)
+    hx, hy, ox, oy, tx, ty = values[_HAND_TO_TIP]
+    bx, by = values[BALL]
+    hx, hy, ox, oy, tx, ty, bx, by = _DIFFERENCE_ENDS.unpack(
+        _DIFFERENCE_ENDS.pack(hx, hy, ox, oy, tx, ty, bx, by)
+    )
+    numerators = (*_SCALED(values), ox - hx, oy - hy, bx - tx, by - ty, values[TOUCH.start])
+    _QUOTIENTS.pack_into(out, 8 * 4, *numerators)  # type: ignore[arg-type]
+    quotients = out[8:]
+    np.divide(quotients, _one_divisors(half_width, max_joint_speed), out=quotients)
+    np.maximum(out, _MINUS_ONE, out=out)
+    np.minimum(out, _ONE, out=out)
+    return out
 
 
 def observation_space(config: EnvConfig) -> spaces.Space[Any]:

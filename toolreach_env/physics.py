@@ -116,6 +116,7 @@ _FIELDS = (
 )
 _FREE_ROWS = struct.Struct("36d")  # the batch read of 6 bodies: 4 links, the tool, the ball
 _HELD_ROWS = struct.Struct("30d")  # a held tool has left the space
+_HAND_AND_ORIGIN = slice(HAND.start, TOOL_ORIGIN.stop)  # adjacent in the layout: one slice reads both
 _HAND_TRAVEL_SAFETY = 1.5  # x the hand-travel bound sum|w| * reach, for skipping substep grasp checks
 
 
@@ -130,6 +131,11 @@ def add_walls(space: pymunk.Space, config: EnvConfig) -> None:
         wall.elasticity, wall.friction = 1.0, 0.0
         wall.filter = pymunk.ShapeFilter(categories=_WALL)
         space.add(wall)
+
+
+def _inward_shift(a: float, b: float, radius: float, half: float) -> float:
+    """Along one axis, how far the extent ``[min(a, b) - radius, max(a, b) + radius]`` lies outside ``[-half, half]``, signed inwards."""
+    return max(-half - (min(a, b) - radius), 0.0) - max((max(a, b) + radius) - half, 0.0)
 
 
 def grasp_check_needed(
@@ -196,6 +202,12 @@ class Scene:
         if self._n != 4:
             raise ValueError(f"link_lengths={config.link_lengths!r} is invalid: expected 4 lengths (px)")
         self._sub_dt = config.step_dt / config.frame_skip
+        # read every step: kept as plain attributes
+        self._frame_skip = config.frame_skip
+        self._step_dt = config.step_dt
+        self._tool_length = config.tool_length
+        self._limits = config.joint_limit_radians
+        self._half_width = config.arena_size / 2.0
         self._per_second = 1.0 / config.step_dt  # rad/step -> rad/s
         self._grasp_radius_squared = config.grasp_radius**2
         self.shared = space is not None
@@ -308,7 +320,7 @@ class Scene:
         is reduced to reach the limit exactly (the motors drive absolute link speeds, so they
         must agree with the limits instead of fighting them).
         """
-        limits = self.config.joint_limit_radians
+        limits = self._limits
         if limits is not None:
             a0, a1, a2, a3 = self.state[ANGLES]
             rel = [a0, a1 - a0, a2 - a1, a3 - a2]
@@ -334,28 +346,29 @@ class Scene:
         """Advance one env step (``frame_skip`` substeps), grasping on contact; refresh ``state``."""
         if self.shared:
             raise RuntimeError("a scene in a shared space is stepped by the space's owner")
-        cfg = self.config
-        check = False
-        if not self.grasped:
-            st = self.state
-            (hx, hy), (ox, oy) = st[HAND], st[TOOL_ORIGIN]
-            w0, w1, w2, w3 = st[SPINS]
-            spin = max(self.commanded_spin, abs(w0) + abs(w1) + abs(w2) + abs(w3))
-            check = grasp_check_needed(
-                math.hypot(hx - ox, hy - oy), spin, self.reach, self.tool_nominal_speed, cfg
-            )
-        if check:
-            for _ in range(cfg.frame_skip):
-                self.space.step(self._sub_dt)
+        step, dt = self.space.step, self._sub_dt
+        if not self.grasped and self._grasp_possible():
+            for _ in range(self._frame_skip):
+                step(dt)
                 if not self.grasped:
                     self.try_grasp()
         else:
-            step, dt = self.space.step, self._sub_dt
-            for _ in range(cfg.frame_skip):
+            for _ in range(self._frame_skip):
                 step(dt)
         self.state = self._read()
         if self.keep_objects_nominal():
             self.state = self._read()
+
+    def _grasp_possible(self) -> bool:
+        """Whether the hand may reach the free tool's origin within the next step (:func:`grasp_check_needed`)."""
+        st = self.state
+        hx, hy, ox, oy = st[_HAND_AND_ORIGIN]
+        w0, w1, w2, w3 = st[SPINS]
+        spin = max(self.commanded_spin, abs(w0) + abs(w1) + abs(w2) + abs(w3))
+        possible: bool = grasp_check_needed(
+            math.hypot(hx - ox, hy - oy), spin, self.reach, self.tool_nominal_speed, self.config
+        )
+        return possible
 
     def try_grasp(self) -> bool:
         """Grasp the tool if the hand is within ``grasp_radius`` of its origin now (between substeps)."""
@@ -410,23 +423,22 @@ class Scene:
     ) -> bool:
         """One free body: its nominal ``speed`` (px/s) back, and reflected into the arena if its
         extent (the segment ``end_a``-``end_b`` widened by ``radius``) got outside."""
-        h, k = self.config.arena_size / 2.0, self.config.step_dt
+        h = self._half_width
         changed = False
-        n = math.hypot(velocity[0], velocity[1]) / k
+        n = math.hypot(velocity[0], velocity[1]) / self._step_dt
         if speed > 0.0 and n > 0.0 and abs(n - speed) > 1e-9 * speed:
             body.velocity = body.velocity * (speed / n)
             changed = True
-        shift = [
-            max(-h - (min(a, b) - radius), 0.0) - max((max(a, b) + radius) - h, 0.0)
-            for a, b in zip(end_a, end_b, strict=True)
-        ]
-        if shift[0] != 0.0 or shift[1] != 0.0:
+        ax, ay = end_a
+        bx, by = end_b
+        shift_x, shift_y = _inward_shift(ax, bx, radius, h), _inward_shift(ay, by, radius, h)
+        if shift_x != 0.0 or shift_y != 0.0:
             vx, vy = body.velocity
-            if shift[0] != 0.0:
-                vx = math.copysign(vx, shift[0])
-            if shift[1] != 0.0:
-                vy = math.copysign(vy, shift[1])
-            body.position = body.position + (2.0 * shift[0], 2.0 * shift[1])
+            if shift_x != 0.0:
+                vx = math.copysign(vx, shift_x)
+            if shift_y != 0.0:
+                vy = math.copysign(vy, shift_y)
+            body.position = body.position + (2.0 * shift_x, 2.0 * shift_y)
             body.velocity = (vx, vy)
             changed = True
         return changed
@@ -436,63 +448,49 @@ class Scene:
 
         In the layout of :data:`ANGLES` ... :data:`BALL_VELOCITY` (26 floats): link angles
         and angular velocities, link ends, tool origin and tip, the tool origin's velocity,
-        ball, ball velocity. Plain floats: for 6 bodies Python arithmetic beats NumPy's overhead.
+        ball, ball velocity. Plain floats: for 6 bodies Python arithmetic beats NumPy's overhead,
+        and rows unpacked to names with one list written out beat indexing (this runs every step).
         """
         buf = self._buffer
         buf.clear()
         pymunk.batch.get_space_bodies(self.space, _FIELDS, buf)
-        # rows of 6 per body in the space's order: links 0-3, the free tool, the ball
-        v = (_HELD_ROWS if self.grasped else _FREE_ROWS).unpack_from(
-            buf.float_buf()
-        )  # angle, x, y, vx, vy, w
-        k = self.config.step_dt
+        grasped = self.grasped
+        # a row of (angle, x, y, vx, vy, w) per body in the space's order: links 0-3, the free tool, the ball
+        rows = (_HELD_ROWS if grasped else _FREE_ROWS).unpack_from(buf.float_buf())
+        # fmt: off
+        (a0, x0, y0, _, _, w0,
+         a1, x1, y1, _, _, w1,
+         a2, x2, y2, _, _, w2,
+         a3, x3, y3, vx3, vy3, w3) = rows[:24]
+        # fmt: on
+        k = self._step_dt
         cos, sin = math.cos, math.sin
-        l0, l1, l2, l3 = self._lengths_list
-        a0, a1, a2, a3 = v[0], v[6], v[12], v[18]
-        if self.grasped:
-            tool, tool_velocity = self._held_tool(v[18:24])
-            ball = 24  # the held tool has left the space
+        if grasped:  # the held tool has left the space: the ball's row follows the links'
+            ox, oy, tx, ty, tvx, tvy = self._held_tool(a3, x3, y3, vx3, vy3, w3)
+            _, xb, yb, vxb, vyb, _ = rows[24:]
         else:
-            a, x, y = v[24], v[25], v[26]
-            tl = self.config.tool_length
-            tool = [x, y, x + tl * cos(a), y + tl * sin(a)]
-            tool_velocity = [v[27] * k, v[28] * k]
-            ball = 30
+            at, ox, oy, vxt, vyt, _, _, xb, yb, vxb, vyb, _ = rows[24:]
+            tl = self._tool_length
+            tx, ty, tvx, tvy = ox + tl * cos(at), oy + tl * sin(at), vxt * k, vyt * k
+        l0, l1, l2, l3 = self._lengths_list
+        # fmt: off
         return [
-            a0,
-            a1,
-            a2,
-            a3,
-            v[5] * k,
-            v[11] * k,
-            v[17] * k,
-            v[23] * k,
-            v[1] + l0 * cos(a0),
-            v[2] + l0 * sin(a0),
-            v[7] + l1 * cos(a1),
-            v[8] + l1 * sin(a1),
-            v[13] + l2 * cos(a2),
-            v[14] + l2 * sin(a2),
-            v[19] + l3 * cos(a3),
-            v[20] + l3 * sin(a3),
-            *tool,
-            *tool_velocity,
-            v[ball + 1],
-            v[ball + 2],
-            v[ball + 3] * k,
-            v[ball + 4] * k,
+            a0, a1, a2, a3, w0 * k, w1 * k, w2 * k, w3 * k,
+            x0 + l0 * cos(a0), y0 + l0 * sin(a0), x1 + l1 * cos(a1), y1 + l1 * sin(a1),
+            x2 + l2 * cos(a2), y2 + l2 * sin(a2), x3 + l3 * cos(a3), y3 + l3 * sin(a3),
+            ox, oy, tx, ty, tvx, tvy, xb, yb, vxb * k, vyb * k,
         ]
+        # fmt: on
 
-    def _held_tool(self, link: Sequence[float]) -> tuple[list[float], list[float]]:
+    def _held_tool(self, a: float, x: float, y: float, vx: float, vy: float, w: float) -> tuple[float, ...]:
         """A held tool's origin and tip (px) and the origin's velocity (px/step), from the last link's row."""
-        a, x, y, vx, vy, w = link
-        k = self.config.step_dt
+        k = self._step_dt
         c, s = math.cos(a), math.sin(a)
         (ox, oy), (tx, ty) = self.tool_in_hand
-        tool = [x + c * ox - s * oy, y + s * ox + c * oy, x + c * tx - s * ty, y + s * tx + c * ty]
+        tool = (x + c * ox - s * oy, y + s * ox + c * oy, x + c * tx - s * ty, y + s * tx + c * ty)
         half = 0.5 * self._lengths_list[-1]
         rx, ry = tool[0] - (x + half * c), tool[1] - (y + half * s)  # from the centre of gravity
-        return tool, [(vx - w * ry) * k, (vy + w * rx) * k]
+        return (*tool, (vx - w * ry) * k, (vy + w * rx) * k)
 
     # ------------------------------------------------------------------ state
     # Views of the cached ``state`` (refreshed by every ``step``).
