@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
 import os
 import platform
 import time
@@ -26,6 +25,7 @@ import numpy as np
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 
 from toolreach_env import ToolReachEnv  # noqa: E402
+from toolreach_env.benchmark.files import write_json  # noqa: E402
 from toolreach_env.config import EnvConfig  # noqa: E402
 from toolreach_env.physics import Scene  # noqa: E402
 
@@ -169,8 +169,7 @@ def main() -> None:
             print(f"{name:<44} {row['steps_per_s']:>10.0f} {row['ratio_to_bare']:>8.2f}")
         result = {"throughput": table, "steps": args.steps, "rounds": args.rounds, **meta}
         out = args.out
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2))
+    write_json(out, result)
     print(f"wrote {out}")
 
 
