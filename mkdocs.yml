@@ -3,6 +3,10 @@ site_name: toolreach
 site_description: The ToolReach tool-use environment, the deep hybrid active-inference agent and its benchmark
 docs_dir: docs
 strict: true
+# broken links and anchors fail the strict build
+validation:
+  links:
+    anchors: warn
 exclude_docs: |
   hooks/
 theme:
@@ -10,15 +14,23 @@ theme:
   features: [navigation.sections, content.code.copy]
 nav:
   - Home: index.md
-  - Environment: environment.md
-  - The agent: agent.md
-  - Benchmark: benchmark.md
-  - Command line: cli.md
-  - Baselines: baselines.md
-  - RL baselines (PPO, SAC): rl.md
-  - Ray, sweeps and clusters: ray.md
-  - Resuming and safety: safety.md
-  - Interfaces: interfaces.md
+  - Getting started: getting-started.md
+  - Results: results.md
+  - Gallery: gallery.md
+  - How-to:
+      - Plug in your own agent: own-agent.md
+  - User guide:
+      - Environment: environment.md
+      - Benchmark: benchmark.md
+      - The agent: agent.md
+      - Baselines: baselines.md
+      - RL baselines (PPO, SAC): rl.md
+      - Ray, sweeps and clusters: ray.md
+      - Resuming and safety: safety.md
+  - Reference:
+      - Command line: cli.md
+      - Interfaces: interfaces.md
+      - Code layout and development: layout.md
   - Changelog: changelog.md
 hooks:
   - docs/hooks/generated.py

@@ -2,7 +2,9 @@
 
 ``<!-- toolreach-help -->`` in a page becomes the ``--help`` text of ``toolreach`` and of each
 of its subcommands (those contributed by installed packages included); ``changelog.md`` is
-the repository's ``CHANGELOG.md``.
+the repository's ``CHANGELOG.md``; the committed figures under ``results/`` (:data:`FIGURES`)
+are served at the same paths as in the repository (``results/figures/fig_a_frames.png``), so
+a page shows them with the link the README uses, and no copy of them is kept in ``docs/``.
 """
 
 from __future__ import annotations
@@ -13,8 +15,12 @@ import io
 from pathlib import Path
 from typing import Any
 
+from mkdocs.structure.files import File, Files
+
 MARKER = "<!-- toolreach-help -->"
 ROOT = Path(__file__).resolve().parents[2]
+# the committed images and videos the pages show, as globs relative to the repository root
+FIGURES = ("results/figures/*.png", "results/figures/*.mp4", "results/comparison/*.png", "results/ablation/*.png")
 
 
 def _help_texts() -> str:
@@ -26,6 +32,17 @@ def _help_texts() -> str:
     for name, sub in sorted(commands.choices.items()):
         parts += [f"## `toolreach {name}`", "", "```text", sub.format_help().rstrip(), "```", ""]
     return "\n".join(parts)
+
+
+def figure_paths() -> list[Path]:
+    """The committed figure files the site serves, sorted (repository-relative paths)."""
+    return sorted(path.relative_to(ROOT) for pattern in FIGURES for path in ROOT.glob(pattern))
+
+
+def on_files(files: Files, config: Any) -> Files:
+    for path in figure_paths():
+        files.append(File.generated(config, path.as_posix(), abs_src_path=str(ROOT / path)))
+    return files
 
 
 def on_page_read_source(page: Any, config: Any) -> str | None:
