@@ -1,4 +1,8 @@
-"""Every Python block of README.md runs as written, as a script, in a fresh directory."""
+"""Every Python block of README.md and of the docs pages for users runs as written, as a script.
+
+Each block runs in a fresh directory. Pages whose blocks are sketches of signatures
+(``docs/interfaces.md``) or full trainings (``docs/rl.md``) are not run.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +15,14 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-BLOCKS = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+PYTHON_BLOCK = re.compile(r"```python\n(.*?)```", re.S)
+BLOCKS = PYTHON_BLOCK.findall((ROOT / "README.md").read_text())
+RUNNABLE_PAGES = ("getting-started.md", "own-agent.md", "environment.md", "agent.md")
+PAGE_BLOCKS = [
+    (page, index, block)
+    for page in RUNNABLE_PAGES
+    for index, block in enumerate(PYTHON_BLOCK.findall((ROOT / "docs" / page).read_text()))
+]
 
 
 def _run(path: Path, cwd: Path, timeout: float = 240) -> subprocess.CompletedProcess:
@@ -32,6 +43,18 @@ def test_readme_python_block_runs_as_written(index, tmp_path):
     script.write_text(BLOCKS[index])
     done = _run(script, tmp_path)
     assert done.returncode == 0, f"README block {index} failed:\n{BLOCKS[index]}\n{done.stderr[-3000:]}"
+
+
+def test_docs_pages_have_python_blocks():
+    assert {page for page, _, _ in PAGE_BLOCKS} == set(RUNNABLE_PAGES)
+
+
+@pytest.mark.parametrize(("page", "index", "block"), PAGE_BLOCKS, ids=[f"{p}-{i}" for p, i, _ in PAGE_BLOCKS])
+def test_docs_python_block_runs_as_written(page, index, block, tmp_path):
+    script = tmp_path / f"{page.removesuffix('.md')}_block_{index}.py"
+    script.write_text(block)
+    done = _run(script, tmp_path)
+    assert done.returncode == 0, f"docs/{page} block {index} failed:\n{block}\n{done.stderr[-3000:]}"
 
 
 def test_script_without_main_guard_gets_one_line_reason(tmp_path):

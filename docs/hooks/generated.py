@@ -20,7 +20,12 @@ from mkdocs.structure.files import File, Files
 MARKER = "<!-- toolreach-help -->"
 ROOT = Path(__file__).resolve().parents[2]
 # the committed images and videos the pages show, as globs relative to the repository root
-FIGURES = ("results/figures/*.png", "results/figures/*.mp4", "results/comparison/*.png", "results/ablation/*.png")
+FIGURES = (
+    "results/figures/*.png",
+    "results/figures/*.mp4",
+    "results/comparison/*.png",
+    "results/ablation/*.png",
+)
 
 
 def _help_texts() -> str:
