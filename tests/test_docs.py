@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import importlib.util
+import inspect
 import os
 import re
 import subprocess
@@ -166,3 +168,33 @@ def test_docs_site_builds_strict(tmp_path):
     )
     assert done.returncode == 0, done.stderr[-3000:]
     assert (tmp_path / "site" / "results" / "figures" / "fig_a_frames.png").exists()
+
+
+DOTTED = re.compile(r"`((?:toolreach_env|aif_agent|baselines)(?:\.[A-Za-z_]\w*)+)")
+
+
+def _resolves(dotted: str) -> bool:
+    """A module, or an attribute of one; an instance attribute counts if its class documents it."""
+    parts = dotted.split(".")
+    for cut in range(len(parts), 0, -1):
+        try:
+            obj: object = importlib.import_module(".".join(parts[:cut]))
+        except ImportError:
+            continue
+        for name in parts[cut:]:
+            if hasattr(obj, name):
+                obj = getattr(obj, name)
+            elif isinstance(obj, type) and re.search(
+                rf"^\s*{name}\b[^:\n]*:", inspect.getdoc(obj) or "", re.M
+            ):
+                return name == parts[-1]
+            else:
+                return False
+        return True
+    return False
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
+def test_every_python_name_a_page_names_exists(page):
+    wrong = sorted(name for name in set(DOTTED.findall(page.read_text())) if not _resolves(name))
+    assert not wrong, f"{page.name} names modules or attributes that do not exist: {wrong}"
