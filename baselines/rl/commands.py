@@ -29,15 +29,6 @@ def _hyperparameter_value(raw: str) -> Any:
     return parse_value(raw)
 
 
-def _choice(name: str, choices: tuple[str, ...]) -> Any:
-    def parse(text: str) -> str:
-        if text not in choices:
-            raise argparse.ArgumentTypeError(f"{name} {text!r} is unknown: use one of {', '.join(choices)}")
-        return text
-
-    return parse
-
-
 def add_train(commands: Any, name: str = "train", algo: str | None = None) -> None:
     """Add ``toolreach <name>``: ``--algo`` chooses the algorithm unless ``algo`` fixes it."""
     what = algo.upper() if algo else "an RL baseline"
@@ -54,7 +45,7 @@ def add_train(commands: Any, name: str = "train", algo: str | None = None) -> No
     if algo is None:
         parser.add_argument(
             "--algo",
-            type=_choice("--algo", tuple(ALGOS)),
+            choices=tuple(ALGOS),
             default="ppo",
             help=f"one of {', '.join(ALGOS)} (default ppo)",
         )
@@ -84,7 +75,7 @@ def _add_ray_options(parser: argparse.ArgumentParser) -> None:
     """``--backend ray``: each seed a Ray Tune trial."""
     parser.add_argument(
         "--backend",
-        type=_choice("--backend", ("local", "ray")),
+        choices=("local", "ray"),
         default="local",
         help="local (this process) or ray: each of --seeds is a Ray Tune trial (the ray extra; as `toolreach tune-rl`)",
     )
@@ -118,7 +109,7 @@ def _add_setting_options(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--vec-env",
-        type=_choice("--vec-env", VEC_ENVS),
+        choices=VEC_ENVS,
         help="batched (every scene in this process) or subproc (one worker process each); default: the file's vec_env",
     )
 

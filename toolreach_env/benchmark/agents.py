@@ -14,8 +14,11 @@ directory), and so does the factory itself (a function, a class, a ``functools.p
 workers and its fingerprint use.
 
 A factory may say more about itself with :func:`describe`: the code whose change changes
-its results (hashed into each run's configuration), whether it needs a ``model`` file, and
-its rank as the demo's agent.
+its results (hashed into each run's configuration), whether it needs a ``model`` file, its
+rank as the demo's agent, and the dataclass its ``**options`` fill in.
+:func:`agent_options` lists what an agent accepts (its keyword parameters, or the fields of
+that dataclass) with their types and defaults; :func:`check_option_names` refuses a name it
+does not accept in one line that lists them.
 """
 
 from __future__ import annotations
@@ -24,15 +27,17 @@ import dataclasses
 import functools
 import importlib
 import importlib.util
+import inspect
 import sys
-from collections.abc import Callable, Mapping, Sequence
+import typing
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, TypeVar, cast
 
-from toolreach_env.benchmark.errors import AgentNotFoundError
+from toolreach_env.benchmark.errors import AgentNotFoundError, RunError, did_you_mean
 from toolreach_env.benchmark.policy import Policy, PolicyFactory
 
 __all__ = [
@@ -40,9 +45,12 @@ __all__ = [
     "Agent",
     "AgentInfo",
     "AgentLike",
+    "AgentOption",
     "agent_available",
     "agent_info",
+    "agent_options",
     "agent_problem",
+    "check_option_names",
     "describe",
     "load_agent",
     "load_factory",
@@ -79,6 +87,9 @@ class AgentInfo:
         model_files: the files a ``model`` path stands for (the file and e.g. its
             normalisation statistics), in the model's folder; what a backend without a
             shared file system ships to its workers.
+        options: for a factory taking ``**options``: the dataclass they fill in (its fields
+            are the options), or an instance of it (its values are then the defaults, e.g. a
+            preset); None = the factory's keyword parameters are all its options.
     """
 
     sources: tuple[str, ...] = ()
@@ -87,6 +98,7 @@ class AgentInfo:
     requires: tuple[str, ...] = ()
     extra: str | None = None
     model_files: Callable[[Path], Sequence[Path]] = model_alone
+    options: Any = None
 
 
 def describe(
@@ -97,12 +109,15 @@ def describe(
     requires: tuple[str, ...] = (),
     extra: str | None = None,
     model_files: Callable[[Path], Sequence[Path]] = model_alone,
+    options: Any = None,
 ) -> Callable[[F], F]:
     """Decorator attaching an :class:`AgentInfo` to a policy factory (as ``agent_info``)."""
+    if options is not None and not dataclasses.is_dataclass(options):
+        raise TypeError(f"describe(options={options!r}): expected a dataclass or an instance of one")
 
     def mark(factory: F) -> F:
         factory.agent_info = AgentInfo(  # type: ignore[attr-defined]
-            tuple(sources), requires_model, demo_priority, tuple(requires), extra, model_files
+            tuple(sources), requires_model, demo_priority, tuple(requires), extra, model_files, options
         )
         return factory
 
@@ -131,7 +146,9 @@ def _resolve(agent: str, agents: Mapping[str, str]) -> str:
     if sep and module and attr:
         return agent
     known = ", ".join(agents) or "(none installed)"
-    raise AgentNotFoundError(f"unknown agent {agent!r}: use one of {known} or a 'module:factory' string")
+    raise AgentNotFoundError(
+        f"unknown agent {agent!r}{did_you_mean(agent, agents)}: use one of {known} or a 'module:factory' string"
+    )
 
 
 @dataclass(frozen=True)
@@ -315,3 +332,116 @@ def agent_problem(agent: str) -> str | None:
 def agent_available(agent: str) -> bool:
     """True if :func:`load_agent` would succeed for ``agent``."""
     return agent_problem(agent) is None
+
+
+@dataclass(frozen=True)
+class AgentOption:
+    """One option an agent accepts.
+
+    Attributes:
+        name: the keyword.
+        kind: its annotated type as written (e.g. ``"float"``, ``"tuple[float, ...]"``), or
+            ``""`` when not annotated.
+        default: its default; :data:`inspect.Parameter.empty` for a required option.
+    """
+
+    name: str
+    kind: str = ""
+    default: Any = inspect.Parameter.empty
+
+    def __str__(self) -> str:
+        """``name: kind = default`` (``(required)`` for an option without default)."""
+        text = f"{self.name}: {self.kind}" if self.kind else self.name
+        if self.default is inspect.Parameter.empty:
+            return f"{text} (required)"
+        return f"{text} = {self.default!r}"
+
+
+def _type_text(hint: Any) -> str:
+    if isinstance(hint, str):
+        return hint
+    if isinstance(hint, type) and typing.get_origin(hint) is None:
+        return hint.__name__
+    return str(hint).replace("typing.", "")
+
+
+def _hints(target: Any) -> dict[str, Any]:
+    try:
+        return typing.get_type_hints(target)
+    except Exception:  # noqa: BLE001 - an annotation that does not resolve: shown as written
+        return dict(getattr(target, "__annotations__", {}))
+
+
+def _dataclass_options(options: Any) -> tuple[AgentOption, ...]:
+    """The fields of a dataclass (or an instance: its values as defaults) as options."""
+    cls = options if isinstance(options, type) else type(options)
+    hints = _hints(cls)
+    found = []
+    for field in dataclasses.fields(cls):
+        if not field.init:
+            continue
+        if not isinstance(options, type):
+            default = getattr(options, field.name)
+        elif field.default is not dataclasses.MISSING:
+            default = field.default
+        elif field.default_factory is not dataclasses.MISSING:
+            default = field.default_factory()
+        else:
+            default = inspect.Parameter.empty
+        found.append(AgentOption(field.name, _type_text(hints.get(field.name, field.type)), default))
+    return tuple(found)
+
+
+def agent_options(agent: AgentLike) -> tuple[AgentOption, ...] | None:
+    """The options ``agent`` accepts: its factory's keyword parameters (after ``batch_size``
+    and ``env_kwargs``), or for a factory taking ``**options`` the fields of the dataclass
+    its :func:`describe` names. None when it takes ``**options`` and names none (any name
+    may be valid), or its signature cannot be read.
+
+    Raises:
+        AgentNotFoundError: as :func:`load_agent`.
+    """
+    resolved = load_agent(agent)
+    try:
+        parameters = list(inspect.signature(resolved.factory).parameters.values())[2:]
+    except (TypeError, ValueError):
+        return None
+    hints = _hints(resolved.factory)
+    named = tuple(
+        AgentOption(p.name, _type_text(hints.get(p.name, "")) if p.name in hints else "", p.default)
+        for p in parameters
+        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+    )
+    if not any(p.kind is p.VAR_KEYWORD for p in parameters):
+        return named
+    if resolved.info.options is None:
+        return None
+    return named + _dataclass_options(resolved.info.options)
+
+
+def check_option_names(agent: AgentLike, names: Iterable[str], *, flag: str = "option") -> None:
+    """Refuse an option name ``agent`` does not accept (:func:`agent_options`; nothing is
+    checked when those are not known).
+
+    Args:
+        agent: the agent.
+        names: the option names given.
+        flag: what the message calls an option (e.g. ``"--agent-option"``).
+
+    Raises:
+        RunError: one line naming the option, the closest valid name and every valid option
+            with its type and default.
+        AgentNotFoundError: as :func:`load_agent`.
+    """
+    options = agent_options(agent)
+    if options is None:
+        return
+    valid = [option.name for option in options]
+    for name in names:
+        if name not in valid:
+            listed = "; ".join(map(str, options)) or "none"
+            label = load_agent(agent).label
+            raise RunError(
+                f"{flag} {name!r}: agent {label!r} has no such option{did_you_mean(name, valid)};"
+                f" its options are {listed}"
+            )

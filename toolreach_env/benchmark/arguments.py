@@ -19,7 +19,8 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from toolreach_env.benchmark.errors import RunError
+from toolreach_env.benchmark.agents import registered_agents
+from toolreach_env.benchmark.errors import RunError, did_you_mean
 from toolreach_env.benchmark.protocol import DEFAULT_CONDITIONS, MAX_STEPS, MAX_TRIALS
 from toolreach_env.conditions import CONDITIONS
 
@@ -28,6 +29,7 @@ __all__ = [
     "add_backend_arguments",
     "add_key_values",
     "add_protocol_arguments",
+    "agent_help",
     "bounded_int",
     "conditions",
     "json_value",
@@ -73,6 +75,13 @@ def non_negative_int(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
     return value
+
+
+def agent_help(purpose: str = "") -> str:
+    """The help of an ``--agent`` option: the installed agents' names (read from the
+    entry points, so the list is never out of date) or a ``'module:factory'`` string."""
+    names = ", ".join(registered_agents()) or "none installed"
+    return f"agent name ({names}) or 'module:factory'" + (f" {purpose}" if purpose else "")
 
 
 def _finite(text: str) -> float:
@@ -141,11 +150,16 @@ def conditions(values: Sequence[str] | None) -> tuple[str, ...]:
         return CONDITIONS
     for value in values:
         if value not in CONDITIONS:
-            raise RunError(f"unknown condition {value!r}: use {', '.join(CONDITIONS)} or 'all'")
+            raise RunError(
+                f"unknown condition {value!r}{did_you_mean(value, (*CONDITIONS, 'all'))}:"
+                f" use {', '.join(CONDITIONS)} or 'all'"
+            )
     return tuple(values)
 
 
-def add_protocol_arguments(parser: argparse.ArgumentParser, *, trials: int, steps: int) -> None:
+def add_protocol_arguments(
+    parser: argparse.ArgumentParser, *, trials: int, steps: int, seed: int = 0
+) -> None:
     """The protocol's options (conditions, trials, steps, seed, workers, batch size, env, progress)."""
     parser.add_argument(
         "--conditions",
@@ -166,7 +180,7 @@ def add_protocol_arguments(parser: argparse.ArgumentParser, *, trials: int, step
         help=f"env steps per trial (default {steps}, at most {MAX_STEPS})",
     )
     parser.add_argument(
-        "--seed", type=non_negative_int, default=0, help="base seed of the trials (default 0)"
+        "--seed", type=non_negative_int, default=seed, help=f"base seed of the trials (default {seed})"
     )
     parser.add_argument(
         "--workers", type=positive_int, help="worker processes (default and most: the usable cores)"

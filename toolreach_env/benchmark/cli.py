@@ -21,18 +21,26 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from toolreach_env import MAX_EPISODE_STEPS, __version__
-from toolreach_env.benchmark.agents import agent_info, agent_problem, registered_agents
+from toolreach_env.benchmark.agents import (
+    agent_info,
+    agent_options,
+    agent_problem,
+    check_option_names,
+    load_agent,
+    registered_agents,
+)
 from toolreach_env.benchmark.arguments import (
     COMMANDS_GROUP,
     add_backend_arguments,
     add_key_values,
     add_protocol_arguments,
+    agent_help,
     conditions,
     non_negative_int,
     positive_int,
 )
 from toolreach_env.benchmark.episode import TrialRef
-from toolreach_env.benchmark.errors import AgentNotFoundError, RunError, RunInterrupted
+from toolreach_env.benchmark.errors import AgentNotFoundError, RunError, RunInterrupted, did_you_mean
 from toolreach_env.benchmark.files import write_atomic
 from toolreach_env.benchmark.paired import paired_markdown
 from toolreach_env.benchmark.protocol import DEFAULT_N_TRIALS, ProtocolConfig
@@ -52,11 +60,56 @@ DEMO_FALLBACK = "oracle"
 
 
 class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line on stderr (exit code 2)."""
+    """An ArgumentParser whose errors are one line on stderr (exit code 2).
+
+    It takes no abbreviation of an option (``--trial`` is not ``--trials``: a typo must not
+    silently become another option), and names the closest option or choice to a misspelt
+    one. Every subcommand's parser is one, contributed ones included.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs["allow_abbrev"] = False
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         sys.stderr.write(f"toolreach: error: {message} (see {self.prog} --help)\n")
         raise SystemExit(EXIT_USAGE)
+
+    def parse_args(self, args: Any = None, namespace: Any = None) -> Any:
+        parsed, extras = self.parse_known_args(args, namespace)
+        if extras:
+            parser = _chosen_subparser(self, parsed)
+            parser.error(f"unrecognized arguments: {' '.join(extras)}{_option_hint(parser, extras)}")
+        return parsed
+
+    def _check_value(self, action: argparse.Action, value: Any) -> None:
+        if action.choices is not None and value not in action.choices:
+            choices = ", ".join(map(str, action.choices))
+            raise argparse.ArgumentError(
+                action, f"invalid choice {value!r}{did_you_mean(value, action.choices)}: use one of {choices}"
+            )
+        super()._check_value(action, value)
+
+
+def _chosen_subparser(parser: argparse.ArgumentParser, parsed: argparse.Namespace) -> argparse.ArgumentParser:
+    """The subcommand's parser ``parsed`` went through (``parser`` itself without one)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            chosen = action.choices.get(getattr(parsed, action.dest or "", None) or "")
+            if isinstance(chosen, argparse.ArgumentParser):
+                return _chosen_subparser(chosen, parsed)
+    return parser
+
+
+def _option_hint(parser: argparse.ArgumentParser, extras: Sequence[str]) -> str:
+    """`` (did you mean '--trials'?)`` for the first unrecognized option that is close to one of ``parser``'s."""
+    flags = [flag for action in parser._actions for flag in action.option_strings]
+    for extra in extras:
+        if extra.startswith("-"):
+            hint = did_you_mean(extra.partition("=")[0], flags)
+            if hint:
+                return hint
+    return ""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -64,23 +117,17 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="toolreach", description="Evaluate agents on the ToolReach tool-use benchmark.")
     parser.add_argument("--version", action="version", version=f"toolreach {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
-    names = ", ".join(registered_agents())
-    _add_evaluate(commands, names)
+    _add_evaluate(commands)
     _add_compare(commands)
     _add_demo(commands)
-    _add_video(commands, names)
-    agents = commands.add_parser(
-        "agents",
-        help="list the installed agents and whether they can be loaded",
-        description="List the agents installed packages register, and whether each can be loaded here.",
-    )
-    agents.set_defaults(handler=_agents)
+    _add_video(commands)
+    _add_agents(commands)
     for entry in sorted(metadata.entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
         entry.load()(commands)
     return parser
 
 
-def _add_evaluate(commands: Any, names: str) -> None:
+def _add_evaluate(commands: Any) -> None:
     evaluate = commands.add_parser(
         "evaluate",
         help="run an agent through the benchmark protocol",
@@ -90,9 +137,7 @@ def _add_evaluate(commands: Any, names: str) -> None:
             " are written at the end. An interrupted run continues with --resume."
         ),
     )
-    evaluate.add_argument(
-        "--agent", required=True, help=f"agent name ({names}) or 'module:factory' for your own policy"
-    )
+    evaluate.add_argument("--agent", required=True, help=agent_help("for your own policy"))
     add_protocol_arguments(evaluate, trials=DEFAULT_N_TRIALS, steps=MAX_EPISODE_STEPS)
     add_backend_arguments(evaluate)
     evaluate.add_argument(
@@ -127,6 +172,9 @@ def _add_compare(commands: Any) -> None:
         default=Path("runs/compare"),
         help="prefix of the written files PREFIX.md and PREFIX.png (default: runs/compare)",
     )
+    compare.add_argument(
+        "--force", action="store_true", help="overwrite PREFIX.md and PREFIX.png if they exist"
+    )
     compare.add_argument("--by-speed", action="store_true", help="include the per-speed rows")
     compare.set_defaults(handler=_compare)
 
@@ -142,7 +190,7 @@ def _add_demo(commands: Any) -> None:
             " a fresh clone: about 2 min, the install included)."
         ),
     )
-    demo.add_argument("--agent", help="agent to run instead of the best installed")
+    demo.add_argument("--agent", help=agent_help("to run instead of the best installed"))
     add_protocol_arguments(demo, trials=DEMO_TRIALS, steps=DEMO_STEPS)
     demo.add_argument(
         "--out",
@@ -152,7 +200,7 @@ def _add_demo(commands: Any) -> None:
     demo.set_defaults(handler=_demo)
 
 
-def _add_video(commands: Any, names: str) -> None:
+def _add_video(commands: Any) -> None:
     video = commands.add_parser(
         "video",
         help="film one benchmark trial (mp4 or gif), with the agent's beliefs drawn on top",
@@ -162,7 +210,7 @@ def _add_video(commands: Any, names: str) -> None:
             " beliefs) get it drawn translucently; others show the plain scene."
         ),
     )
-    video.add_argument("--agent", required=True, help=f"agent name ({names}) or 'module:factory'")
+    video.add_argument("--agent", required=True, help=agent_help())
     video.add_argument("--condition", required=True, help=f"one of {', '.join(CONDITIONS)}")
     video.add_argument("--trial", type=non_negative_int, default=0, help="trial index (default 0)")
     video.add_argument(
@@ -189,6 +237,22 @@ def _add_video(commands: Any, names: str) -> None:
     video.set_defaults(handler=_video)
 
 
+def _add_agents(commands: Any) -> None:
+    agents = commands.add_parser(
+        "agents",
+        help="list the installed agents and whether they can be loaded, or one agent's options",
+        description=(
+            "List the agents installed packages register, and whether each can be loaded here;"
+            " with --options AGENT, the options AGENT takes (--agent-option KEY=VALUE) with"
+            " their types and defaults."
+        ),
+    )
+    agents.add_argument(
+        "--options", metavar="AGENT", help="print the options of AGENT (a name or 'module:factory')"
+    )
+    agents.set_defaults(handler=_agents)
+
+
 def _run_config(args: argparse.Namespace, agent: str) -> RunConfig:
     try:
         protocol = ProtocolConfig.create(
@@ -201,6 +265,7 @@ def _run_config(args: argparse.Namespace, agent: str) -> RunConfig:
     except ValueError as exc:
         raise RunError(str(exc)) from exc
     options = dict(getattr(args, "agent_option", []))
+    check_option_names(agent, options, flag="--agent-option")
     model = getattr(args, "model", None)
     if model is not None:
         options["model"] = str(model)
@@ -241,16 +306,31 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_labels(dirs: Sequence[Path], agents: Sequence[str]) -> list[str]:
+    """One label per run: its agent, or where an agent runs more than once, its directory's
+    name (its path if the names repeat too; ``#2``, ``#3`` for a directory given twice)."""
+    labels = []
+    for directory, agent in zip(dirs, agents, strict=True):
+        if agents.count(agent) == 1:
+            labels.append(agent)
+        elif [d.name for d in dirs].count(directory.name) == 1:
+            labels.append(directory.name)
+        else:
+            labels.append(str(directory))
+    return [
+        label if labels[:i].count(label) == 0 else f"{label} #{labels[:i].count(label) + 1}"
+        for i, label in enumerate(labels)
+    ]
+
+
 def _compare(args: argparse.Namespace) -> int:
+    runs = [read_run(directory) for directory in args.dirs]
+    labels = _run_labels(
+        args.dirs, [str(c.config.get("agent", d.name)) for c, d in zip(runs, args.dirs, strict=True)]
+    )
     summaries: dict[str, dict[str, Any]] = {}
     records: dict[str, list[dict[str, Any]]] = {}
-    protocols = []
-    for directory in args.dirs:
-        contents = read_run(directory)
-        config = contents.config
-        label = config.get("agent", directory.name)
-        if label in summaries:
-            label = f"{label} ({directory.name})"
+    for directory, contents, label in zip(args.dirs, runs, labels, strict=True):
         if not contents.complete:
             label = f"{label} [incomplete: {len(contents.records)}/{contents.expected} trials]"
             print(
@@ -260,7 +340,7 @@ def _compare(args: argparse.Namespace) -> int:
             )
         summaries[label] = summarize(contents.records)
         records[label] = list(contents.records)
-        protocols.append(config["protocol"])
+    protocols = [contents.config["protocol"] for contents in runs]
     if any(p != protocols[0] for p in protocols[1:]):
         print(
             "toolreach: warning: the runs used different protocols (trials, steps, seed or env);"
@@ -270,8 +350,7 @@ def _compare(args: argparse.Namespace) -> int:
     parts = [summary_markdown(s, by_speed=args.by_speed, title=label) for label, s in summaries.items()]
     paired = paired_markdown(records) + "\n" if len(records) > 1 else ""
     table = comparison_table(summaries) + "\n" + paired + "\n".join(parts)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    md_path, png_path = args.out.with_suffix(".md"), args.out.with_suffix(".png")
+    md_path, png_path = _compare_outputs(args.out, args.force)
     try:
         write_atomic(md_path, table)
         plot_scores(summaries, png_path)
@@ -280,6 +359,25 @@ def _compare(args: argparse.Namespace) -> int:
     print(table, end="")
     print(f"\nwritten: {md_path} and {png_path}")
     return 0
+
+
+def _compare_outputs(prefix: Path, force: bool) -> tuple[Path, Path]:
+    """``PREFIX.md`` and ``PREFIX.png``, its folder made; an existing one only with ``force``.
+
+    A report is not overwritten silently: it may be of other runs, and nothing rebuilds it.
+    """
+    paths = prefix.with_suffix(".md"), prefix.with_suffix(".png")
+    existing = [str(path) for path in paths if path.exists()]
+    if existing and not force:
+        raise RunError(
+            f"--out {prefix}: {' and '.join(existing)} already exist{'s' if len(existing) == 1 else ''}:"
+            " add --force to overwrite, or choose another --out"
+        )
+    try:
+        prefix.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunError(f"cannot write {prefix}.md/.png: {exc.strerror or exc}") from None
+    return paths
 
 
 def _video(args: argparse.Namespace) -> int:
@@ -340,11 +438,25 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _agents(_: argparse.Namespace) -> int:
+def _agents(args: argparse.Namespace) -> int:
+    if args.options is not None:
+        return _print_options(args.options)
     for name, spec in registered_agents().items():
         problem = agent_problem(name)
         status = "available" if problem is None else "not available: " + problem.split(": ", 1)[-1]
         print(f"{name:10s} {spec:45s} {status}")
+    return 0
+
+
+def _print_options(agent: str) -> int:
+    options = agent_options(agent)
+    label = load_agent(agent).label
+    if options is None:
+        print(f"{label}: takes any keyword option (**options) and names none; see its documentation")
+        return 0
+    print(f"{label}: {len(options)} option{'s' if len(options) != 1 else ''} (--agent-option KEY=VALUE)")
+    for option in options:
+        print(f"  {option}")
     return 0
 
 

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-__all__ = ["AgentNotFoundError", "RunError", "RunInterrupted"]
+import difflib
+from collections.abc import Iterable
+
+__all__ = ["AgentNotFoundError", "RunError", "RunInterrupted", "did_you_mean"]
 
 
 class RunError(ValueError):
@@ -19,3 +22,13 @@ class AgentNotFoundError(RunError):
 
 class RunInterrupted(RuntimeError):
     """The run was stopped by SIGTERM or SIGINT; finished trials are on disk."""
+
+
+def did_you_mean(value: str, choices: Iterable[object]) -> str:
+    """`` (did you mean 'X'?)`` for the choice closest to a misspelt ``value``, else ``""``.
+
+    For the end of an error message: the closest of ``choices`` (as strings) by
+    :func:`difflib.get_close_matches` at its default cut-off.
+    """
+    close = difflib.get_close_matches(str(value), [str(c) for c in choices], n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""

@@ -18,9 +18,11 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from toolreach_env.benchmark.agents import check_option_names
 from toolreach_env.benchmark.arguments import (
     add_key_values,
     add_protocol_arguments,
+    agent_help,
     conditions,
     non_negative_int,
     positive_int,
@@ -32,10 +34,12 @@ from toolreach_env.benchmark.sweep_report import PLOT_FILE, RESULTS_FILE, TABLE_
 from toolreach_env.benchmark.sweep_run import run_sweep
 from toolreach_env.benchmark.sweep_spec import METRICS, SweepSpec
 
-__all__ = ["REPORT_SEEDS", "add_sweep"]
+__all__ = ["DEFAULT_SEED", "REPORT_SEEDS", "add_sweep"]
 
 REPORT_SEEDS = range(10)
 """The benchmark's report seeds: choices should not be made on them."""
+DEFAULT_SEED = 100
+"""A sweep's default base seed: the first of the tuning seeds, past the report seeds."""
 
 
 def add_sweep(commands: Any) -> None:
@@ -50,10 +54,9 @@ def add_sweep(commands: Any) -> None:
             " show them all. Runs on a local Ray instance or the cluster at --address."
         ),
     )
-    parser.add_argument("--agent", required=True, help="agent name or 'module:factory'")
+    parser.add_argument("--agent", required=True, help=agent_help())
     _add_space_arguments(parser)
-    add_protocol_arguments(parser, trials=45, steps=3000)
-    parser.set_defaults(seed=100)
+    add_protocol_arguments(parser, trials=45, steps=3000, seed=DEFAULT_SEED)
     parser.add_argument("--model", type=Path, help="model file, for agents that need one")
     add_key_values(parser, "--agent-option", "option common to every point (JSON value), repeatable")
     parser.add_argument("--address", help="the Ray cluster's head, HOST:PORT (default: a local Ray instance)")
@@ -120,6 +123,8 @@ def _sweep(args: argparse.Namespace) -> int:
     if args.workers is not None or args.batch_size is not None:
         raise RunError("--workers and --batch-size do not apply to a sweep: its trials run as Ray tasks")
     spec = _spec(args)
+    check_option_names(spec.agent, spec.options, flag="--grid" if spec.grid else "--search")
+    check_option_names(spec.agent, dict(spec.fixed_options), flag="--agent-option")
     for name, seed in (("--seed", spec.protocol.seed), ("--confirm-seed", spec.confirm_seed)):
         if seed in REPORT_SEEDS:
             print(
