@@ -122,13 +122,13 @@ def belief_overlay(mu_ext: np.ndarray, arm_length: float, text: str = "") -> dic
     return {"arms": arms, "markers": [("hand belief", hand, HAND_BELIEF)], "text": text}
 
 
-@describe(sources=("aif_agent",), demo_priority=10)
+@describe(sources=("aif_agent",), demo_priority=10, options=AgentConfig)
 def make_policy(batch_size: int, env_kwargs: Mapping[str, Any] | None = None, **options: Any) -> AIFPolicy:
     """Factory for the runner: ``options`` override :class:`AgentConfig` fields."""
     return AIFPolicy(batch_size, config_from_env_kwargs(env_kwargs, **options))
 
 
-@describe(sources=("aif_agent",), demo_priority=1)
+@describe(sources=("aif_agent",), demo_priority=1, options=PAPER)
 def make_paper_policy(
     batch_size: int, env_kwargs: Mapping[str, Any] | None = None, **options: Any
 ) -> AIFPolicy:

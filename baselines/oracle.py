@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from toolreach_env.benchmark.agents import describe
 from toolreach_env.benchmark.policy import scale_to_action
 from toolreach_env.conditions import DEFAULT_GEOMETRY
 from toolreach_env.planar import wrap_angle
@@ -159,6 +160,7 @@ class OraclePolicy:
         return scale_to_action(dtheta, self.max_joint_speed)
 
 
+@describe(options=OracleConfig)
 def make_policy(batch_size: int, env_kwargs: Mapping[str, Any], **options: Any) -> OraclePolicy:
     """Registry factory of the ``oracle`` agent; ``options`` override :class:`OracleConfig`."""
     config = OracleConfig(**options)
