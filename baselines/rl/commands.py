@@ -150,7 +150,7 @@ def _train(args: argparse.Namespace) -> int:
             'stable-baselines3 is not installed; install the rl extra: pip install -e ".[rl]"'
         ) from None
     from baselines.rl.hyperparams import read_hyperparameters
-    from baselines.rl.train import TrainingInterrupted, train
+    from baselines.rl.train import OutDirError, TrainingInterrupted, train
 
     overrides = dict(args.set)
     if args.vec_env is not None:
@@ -181,6 +181,8 @@ def _train(args: argparse.Namespace) -> int:
     except TrainingInterrupted as exc:
         print(f"toolreach: {exc}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except OutDirError as exc:  # the API's out_dir= and resume=True, in this command's words
+        raise RunError(exc.worded(f"--out {exc.out}", "--out", "--resume")) from None
     print(
         f"trained {result.num_timesteps} env steps ({result.session_steps} now, "
         f"{result.steps_per_second:.0f} steps/s) -> {result.model_path}"

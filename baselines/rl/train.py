@@ -70,7 +70,6 @@ from baselines.rl.saving import (
     save_model,
     write_state,
 )
-from toolreach_env.benchmark.errors import RunError
 from toolreach_env.benchmark.files import (
     DirectoryLocked,
     directory_lock,
@@ -80,6 +79,7 @@ from toolreach_env.benchmark.files import (
 )
 
 __all__ = [
+    "OutDirError",
     "CHECKPOINT_DIR",
     "CONFIG_FILE",
     "CURVE_FILE",
@@ -133,6 +133,32 @@ class TrainResult:
     steps_per_second: float
 
 
+class OutDirError(HyperparameterError):
+    """A run directory training cannot use (another run's, locked, damaged, not a directory).
+
+    ``str()`` words it for the Python API (``out_dir='...'``, ``resume=True``);
+    :meth:`worded` for a caller with other names for them (the command: ``--out``, ``--resume``).
+
+    Attributes:
+        out: the run directory.
+        template: the message with ``{where}`` (the directory as the caller names it),
+            ``{option}`` (the argument naming a directory) and ``{resume}`` (how to resume).
+    """
+
+    def __init__(self, out: Path, template: str) -> None:
+        self.out, self.template = out, template
+        super().__init__(self.worded(f"out_dir={str(out)!r}", "out_dir", "resume=True"))
+
+    def worded(self, where: str, option: str, resume: str) -> str:
+        """The message with the caller's names for the directory, its argument and resuming."""
+        return self.template.format(where=where, option=option, resume=resume)
+
+
+def _literal(text: str) -> str:
+    """``text`` inside an :class:`OutDirError` template (its braces kept as they are)."""
+    return text.replace("{", "{{").replace("}", "}}")
+
+
 @contextlib.contextmanager
 def training_lock(out: Path) -> Iterator[None]:
     """Hold the lock of run directory ``out`` for the block; another holder is a clear error.
@@ -144,9 +170,10 @@ def training_lock(out: Path) -> Iterator[None]:
         try:
             held.enter_context(directory_lock(out))
         except DirectoryLocked:
-            raise RunError(
-                f"out_dir={str(out)!r} is being trained by {_lock_holder(out)}; wait for it to finish"
-                " or choose another out_dir"
+            raise OutDirError(
+                out,
+                "{where} is being trained by " + _literal(_lock_holder(out)) + "; wait for it to finish"
+                " or choose another {option}",
             ) from None
         write_atomic(out / LOCK_FILE, f"pid {os.getpid()}")
         yield
@@ -241,21 +268,27 @@ def _stored_config(out: Path) -> Mapping[str, Any]:
     """``out``'s ``config.yaml``, once it is known to be one this version can resume."""
     config_path = out / CONFIG_FILE
     if not config_path.is_file():
-        raise HyperparameterError(f"resume: out_dir={str(out)!r} holds no training run (no {CONFIG_FILE})")
+        raise OutDirError(out, "{resume}: {where} holds no training run (no " + CONFIG_FILE + ")")
     try:
         stored = _read_yaml(config_path)
     except Exception as exc:  # noqa: BLE001 - a damaged file of any kind
-        raise HyperparameterError(
-            f"resume: {config_path} is damaged ({type(exc).__name__}); restore it from the run's"
-            " command line or train into another out_dir"
+        raise OutDirError(
+            out,
+            "{resume}: "
+            + _literal(
+                f"{config_path} is damaged ({type(exc).__name__}); restore it from the run's command line"
+            )
+            + " or train into another {option}",
         ) from None
     if not isinstance(stored, Mapping):
         raise HyperparameterError(f"resume: {config_path} is damaged (not a mapping)")
     if "hyperparams" not in stored:
-        raise HyperparameterError(
-            f"resume: out_dir={str(out)!r} was written by an older version of the RL baselines (its"
-            f" {CONFIG_FILE} has 'train' and 'ppo' sections) and cannot be resumed; its model still"
-            " evaluates, or train a new run"
+        raise OutDirError(
+            out,
+            "{resume}: {where} was written by an older version of the RL baselines (its "
+            + CONFIG_FILE
+            + " has 'train' and 'ppo' sections) and cannot be resumed; its model still evaluates,"
+            " or train a new run",
         )
     return stored
 
@@ -271,9 +304,10 @@ def _comparable(config: Mapping[str, Any]) -> Any:
 
 def _check_resumable(out: Path, record: Mapping[str, Any]) -> None:
     if _comparable(_stored_config(out)) != _comparable(record):
-        raise HyperparameterError(
-            f"resume: out_dir={str(out)!r} was trained with another config or seed; resume with"
-            " the same ones or choose another out_dir"
+        raise OutDirError(
+            out,
+            "{resume}: {where} was trained with another config or seed; resume with the same ones"
+            " or choose another {option}",
         )
 
 
@@ -364,12 +398,12 @@ class Experiment:
             HyperparameterError: ``out_dir`` is not a directory, holds another run (without
                 ``resume``) or a different configuration, or SB3 rejected a value;
                 nothing is written then.
-            RunError: another process trains in ``out_dir``.
+            OutDirError: another process trains in ``out_dir``.
             TrainingInterrupted: Ctrl-C or SIGTERM; a checkpoint of the current state was saved.
         """
         out = self.out_dir
         if out.exists() and not out.is_dir():
-            raise HyperparameterError(f"out_dir={str(out)!r} exists and is not a directory")
+            raise OutDirError(out, "{where} exists and is not a directory")
         created = not out.exists()
         out.mkdir(parents=True, exist_ok=True)
         try:
@@ -407,9 +441,10 @@ class Experiment:
         out = self.out_dir
         if not self.resume:
             if any(p.name != LOCK_FILE for p in out.iterdir()):
-                raise HyperparameterError(
-                    f"out_dir={str(out)!r} already holds files (a training run?); pass resume=True"
-                    " (--resume) to continue it, or choose another out_dir"
+                raise OutDirError(
+                    out,
+                    "{where} already holds files (a training run?); pass {resume} to continue it,"
+                    " or choose another {option}",
                 )
             return None
         checkpoint = latest_checkpoint(out)
@@ -596,7 +631,7 @@ def train(
         HyperparameterError: non-positive ``timesteps``, a bad seed or value, a run
             directory that holds another run (without ``resume``) or a different
             configuration; nothing is written then.
-        RunError: another process trains in ``out_dir``.
+        OutDirError: another process trains in ``out_dir``.
         TrainingInterrupted: Ctrl-C or SIGTERM; a checkpoint of the current state was saved.
     """
     budget = hyperparams["n_timesteps"] if timesteps is None else timesteps

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import inspect
 import json
 import math
 from collections.abc import Callable, Sequence
@@ -23,6 +24,7 @@ from toolreach_env.benchmark.agents import registered_agents
 from toolreach_env.benchmark.errors import RunError, did_you_mean
 from toolreach_env.benchmark.protocol import DEFAULT_CONDITIONS, MAX_STEPS, MAX_TRIALS
 from toolreach_env.conditions import CONDITIONS
+from toolreach_env.env import ToolReachEnv
 
 __all__ = [
     "COMMANDS_GROUP",
@@ -32,6 +34,7 @@ __all__ = [
     "agent_help",
     "bounded_int",
     "conditions",
+    "env_argument_names",
     "json_value",
     "key_value",
     "non_negative_int",
@@ -107,12 +110,27 @@ def json_value(raw: str) -> Any:
     return tuple(value) if isinstance(value, list) else value
 
 
-def key_value(text: str, parse: Callable[[str], Any] = json_value) -> tuple[str, Any]:
-    """argparse type: ``KEY=VALUE``, the value read by ``parse`` (JSON by default)."""
+def key_value(
+    text: str, parse: Callable[[str], Any] = json_value, keys: Sequence[str] | None = None
+) -> tuple[str, Any]:
+    """argparse type: ``KEY=VALUE``, the value read by ``parse`` (JSON by default), ``KEY``
+    one of ``keys`` if given."""
     key, sep, raw = text.partition("=")
     if not sep or not key:
         raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    if keys is not None and key not in keys:
+        raise argparse.ArgumentTypeError(
+            f"unknown key {key!r}{did_you_mean(key, keys)}: use one of {', '.join(keys)}"
+        )
     return key, parse(raw)
+
+
+def env_argument_names() -> tuple[str, ...]:
+    """The ``ToolReachEnv`` keyword arguments a protocol's ``--env`` may set (the runner
+    sets the condition, the observation and the render mode)."""
+    parameters = inspect.signature(ToolReachEnv.__init__).parameters.values()
+    runner_sets = ("condition", "obs_mode", "render_mode")
+    return tuple(p.name for p in parameters if p.kind is p.KEYWORD_ONLY and p.name not in runner_sets)
 
 
 def add_key_values(
@@ -122,15 +140,22 @@ def add_key_values(
     *,
     parse: Callable[[str], Any] = json_value,
     none_when_unset: bool = False,
+    keys: Sequence[str] | None = None,
 ) -> None:
     """A repeatable ``FLAG KEY=VALUE`` option; ``args`` gets the list of ``(key, value)`` pairs.
 
     ``none_when_unset`` makes it None (instead of an empty list) when the flag is not given,
-    for commands whose default comes from elsewhere (e.g. a run directory).
+    for commands whose default comes from elsewhere (e.g. a run directory). ``keys``, if
+    given, are the only keys accepted (a misspelt one gets the closest as a suggestion).
     """
+    typed = (
+        key_value
+        if parse is json_value and keys is None
+        else functools.partial(key_value, parse=parse, keys=keys)
+    )
     parser.add_argument(
         flag,
-        type=key_value if parse is json_value else functools.partial(key_value, parse=parse),
+        type=typed,
         action="append",
         default=None if none_when_unset else [],
         metavar="KEY=VALUE",
@@ -191,7 +216,10 @@ def add_protocol_arguments(
         help="envs driven by one policy instance (default: balanced over the workers, <= 100)",
     )
     add_key_values(
-        parser, "--env", "extra ToolReachEnv argument (JSON value), e.g. vision_noise_std=2; repeatable"
+        parser,
+        "--env",
+        "extra ToolReachEnv argument (JSON value), e.g. vision_noise_std=2; repeatable",
+        keys=env_argument_names(),
     )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 

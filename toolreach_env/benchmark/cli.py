@@ -36,6 +36,7 @@ from toolreach_env.benchmark.arguments import (
     add_protocol_arguments,
     agent_help,
     conditions,
+    env_argument_names,
     non_negative_int,
     positive_int,
 )
@@ -231,7 +232,7 @@ def _add_video(commands: Any) -> None:
     )
     video.add_argument("--fps", type=positive_int, default=30, help="frames per second (default 30)")
     video.add_argument("--model", type=Path, help="model file, for agents that need one (ppo)")
-    add_key_values(video, "--env", "env keyword argument (JSON value), repeatable")
+    add_key_values(video, "--env", "env keyword argument (JSON value), repeatable", keys=env_argument_names())
     video.add_argument("--out", type=Path, required=True, help="output file, .mp4 or .gif")
     video.add_argument("--no-progress", action="store_true", help="no progress bar")
     video.set_defaults(handler=_video)
@@ -390,6 +391,13 @@ def _video(args: argparse.Namespace) -> int:
         options["model"] = str(args.model)
     if args.out.exists():
         raise RunError(f"--out {str(args.out)!r} already exists: remove it or choose another file")
+    if args.condition not in CONDITIONS:
+        hint = did_you_mean(args.condition, CONDITIONS)
+        raise RunError(f"--condition {args.condition!r} is unknown{hint}: use one of {', '.join(CONDITIONS)}")
+    if args.trial >= args.trials:
+        raise RunError(
+            f"--trial {args.trial} is out of range: expected 0 to {args.trials - 1} (--trials {args.trials})"
+        )
     try:
         ref = TrialRef(args.condition, args.trial, args.trials, args.steps, args.seed, dict(args.env))
         result = record_trial_video(
