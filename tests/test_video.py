@@ -44,8 +44,9 @@ def test_video_writes_a_playable_file(tmp_path: Path, suffix: str) -> None:
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["--trial", "150"], "trial=150 is out of range: expected an index in [0, 149]"),
-        (["--condition", "flying"], "condition='flying' is invalid"),
+        (["--trial", "150"], "--trial 150 is out of range: expected 0 to 149 (--trials 150)"),
+        (["--condition", "flying"], "--condition 'flying' is unknown: use one of static"),
+        (["--condition", "statc"], "--condition 'statc' is unknown (did you mean 'static'?)"),
         (["--agent", "nobody"], "nobody"),
         (["--out", "x.avi"], "expected a file ending in .mp4 or .gif"),
     ],
