@@ -1,36 +1,47 @@
-# toolreach: `make demo` sets everything up and runs the main job; `make test` runs the tests.
+# toolreach: `make demo` installs the package alone (no torch, Ray or docs tools) and runs the
+# demo; `make install` installs every extra; `make test` runs the tests (every extra installed).
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
-STAMP := $(VENV)/.installed
+# Two stamps: CORE = the package and its own dependencies, FULL = every extra as well. FULL's
+# recipe touches CORE too, so a venv with every extra never reinstalls for the demo; each is
+# redone when pyproject.toml is newer than it.
+CORE := $(VENV)/.installed-core
+FULL := $(VENV)/.installed
 
 .PHONY: demo test install lint bench docs clean
 
-$(STAMP): pyproject.toml
+$(PY):
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	# torch first and pinned: the CPU build on this machine's disk; a bare `torch` pulls several GB
+
+$(CORE): pyproject.toml | $(PY)
+	$(PY) -m pip install --quiet -e .
+	touch $(CORE)
+
+# torch first and pinned to the tested CPU build: a bare `torch` pulls several GB of CUDA libraries
+$(FULL): pyproject.toml | $(PY)
 	$(PY) -m pip install --quiet "torch==2.13.0"
 	$(PY) -m pip install --quiet -e ".[rl,dev,docs,ray]"
-	touch $(STAMP)
+	touch $(FULL) $(CORE)
 
-install: $(STAMP)
+install: $(FULL)
 
-demo: $(STAMP)
+demo: $(CORE)
 	SDL_VIDEODRIVER=dummy $(VENV)/bin/toolreach demo
 
-test: $(STAMP)
+test: $(FULL)
 	SDL_VIDEODRIVER=dummy $(PY) -m pytest -q -n 2 --dist loadgroup --durations=10
 
-lint: $(STAMP)
+lint: $(FULL)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 
-docs: $(STAMP)
+docs: $(FULL)
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir site
 
-bench: $(STAMP)
+bench: $(CORE)
 	SDL_VIDEODRIVER=dummy $(PY) scripts/bench_env.py
 
 clean:

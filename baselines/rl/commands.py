@@ -15,7 +15,7 @@ from typing import Any
 from baselines.rl.algos import ALGOS
 from baselines.rl.envs import VEC_ENVS
 from toolreach_env.benchmark.arguments import add_key_values, non_negative_int, positive_int
-from toolreach_env.benchmark.errors import RunError
+from toolreach_env.benchmark.errors import RunError, install_hint
 
 __all__ = ["add_train", "add_train_command", "add_train_ppo"]
 
@@ -146,9 +146,7 @@ def _train(args: argparse.Namespace) -> int:
     try:
         import stable_baselines3  # noqa: F401
     except ModuleNotFoundError:
-        raise RunError(
-            'stable-baselines3 is not installed; install the rl extra: pip install -e ".[rl]"'
-        ) from None
+        raise RunError(f"stable-baselines3 is not installed; {install_hint('rl')}") from None
     from baselines.rl.hyperparams import read_hyperparameters
     from baselines.rl.train import OutDirError, TrainingInterrupted, train
 

@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from toolreach_env.benchmark.arguments import add_key_values, non_negative_int, positive_int
-from toolreach_env.benchmark.errors import RunError
+from toolreach_env.benchmark.errors import RunError, install_hint
 from toolreach_env.benchmark.files import write_atomic, write_json
 from toolreach_env.benchmark.search_space import SearchSpace, describe, parse_grid, parse_search, point_name
 from toolreach_env.benchmark.tuning import SCHEDULERS, Scheduler, TrialOutcome, TuneSpec, run_tune
@@ -426,9 +426,7 @@ def run_training_trials(args: argparse.Namespace, overrides: Mapping[str, Any]) 
     try:
         import stable_baselines3  # noqa: F401
     except ModuleNotFoundError:
-        raise RunError(
-            'stable-baselines3 is not installed; install the rl extra: pip install -e ".[rl]"'
-        ) from None
+        raise RunError(f"stable-baselines3 is not installed; {install_hint('rl')}") from None
     out = Path(args.out or Path("models") / f"tune-{args.algo}")
     objective = getattr(args, "objective", "success")
     rows = tune_training(

@@ -37,7 +37,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, TypeVar, cast
 
-from toolreach_env.benchmark.errors import AgentNotFoundError, RunError, did_you_mean
+from toolreach_env.benchmark.errors import AgentNotFoundError, RunError, did_you_mean, install_hint
 from toolreach_env.benchmark.policy import Policy, PolicyFactory
 
 __all__ = [
@@ -259,7 +259,7 @@ def _check_requires(agent: str, info: AgentInfo | None) -> None:
     missing = [name for name in info.requires if importlib.util.find_spec(name) is None]
     if missing:
         needs = f"the {info.extra!r} extra" if info.extra else "more packages"
-        install = f": pip install 'toolreach[{info.extra}]'" if info.extra else ""
+        install = f"; {install_hint(info.extra)}" if info.extra else ""
         raise AgentNotFoundError(
             f"agent {agent!r} is not available: it needs {needs} (missing module"
             f"{'s' if len(missing) > 1 else ''} {', '.join(map(repr, missing))}){install}"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 
-__all__ = ["AgentNotFoundError", "RunError", "RunInterrupted", "did_you_mean"]
+__all__ = ["AgentNotFoundError", "RunError", "RunInterrupted", "did_you_mean", "install_hint"]
 
 
 class RunError(ValueError):
@@ -22,6 +22,15 @@ class AgentNotFoundError(RunError):
 
 class RunInterrupted(RuntimeError):
     """The run was stopped by SIGTERM or SIGINT; finished trials are on disk."""
+
+
+def install_hint(extra: str) -> str:
+    """How a message says to install an optional-dependency group: one syntax everywhere.
+
+    ``install the rl extra: pip install -e ".[rl]"`` (from the repository's folder, as the
+    package is installed).
+    """
+    return f'install the {extra} extra: pip install -e ".[{extra}]"'
 
 
 def did_you_mean(value: str, choices: Iterable[object]) -> str:
