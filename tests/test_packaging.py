@@ -96,5 +96,5 @@ def test_evaluate_ppo_without_rl_extra_is_one_error_line(tmp_path):
     assert done.returncode == 2
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("toolreach: error: agent 'ppo' is not available")
-    assert "pip install 'toolreach[rl]'" in lines[0] and "Traceback" not in done.stderr
+    assert 'install the rl extra: pip install -e ".[rl]"' in lines[0] and "Traceback" not in done.stderr
     assert not (tmp_path / "out").exists()

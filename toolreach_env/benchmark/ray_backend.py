@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from toolreach_env.benchmark.agents import Agent, AgentLike, load_agent
-from toolreach_env.benchmark.errors import RunError, RunInterrupted
+from toolreach_env.benchmark.errors import RunError, RunInterrupted, install_hint
 from toolreach_env.benchmark.files import keep_signal_handlers
 from toolreach_env.benchmark.protocol import TrialSpec
 from toolreach_env.benchmark.provenance import code_digests
@@ -53,7 +53,7 @@ __all__ = [
     "stage_user_code",
 ]
 
-EXTRA_HINT = 'install the ray extra: pip install -e ".[ray]"'
+EXTRA_HINT = install_hint("ray")
 """How to get Ray, as error messages say it."""
 TASK_RETRIES = 3
 """Times Ray reruns a batch whose worker process or node died (a Python error is not retried)."""
