@@ -1,6 +1,7 @@
 # PPO for rl-baselines3-zoo, one section per ToolReach id (README, "Train with rl-zoo3"):
 #   python -m rl_zoo3.train --algo ppo --env toolreach/ToolReachStatic-v0 \
-#       --gym-packages toolreach_env --conf-file baselines/zoo/ppo.yml
+#       --gym-packages toolreach_env --conf-file baselines/zoo/ppo.yml -f runs/zoo
+# (-f: the zoo's log folder, its models and curves; without it the zoo writes ./logs)
 # Every key is the zoo's own (env_wrapper, normalize, n_envs, n_timesteps, monitor_kwargs,
 # policy_kwargs as a Python string) or a keyword argument of stable_baselines3.PPO.
 # The values are those of the committed PPO baseline (baselines/rl/hyperparams/ppo.yml,

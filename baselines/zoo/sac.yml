@@ -1,6 +1,7 @@
 # SAC for rl-baselines3-zoo, one section per ToolReach id (README, "Train with rl-zoo3"):
 #   python -m rl_zoo3.train --algo sac --env toolreach/ToolReachGoal-v0 \
-#       --gym-packages toolreach_env --conf-file baselines/zoo/sac.yml
+#       --gym-packages toolreach_env --conf-file baselines/zoo/sac.yml -f runs/zoo
+# (-f: the zoo's log folder, its models and curves; without it the zoo writes ./logs)
 # Every key is the zoo's own (env_wrapper, normalize, n_envs, n_timesteps, monitor_kwargs,
 # replay_buffer_*, policy_kwargs as Python strings) or a keyword argument of
 # stable_baselines3.SAC. Starting values, not tuned on this task: SB3's SAC defaults

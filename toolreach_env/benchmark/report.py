@@ -36,9 +36,14 @@ def _fmt(value: float | None, digits: int) -> str:
 
 
 def _fmt_interval(mean: float | None, interval: Sequence[float | None], digits: int) -> str:
+    """``mean [low, high]``; the mean alone when the interval shows no spread at these digits
+    (one value, e.g. the time of a single success, or values all alike): ``44 [44, 44]``
+    would look like a measured certainty."""
     if mean is None:
         return "-"
-    return f"{mean:.{digits}f} [{_fmt(interval[0], digits)}, {_fmt(interval[1], digits)}]"
+    low, high = _fmt(interval[0], digits), _fmt(interval[1], digits)
+    value = f"{mean:.{digits}f}"
+    return value if low == high else f"{value} [{low}, {high}]"
 
 
 def _row(label: Sequence[str], stats: Mapping[str, Any]) -> str:
