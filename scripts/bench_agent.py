@@ -68,7 +68,7 @@ def bench(batch: int, steps: int, warmup: int = 20) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(allow_abbrev=False, description=__doc__.splitlines()[0])
     ap.add_argument("--batches", nargs="+", type=int, default=[1, 16, 150])
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--json", default="results/bench_agent.json")

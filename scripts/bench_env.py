@@ -141,7 +141,7 @@ def bench_drift(steps: int = 3000) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False
     )
     parser.add_argument(
         "--steps", type=int, default=20000, help="env steps per measurement (over all rounds)"

@@ -94,7 +94,7 @@ def protocol_run(protocol: ProtocolConfig, backend: str, cpus: int) -> tuple[flo
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark, print the tables, write JSON."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=150)
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--cpus", type=int, default=2, help="local workers = Ray CPUs (default 2)")

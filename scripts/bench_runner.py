@@ -262,7 +262,7 @@ def overhead(protocol: ProtocolConfig, workers: int, batch: int) -> dict[str, An
 
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark, print tables, write JSON."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=DEFAULT_N_TRIALS)
     parser.add_argument("--steps", type=int, default=MAX_EPISODE_STEPS)
     parser.add_argument("--workers", type=int, default=2)

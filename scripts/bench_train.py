@@ -158,7 +158,7 @@ def bench_stepping(n_envs: int, steps: int, rounds: int) -> dict[str, Any]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=(__doc__ or "").splitlines()[0])
     parser.add_argument("--steps", type=int, default=40960, help="PPO env steps per setup and round")
     parser.add_argument("--rounds", type=int, default=2, help="interleaved rounds of each measurement")
     parser.add_argument("--env-steps", type=int, default=500, help="batch steps per stepping round")

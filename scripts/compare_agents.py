@@ -353,7 +353,7 @@ def _run_agent(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__.split("\n\n")[0])
     parser.add_argument("--agents", nargs="+", default=["aif", "aif-paper", "ppo", "sac", "oracle", "random"])
     parser.add_argument(
         "--ppo-models",

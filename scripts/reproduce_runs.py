@@ -88,7 +88,7 @@ def reproduce(
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__.split("\n\n")[0])
     parser.add_argument(
         "--runs", type=Path, nargs="+", default=[COMMITTED[0]], help="folders of run directories"
     )

@@ -66,7 +66,7 @@ def _fmt(value: float | int | None, digits: int = 1) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(allow_abbrev=False, description=__doc__.splitlines()[0])
     parser.add_argument("--root", type=Path, default=ROOT / "models")
     parser.add_argument("--markdown", action="store_true")
     args = parser.parse_args()
