@@ -25,7 +25,7 @@ from typing import Any
 
 from baselines.rl.algos import ALGOS, algo_class, hyperparams_path
 from baselines.rl.envs import ENV_ID
-from toolreach_env.benchmark.errors import RunError
+from toolreach_env.benchmark.errors import RunError, did_you_mean
 from toolreach_env.conditions import CONDITIONS
 from toolreach_env.env import ToolReachEnv
 
@@ -175,8 +175,9 @@ def _check_known(algo: str, keys: Any, where: str) -> None:
     sb3_names = _parameters(cls, SET_BY_TRAINING)
     unknown = sorted(key for key in keys if key.split(".")[0] not in (*sb3_names, *TRAINING_KEYS))
     if unknown:
+        hint = did_you_mean(unknown[0].split(".")[0], (*sb3_names, *TRAINING_KEYS))
         raise HyperparameterError(
-            f"{where}: unknown hyperparameter(s) {unknown}; use the arguments of stable_baselines3"
+            f"{where}: unknown hyperparameter(s) {unknown}{hint}; use the arguments of stable_baselines3"
             f" {cls.__name__} ({', '.join(sb3_names)}) or the training keys ({', '.join(TRAINING_KEYS)})"
         )
 

@@ -382,13 +382,15 @@ def _compare_outputs(prefix: Path, force: bool) -> tuple[Path, Path]:
 
 
 def _video(args: argparse.Namespace) -> int:
-    from toolreach_env.benchmark.video import record_trial_video
+    from toolreach_env.benchmark.video import VIDEO_SUFFIXES, record_trial_video
 
     options: dict[str, Any] = {}
     if args.model is not None:
         if not args.model.exists():
             raise RunError(f"--model {str(args.model)!r} does not exist")
         options["model"] = str(args.model)
+    if args.out.suffix.lower() not in VIDEO_SUFFIXES:
+        raise RunError(f"--out {str(args.out)!r}: expected a file ending in {' or '.join(VIDEO_SUFFIXES)}")
     if args.out.exists():
         raise RunError(f"--out {str(args.out)!r} already exists: remove it or choose another file")
     if args.condition not in CONDITIONS:
