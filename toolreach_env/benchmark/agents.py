@@ -408,7 +408,7 @@ def agent_options(agent: AgentLike) -> tuple[AgentOption, ...] | None:
         return None
     hints = _hints(resolved.factory)
     named = tuple(
-        AgentOption(p.name, _type_text(hints.get(p.name, "")) if p.name in hints else "", p.default)
+        AgentOption(p.name, _type_text(hints[p.name]) if p.name in hints else "", p.default)
         for p in parameters
         if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
     )
