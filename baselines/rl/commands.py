@@ -15,7 +15,7 @@ from typing import Any
 from baselines.rl.algos import ALGOS
 from baselines.rl.envs import VEC_ENVS
 from toolreach_env.benchmark.arguments import add_key_values, non_negative_int, positive_int
-from toolreach_env.benchmark.errors import RunError
+from toolreach_env.benchmark.errors import RunError, install_hint
 
 __all__ = ["add_train", "add_train_command", "add_train_ppo"]
 
@@ -27,15 +27,6 @@ def _hyperparameter_value(raw: str) -> Any:
     from baselines.rl.hyperparams import parse_value
 
     return parse_value(raw)
-
-
-def _choice(name: str, choices: tuple[str, ...]) -> Any:
-    def parse(text: str) -> str:
-        if text not in choices:
-            raise argparse.ArgumentTypeError(f"{name} {text!r} is unknown: use one of {', '.join(choices)}")
-        return text
-
-    return parse
 
 
 def add_train(commands: Any, name: str = "train", algo: str | None = None) -> None:
@@ -54,7 +45,7 @@ def add_train(commands: Any, name: str = "train", algo: str | None = None) -> No
     if algo is None:
         parser.add_argument(
             "--algo",
-            type=_choice("--algo", tuple(ALGOS)),
+            choices=tuple(ALGOS),
             default="ppo",
             help=f"one of {', '.join(ALGOS)} (default ppo)",
         )
@@ -84,7 +75,7 @@ def _add_ray_options(parser: argparse.ArgumentParser) -> None:
     """``--backend ray``: each seed a Ray Tune trial."""
     parser.add_argument(
         "--backend",
-        type=_choice("--backend", ("local", "ray")),
+        choices=("local", "ray"),
         default="local",
         help="local (this process) or ray: each of --seeds is a Ray Tune trial (the ray extra; as `toolreach tune-rl`)",
     )
@@ -118,7 +109,7 @@ def _add_setting_options(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--vec-env",
-        type=_choice("--vec-env", VEC_ENVS),
+        choices=VEC_ENVS,
         help="batched (every scene in this process) or subproc (one worker process each); default: the file's vec_env",
     )
 
@@ -155,11 +146,9 @@ def _train(args: argparse.Namespace) -> int:
     try:
         import stable_baselines3  # noqa: F401
     except ModuleNotFoundError:
-        raise RunError(
-            'stable-baselines3 is not installed; install the rl extra: pip install -e ".[rl]"'
-        ) from None
+        raise RunError(f"stable-baselines3 is not installed; {install_hint('rl')}") from None
     from baselines.rl.hyperparams import read_hyperparameters
-    from baselines.rl.train import TrainingInterrupted, train
+    from baselines.rl.train import OutDirError, TrainingInterrupted, train
 
     overrides = dict(args.set)
     if args.vec_env is not None:
@@ -190,6 +179,8 @@ def _train(args: argparse.Namespace) -> int:
     except TrainingInterrupted as exc:
         print(f"toolreach: {exc}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except OutDirError as exc:  # the API's out_dir= and resume=True, in this command's words
+        raise RunError(exc.worded(f"--out {exc.out}", "--out", "--resume")) from None
     print(
         f"trained {result.num_timesteps} env steps ({result.session_steps} now, "
         f"{result.steps_per_second:.0f} steps/s) -> {result.model_path}"
