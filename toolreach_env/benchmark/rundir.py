@@ -41,6 +41,7 @@ from toolreach_env.benchmark.files import (
     remove_stale_temporaries,
     write_json,
 )
+from toolreach_env.benchmark.provenance import changed_code
 from toolreach_env.benchmark.report import plot_scores, summary_markdown
 from toolreach_env.benchmark.stats import summarize
 from toolreach_env.conditions import CONDITIONS
@@ -186,6 +187,27 @@ def _read_config(path: Path) -> dict[str, Any]:
     return stored
 
 
+def _other_configuration(out: Path, stored: Mapping[str, Any], fingerprint: Mapping[str, Any]) -> RunError:
+    """The refusal of results of another configuration, naming what differs (the changed
+    modules by path when the code changed)."""
+    changed = changed_code(stored.get("code") or {}, fingerprint["code"])
+    if changed is None:
+        return RunError(
+            f"{out} holds results of a different configuration (made by an older toolreach, whose"
+            " code digests cannot be checked against this code); choose another --out"
+        )
+    other = {key: value for key, value in stored.items() if key != "code"}
+    differing = sorted(_differences(other, {k: v for k, v in fingerprint.items() if k != "code"}))
+    if changed and changed[0] not in ("the env's code", "the agent's code"):
+        differing.append(f"the code of {', '.join(changed)}, changed since the run started")
+    else:
+        differing += changed
+    return RunError(
+        f"{out} holds results of a different configuration (differs in: "
+        f"{'; '.join(differing) or 'format'}); choose another --out"
+    )
+
+
 def check_run_dir(out: Path, fingerprint: Mapping[str, Any], resume: bool) -> list[dict[str, Any]]:
     """Check that ``out`` may take the run of ``fingerprint``; return the records already there.
 
@@ -216,12 +238,7 @@ def check_run_dir(out: Path, fingerprint: Mapping[str, Any], resume: bool) -> li
             f" restore {CONFIG_FILE} from a copy, or choose another --out"
         ) from None
     if stored != fingerprint:
-        names = {"code.agent": "the agent's code", "code.env": "the env's code"}
-        differing = sorted(names.get(d, d) for d in _differences(stored, fingerprint))
-        raise RunError(
-            f"{out} holds results of a different configuration (differs in: "
-            f"{', '.join(differing) or 'format'}); choose another --out"
-        )
+        raise _other_configuration(out, stored, fingerprint)
     if not resume:
         raise RunError(
             f"{out} already holds {len(existing)} trial results; pass --resume to continue it or choose another --out"

@@ -1,0 +1,137 @@
+"""Fault injection, continued: nothing silently mixed into a run.
+
+Each test is a probe of the red-team review of the harness (changed code between a kill and
+``--resume``, a renamed running run, settings stored and ignored, ill-typed records, a batch
+too large for the memory, figures of an incomplete run), named after the behaviour it guards.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import textwrap
+from pathlib import Path
+
+import pytest
+
+from toolreach_env.benchmark.errors import RunError
+from toolreach_env.benchmark.protocol import ProtocolConfig
+from toolreach_env.benchmark.rundir import TRIALS_FILE
+from toolreach_env.benchmark.runner import RunConfig, run
+
+REPO = Path(__file__).resolve().parents[1]
+SMALL = ProtocolConfig(conditions=("static", "moving_ball"), n_trials=3, n_steps=40)
+"""6 trials: 3 batches of 2."""
+
+
+def _config(agent: str = "oracle", protocol: ProtocolConfig = SMALL, **kwargs) -> RunConfig:
+    return RunConfig(agent=agent, protocol=protocol, workers=1, batch_size=2, progress=False, **kwargs)
+
+
+def _cut(out: Path, keep: int) -> None:
+    """Keep the first ``keep`` records of a run: what a kill after ``keep`` trials leaves."""
+    path = out / TRIALS_FILE
+    lines = path.read_bytes().splitlines(keepends=True)
+    path.write_bytes(b"".join(lines[:keep]))
+
+
+# --------------------------------------------------------------------------- item 1: provenance
+
+_FACTORY = '''
+"""A policy that holds still, with a helper module of its own."""
+import numpy as np
+
+from {package}.helper import scale
+
+
+class Still:
+    obs_mode = "dict"
+
+    def __init__(self, batch_size):
+        self.batch_size = batch_size
+
+    def reset(self, obs):
+        pass
+
+    def act(self, obs):
+        return scale * np.zeros((self.batch_size, 4), dtype=np.float32)
+
+
+def make_policy(batch_size, env_kwargs):
+    return Still(batch_size)
+'''
+
+
+def _agent_package(root: Path, name: str) -> Path:
+    """A package ``name`` under ``root`` whose factory imports ``name.helper``; returns the helper."""
+    package = root / name
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    (package / "factory.py").write_text(textwrap.dedent(_FACTORY.format(package=name)))
+    helper = package / "helper.py"
+    helper.write_text('"""Scale of the actions."""\nscale = 1.0\n')
+    return helper
+
+
+def test_an_edit_of_a_module_the_agent_imports_between_kill_and_resume_is_refused_naming_it(
+    tmp_path, monkeypatch
+):
+    monkeypatch.syspath_prepend(str(tmp_path))
+    helper = _agent_package(tmp_path, "probe_agent_edit")
+    config = _config("probe_agent_edit.factory:make_policy")
+    out = tmp_path / "run"
+    run(config, out)
+    _cut(out, 2)
+    helper.write_text('"""Scale of the actions."""\nscale = 0.5\n')
+    with pytest.raises(RunError, match=r"probe_agent_edit/helper\.py, changed since the run started"):
+        run(_config("probe_agent_edit.factory:make_policy"), out, resume=True)
+
+
+def test_a_comment_or_docstring_edit_does_not_strand_a_run(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(tmp_path))
+    helper = _agent_package(tmp_path, "probe_agent_doc")
+    out = tmp_path / "run"
+    first = run(_config("probe_agent_doc.factory:make_policy"), out)
+    _cut(out, 2)
+    helper.write_text('"""How much the actions are scaled."""\n\n# one\nscale = 1.0  # unchanged\n')
+    resumed = run(_config("probe_agent_doc.factory:make_policy"), out, resume=True)
+    assert resumed.new_trials == 4 and resumed.records == first.records
+
+
+def test_the_loop_helpers_and_the_agents_own_imports_are_in_the_code_digest():
+    from toolreach_env.benchmark.provenance import module_digests
+
+    config = _config("oracle")
+    modules = config.fingerprint()["code"]["modules"]
+    # the episode loop calls stack_observations of policy.py, the oracle its scale_to_action
+    assert "toolreach_env/benchmark/policy.py" in module_digests(["toolreach_env.benchmark.episode"])
+    assert "toolreach_env/benchmark/policy.py" in module_digests(["baselines.oracle"])
+    assert {"toolreach_env/benchmark/policy.py", "toolreach_env/vector.py", "baselines/oracle.py"} <= set(
+        modules
+    )
+
+
+def test_a_change_of_the_loop_helpers_between_kill_and_resume_is_refused_naming_the_file(tmp_path):
+    out = tmp_path / "run"
+    run(_config(), out)
+    _cut(out, 2)
+    stored = json.loads((out / "config.json").read_text())
+    stored["code"]["modules"]["toolreach_env/benchmark/policy.py"] = "0" * 64  # the code that ran before
+    (out / "config.json").write_text(json.dumps(stored))
+    with pytest.raises(RunError, match=r"the code of toolreach_env/benchmark/policy\.py, changed since"):
+        run(_config(), out, resume=True)
+
+
+def test_resuming_a_run_of_the_older_digest_scheme_is_refused_in_one_line(tmp_path):
+    committed = REPO / "results" / "comparison" / "runs" / "oracle"
+    out = tmp_path / "oracle"
+    shutil.copytree(committed, out)
+    _cut(out, 10)
+    stored = json.loads((out / "config.json").read_text())
+    config = RunConfig(
+        agent=stored["agent"], protocol=ProtocolConfig.from_dict(stored["protocol"]), progress=False
+    )
+    with pytest.raises(RunError) as raised:
+        run(config, out, resume=True)
+    message = str(raised.value)
+    assert "\n" not in message and "made by an older toolreach" in message and "another --out" in message
