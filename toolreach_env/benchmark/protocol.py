@@ -46,6 +46,7 @@ __all__ = [
     "MAX_STEPS",
     "MAX_TRIALS",
     "ProtocolConfig",
+    "TRIAL_SPEEDS",
     "TrialMetrics",
     "TrialSpec",
     "make_record",
@@ -76,6 +77,10 @@ def _freeze(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return tuple(_freeze(v) for v in value)
     return value
+
+
+TRIAL_SPEEDS = ("tool_speed", "ball_speed")
+"""Env arguments the protocol sets per trial (at reset), so that none may be given for the env."""
 
 
 @dataclass(frozen=True)
@@ -137,6 +142,11 @@ class ProtocolConfig:
         for key, _ in self.env_kwargs:
             if key in ("condition", "obs_mode", "render_mode"):
                 raise ValueError(f"env_kwargs may not set {key!r}: the runner sets it")
+            if key in TRIAL_SPEEDS:
+                raise ValueError(
+                    f"env_kwargs may not set {key!r}: the protocol gives each trial its speed (trial k"
+                    " moves at k mod speed_levels px/step); choose the speeds with speed_levels"
+                )
 
     @classmethod
     def create(cls, env_kwargs: Mapping[str, Any] | None = None, **fields: Any) -> ProtocolConfig:
