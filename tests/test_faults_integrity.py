@@ -135,3 +135,122 @@ def test_resuming_a_run_of_the_older_digest_scheme_is_refused_in_one_line(tmp_pa
         run(config, out, resume=True)
     message = str(raised.value)
     assert "\n" not in message and "made by an older toolreach" in message and "another --out" in message
+
+
+# --------------------------------------------------------------------------- item 3: writes follow the lock
+
+
+def test_a_renamed_running_run_never_writes_into_a_new_directory_of_the_old_name(tmp_path, monkeypatch):
+    from toolreach_env.benchmark import rundir
+
+    out, moved = tmp_path / "run", tmp_path / "moved"
+    append = rundir.append_records
+
+    def append_then_move(path: Path, records: list) -> None:
+        append(path, records)
+        if not moved.exists():  # after the first batch: the run is renamed, another takes the name
+            out.rename(moved)
+            out.mkdir()
+            (out / "other-run.txt").write_text("another run's directory")
+
+    monkeypatch.setattr(rundir, "append_records", append_then_move)
+    with pytest.raises(RunError) as raised:
+        run(_config(), out)
+    assert sorted(p.name for p in out.iterdir()) == ["other-run.txt"], "the moved run wrote into the new one"
+    message = str(raised.value)
+    assert "\n" not in message and "was moved or replaced" in message and str(moved) in message
+    assert len((moved / TRIALS_FILE).read_bytes().splitlines()) == 2  # its first batch, where it went
+
+
+def test_a_dangling_symlink_as_out_says_where_it_points(tmp_path):
+    link = tmp_path / "run"
+    link.symlink_to(tmp_path / "nowhere")
+    with pytest.raises(RunError, match=r"symbolic link to .*nowhere, which does not exist"):
+        run(_config(), link)
+
+
+# --------------------------------------------------------------------------- item 4: speeds set per trial
+
+
+def _one_error_line(argv: list[str], capsys) -> str:
+    from toolreach_env.benchmark.cli import main
+
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    err = [
+        line
+        for line in capsys.readouterr().err.strip().splitlines()
+        if not line.startswith("toolreach: note:")
+    ]
+    assert code == 2 and len(err) == 1 and err[0].startswith("toolreach: error: "), err
+    return err[0]
+
+
+@pytest.mark.parametrize("name", ["tool_speed", "ball_speed"])
+def test_an_object_speed_for_the_env_is_refused_as_the_protocol_sets_it_per_trial(name, tmp_path, capsys):
+    with pytest.raises(ValueError, match=rf"env_kwargs may not set {name!r}: the protocol gives each trial"):
+        ProtocolConfig.create(env_kwargs={name: 5.0})
+    argv = ["evaluate", "--agent", "oracle", "--env", f"{name}=5", "--trials", "2", "--steps", "20"]
+    line = _one_error_line([*argv, "--no-progress", "--out", str(tmp_path / "run")], capsys)
+    assert name in line and "speed_levels" in line
+    assert not (tmp_path / "run").exists()
+
+
+# --------------------------------------------------------------------------- item 7: records checked on load
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("finished") / "run"
+    run(_config(), out)
+    return out
+
+
+def _edited_copy(source: Path, target: Path, line: int, **changes) -> Path:
+    shutil.copytree(source, target)
+    path = target / TRIALS_FILE
+    lines = path.read_text().splitlines()
+    record = json.loads(lines[line - 1])
+    record.update(changes)
+    lines[line - 1] = json.dumps(record)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("changes", "named"),
+    [
+        ({"success": "false"}, "success"),
+        ({"picked": 1}, "picked"),
+        ({"error": "12.5"}, "error"),
+        ({"error": -3.0}, "error"),
+        ({"speed": None}, "speed"),
+        ({"time": 2.5}, "time"),
+        ({"spec": [1, 2]}, "spec"),
+        ({"picked": False, "pick_step": None, "success": True}, "success"),
+        ({"picked": False, "pick_step": None, "success": False, "time": 10}, "time"),
+        ({"speed": 7.0}, "spec"),
+    ],
+)
+def test_an_ill_typed_or_self_contradicting_record_is_refused_naming_file_line_and_field(
+    finished_run, tmp_path, changes, named
+):
+    from toolreach_env.benchmark.rundir import load_records, read_run
+
+    path = _edited_copy(finished_run, tmp_path / "run", 3, **changes)
+    for load in (lambda: load_records(path), lambda: read_run(tmp_path / "run")):
+        with pytest.raises(RunError) as raised:
+            load()
+        message = str(raised.value)
+        assert "\n" not in message and f"{path}: line 3" in message and repr(named) in message, message
+
+
+def test_every_committed_record_passes_the_checks():
+    from toolreach_env.benchmark.rundir import load_records
+
+    paths = sorted((REPO / "results").rglob(TRIALS_FILE))
+    assert paths
+    for path in paths:
+        assert load_records(path)

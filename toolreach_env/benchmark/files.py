@@ -7,7 +7,8 @@ appends, directory locks and signal handling.
 * :func:`append_jsonl`: records appended as whole lines in one write, flushed to the disk;
   a write that fails is cut back, so the file keeps whole lines only.
 * :func:`directory_lock`: the exclusive ``flock`` of a directory itself (no lock file); the
-  system releases it however the holder ends.
+  system releases it however the holder ends. :func:`names_descriptor` tells whether a path
+  still names the locked directory (a renamed one does not).
 * :func:`raise_on_signals`, :func:`shield_signals`, :func:`keep_signal_handlers`: SIGINT and
   SIGTERM turned into an exception for a block, held off while a save completes, or
   protected from a library that installs its own handlers. Handlers can be set only in the
@@ -36,9 +37,11 @@ __all__ = [
     "DirectoryLocked",
     "append_jsonl",
     "atomic_path",
+    "descriptor_path",
     "directory_lock",
     "fsync_dir",
     "keep_signal_handlers",
+    "names_descriptor",
     "raise_on_signals",
     "remove_stale_temporaries",
     "shield_signals",
@@ -164,6 +167,25 @@ def directory_lock(directory: str | os.PathLike[str]) -> Iterator[int]:
         yield fd
     finally:
         os.close(fd)
+
+
+def names_descriptor(path: str | os.PathLike[str], fd: int) -> bool:
+    """True if ``path`` names the file (or directory) open as ``fd``: same device and inode."""
+    try:
+        named = os.stat(path)
+    except OSError:
+        return False
+    held = os.fstat(fd)
+    return (named.st_dev, named.st_ino) == (held.st_dev, held.st_ino)
+
+
+def descriptor_path(fd: int) -> str | None:
+    """Where the directory open as ``fd`` is now (Linux; None elsewhere or if it was deleted)."""
+    try:
+        now = os.readlink(f"/proc/self/fd/{fd}")
+    except OSError:
+        return None
+    return None if now.endswith(" (deleted)") else now
 
 
 def _in_main_thread() -> bool:

@@ -26,6 +26,7 @@ import contextlib
 import errno
 import json
 import os
+import shlex
 import sys
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
@@ -42,6 +43,7 @@ from toolreach_env.benchmark.files import (
     write_json,
 )
 from toolreach_env.benchmark.provenance import changed_code
+from toolreach_env.benchmark.records import record_problem
 from toolreach_env.benchmark.report import plot_scores, summary_markdown
 from toolreach_env.benchmark.stats import summarize
 from toolreach_env.conditions import CONDITIONS
@@ -53,6 +55,7 @@ __all__ = [
     "SUMMARY_FILE",
     "TABLE_FILE",
     "TRIALS_FILE",
+    "LockedDir",
     "RunContents",
     "append_records",
     "check_run_dir",
@@ -90,7 +93,7 @@ def _write_error(path: Path, exc: OSError, kept: str) -> RunError:
 def _damaged(path: Path, number: int, what: str) -> RunError:
     return RunError(
         f"{path}: line {number} {what}; the file is damaged: delete that line"
-        f" (sed -i '{number}d' {path}) and rerun with --resume to recompute its trial"
+        f" (sed -i '{number}d' {shlex.quote(str(path))}) and rerun with --resume to recompute its trial"
     )
 
 
@@ -108,6 +111,9 @@ def _check_record(path: Path, number: int, record: Any) -> dict[str, Any]:
         or trial < 0
     ):
         raise _damaged(path, number, f"names no trial (condition {record['condition']!r}, trial {trial!r})")
+    problem = record_problem(record)
+    if problem is not None:
+        raise _damaged(path, number, f"is not a valid trial record ({problem})")
     return record
 
 
@@ -151,7 +157,7 @@ def load_records(path: Path, *, repair: bool = False) -> list[dict[str, Any]]:
                 same = "identical" if other == record else "different results"
                 raise RunError(
                     f"{path} holds trial {key} twice (lines {first} and {number}, {same}); the file is"
-                    f" damaged: delete line {number} (sed -i '{number}d' {path})"
+                    f" damaged: delete line {number} (sed -i '{number}d' {shlex.quote(str(path))})"
                     + ("" if other == record else f" and line {first}, then rerun with --resume")
                 )
             seen[key] = (number, record)
@@ -259,19 +265,59 @@ def write_config(out: Path, fingerprint: Mapping[str, Any]) -> None:
         raise _write_error(path, exc, "no trial result was lost") from None
 
 
+@dataclass(frozen=True)
+class LockedDir:
+    """A run directory whose lock this process holds: its path and the locked descriptor."""
+
+    path: Path
+    fd: int
+
+    def checked(self) -> Path:
+        """The path, after checking that it still names the locked directory (call it before
+        each write: a run renamed while it runs must not write into a new directory of the
+        old name).
+
+        Raises:
+            RunError: the directory was moved, replaced or deleted; the message says where
+                the run's results are now.
+        """
+        if files.names_descriptor(self.path, self.fd):
+            return self.path
+        now = files.descriptor_path(self.fd)
+        where = f"its results are in {now}" if now else "its directory was deleted"
+        raise RunError(
+            f"the run directory {self.path} was moved or replaced while the run was writing it ({where}):"
+            f" the run stopped, writing nothing under {self.path}"
+            + (f"; continue it with --out {now} --resume" if now else "")
+        )
+
+
+def _dangling(out: Path) -> RunError | None:
+    if out.is_symlink() and not out.exists():
+        return RunError(
+            f"--out {out} is a symbolic link to {os.readlink(out)}, which does not exist: create that"
+            " directory or choose another --out"
+        )
+    if out.exists() and not out.is_dir():
+        return RunError(f"--out {out} exists and is not a directory")
+    return None
+
+
 @contextlib.contextmanager
-def locked(out: Path) -> Iterator[Path]:
+def locked(out: Path) -> Iterator[LockedDir]:
     """Hold the exclusive lock of the run directory ``out`` (created if missing).
 
     The lock is the directory's own (``flock`` on it, no lock file); the system releases it
     when the process ends, however it ends. A directory this call created and left empty
     is removed again, so a run refused before its first result leaves nothing behind.
+    Writers check :meth:`LockedDir.checked` before each write.
 
     Raises:
         RunError: another process holds the lock, or ``out`` cannot be created.
     """
-    if out.exists() and not out.is_dir():
-        raise RunError(f"--out {out} exists and is not a directory")
+    problem = _dangling(out)
+    if problem is not None:
+        raise problem
     created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -281,16 +327,16 @@ def locked(out: Path) -> Iterator[Path]:
         ) from None
     with contextlib.ExitStack() as held:
         try:
-            held.enter_context(directory_lock(out))
+            fd = held.enter_context(directory_lock(out))
         except DirectoryLocked:
             raise RunError(
                 f"another run is using {out} (it holds the directory's lock): wait until it ends or choose another --out"
             ) from None
         remove_stale_temporaries(out)  # of a killed writer: no live one while we hold the lock
         try:
-            yield out
+            yield LockedDir(out, fd)
         finally:
-            if created:
+            if created and files.names_descriptor(out, fd):
                 with contextlib.suppress(OSError):
                     out.rmdir()  # only if empty
 

@@ -397,7 +397,7 @@ def run(config: RunConfig, out: str | os.PathLike[str], *, resume: bool = False)
     workers = _note_workers(config)
     # The lock comes before the first look at the directory: two runs of one --out never
     # both read it as it was and then both write the missing trials.
-    with rundir.locked(out):
+    with rundir.locked(out) as held:
         records = _existing_records(out, fingerprint, resume, {spec.key: spec for spec in specs})
         done = {(r["condition"], r["trial"]) for r in records}
         pending = [spec for spec in specs if spec.key not in done]
@@ -408,12 +408,12 @@ def run(config: RunConfig, out: str | os.PathLike[str], *, resume: bool = False)
         with raise_on_signals(_interrupted), shown as bar, stream as batches:
             for number, batch_records in enumerate(batches):
                 if number == 0:  # config.json only beside results: a failed start leaves none
-                    rundir.write_config(out, fingerprint)
-                rundir.append_records(out, batch_records)
+                    rundir.write_config(held.checked(), fingerprint)
+                rundir.append_records(held.checked(), batch_records)
                 records += batch_records
                 bar.update(len(batch_records))
         summary = summarize(records)
-        rundir.write_outputs(out, fingerprint, summary, config.label)
+        rundir.write_outputs(held.checked(), fingerprint, summary, config.label)
     return RunResult(
         out=out,
         records=tuple(records),
