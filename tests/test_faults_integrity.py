@@ -254,3 +254,45 @@ def test_every_committed_record_passes_the_checks():
     assert paths
     for path in paths:
         assert load_records(path)
+
+
+# --------------------------------------------------------------------------- item 9: batch size and memory
+
+
+def test_a_batch_size_beyond_any_memory_is_refused_naming_it():
+    with pytest.raises(
+        RunError, match=r"batch_size=10000000 needs about .* MB .* use batch_size \d+ or fewer"
+    ):
+        RunConfig(agent="oracle", protocol=SMALL, workers=1, batch_size=10**7)
+
+
+def test_a_batch_size_beyond_the_memory_limit_is_refused_in_one_line(tmp_path):
+    # the child limits its own address space (after its imports) to 400 MB more than it uses
+    script = textwrap.dedent(
+        """
+        import resource, sys
+        from toolreach_env.benchmark.errors import RunError
+        from toolreach_env.benchmark.runner import RunConfig
+        used = int(open("/proc/self/statm").read().split()[0]) * resource.getpagesize()
+        resource.setrlimit(resource.RLIMIT_AS, (used + 400 * 2**20, resource.RLIM_INFINITY))
+        RunConfig(agent="oracle", workers=1, batch_size=100)  # 30 MB: fits
+        try:
+            RunConfig(agent="oracle", workers=1, batch_size=5000)  # 1.5 GB: does not
+        except RunError as exc:
+            print(exc)
+            sys.exit(2)
+        """
+    )
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-c", script],
+        cwd=tmp_path,
+        env={"PYTHONPATH": str(REPO), "SDL_VIDEODRIVER": "dummy", "PATH": "/usr/bin:/bin"},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "batch_size=5000" in proc.stdout and "memory" in proc.stdout, proc.stdout

@@ -38,6 +38,7 @@ from toolreach_env.benchmark.backends import Records, run_local, run_serial
 from toolreach_env.benchmark.episode import DEFAULT_ENV, BatchRunner, make_env_batch, play_episodes
 from toolreach_env.benchmark.errors import RunError, RunInterrupted
 from toolreach_env.benchmark.files import raise_on_signals
+from toolreach_env.benchmark.memory import BYTES_PER_ENV, available_memory, max_batch_size
 from toolreach_env.benchmark.policy import PolicyFactory, obs_mode_of
 from toolreach_env.benchmark.progress import progress
 from toolreach_env.benchmark.protocol import ProtocolConfig, TrialSpec, make_trial, make_trials
@@ -125,6 +126,23 @@ class RunConfig:
         if self.backend != "ray" and (self.address is not None or self.ray_cpus is not None):
             raise RunError("address and ray_cpus need backend='ray' (--backend ray)")
         object.__setattr__(self, "agent", load_agent(self.agent))
+        self._check_batch_memory()
+
+    def _check_batch_memory(self) -> None:
+        """Refuse a batch size whose batches (one per worker) do not fit in the memory."""
+        if self.batch_size is None:
+            return  # the automatic size is at most MAX_AUTO_BATCH
+        workers = 1 if self.backend == "ray" else self.n_workers()  # a Ray node: one task's batch
+        memory = available_memory()
+        cap = max_batch_size(workers, memory) if memory is not None else None
+        if cap is not None and memory is not None and self.batch_size > cap:
+            need = self.batch_size * workers * BYTES_PER_ENV / 2**20
+            per = f"{workers} workers x " if workers > 1 else ""
+            raise RunError(
+                f"batch_size={self.batch_size} needs about {need:.0f} MB ({per}{self.batch_size} envs x"
+                f" {BYTES_PER_ENV / 2**20:.1f} MB), more than half of the {memory / 2**20:.0f} MB of memory"
+                f" this process may use: use batch_size {cap} or fewer (or fewer workers)"
+            )
 
     @property
     def resolved_agent(self) -> Agent:
