@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -383,12 +384,23 @@ def _plot_update_terms(ax: Any, norms: np.ndarray, tr: dict[str, np.ndarray]) ->
 
 def figure_scores(run_dir: Path, path: Path) -> None:
     """(e) The run's score figure (:func:`toolreach_env.benchmark.report.plot_scores`)."""
-    from toolreach_env.benchmark.report import plot_scores
-    from toolreach_env.benchmark.rundir import load_run
+    from toolreach_env.benchmark import report
+    from toolreach_env.benchmark.rundir import read_run
+    from toolreach_env.benchmark.stats import summarize
 
-    config, summary = load_run(run_dir)
-    trials = config.get("protocol", {}).get("n_trials", "?")
-    plot_scores({f"{config.get('agent', run_dir.name)} ({trials} trials per condition)": summary}, path)
+    contents = read_run(run_dir)
+    label = contents.config.get("agent", run_dir.name)
+    if contents.complete:
+        title = f"{label} ({contents.config['protocol']['n_trials']} trials per condition)"
+    else:
+        done = f"{len(contents.records)} of {contents.expected} trials"
+        title = f"{label} (incomplete run: {done})"
+        print(
+            f"toolreach: warning: {run_dir} is incomplete ({done}); figure e shows only those: finish"
+            f" it with `toolreach evaluate ... --out {run_dir} --resume`",
+            file=sys.stderr,
+        )
+    report.plot_scores({title: summarize(contents.records)}, path)
 
 
 def figure_builders() -> dict[str, Any]:

@@ -296,3 +296,25 @@ def test_a_batch_size_beyond_the_memory_limit_is_refused_in_one_line(tmp_path):
     )
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert "batch_size=5000" in proc.stdout and "memory" in proc.stdout, proc.stdout
+
+
+# --------------------------------------------------------------------------- item 10: figures of an incomplete run
+
+
+def test_figures_of_an_incomplete_run_warn_in_one_line_and_title_the_real_trial_count(
+    finished_run, tmp_path, capsys, monkeypatch
+):
+    from toolreach_env.benchmark import report
+    from toolreach_env.benchmark.cli import main
+
+    out = tmp_path / "run"
+    shutil.copytree(finished_run, out)
+    _cut(out, 4)
+    titles: list[str] = []
+    plot = report.plot_scores
+    monkeypatch.setattr(report, "plot_scores", lambda runs, path: titles.extend(runs) or plot(runs, path))
+    capsys.readouterr()
+    assert main(["figures", str(out), "--only", "e"]) == 0
+    warnings = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
+    assert len(warnings) == 1 and "incomplete (4 of 6 trials)" in warnings[0], warnings
+    assert titles and "4 of 6 trials" in titles[0], titles
