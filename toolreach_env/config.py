@@ -45,9 +45,9 @@ def _is_bool(value: Any) -> bool:
 
 
 def _as_float(value: Any) -> float:
-    """``value`` as a float, NaN for anything that is not a number (bools included)."""
+    """``value`` as a float, NaN for anything that is not a number (bools and strings included)."""
     try:
-        return float("nan") if _is_bool(value) else float(value)
+        return float("nan") if _is_bool(value) or isinstance(value, str | bytes) else float(value)
     except (TypeError, ValueError):
         return float("nan")
 
