@@ -29,6 +29,7 @@ import numpy as np
 
 from toolreach_env.benchmark.policy import scale_to_action
 from toolreach_env.conditions import DEFAULT_GEOMETRY
+from toolreach_env.config import check_int, check_non_negative, check_positive
 from toolreach_env.planar import wrap_angle
 
 __all__ = ["OracleConfig", "OraclePolicy", "dls_step", "make_policy", "planar_jacobian"]
@@ -45,6 +46,10 @@ class OracleConfig:
         standoff: distance (px) behind the tool origin the hand waits at while unaligned.
         align_tolerance: orientation error (rad) below which the hand goes in.
         patience: steps waiting at the stand-off point before going in anyway.
+
+    Raises:
+        ValueError: a gain that is not a finite number (gain and align_tolerance > 0, the
+            others >= 0; patience an integer >= 0), naming it.
     """
 
     gain: float = 0.7
@@ -53,6 +58,13 @@ class OracleConfig:
     standoff: float = 45.0
     align_tolerance: float = 0.25
     patience: int = 40
+
+    def __post_init__(self) -> None:
+        for name in ("gain", "align_tolerance"):
+            check_positive(name, getattr(self, name))
+        for name in ("damping", "align_gain", "standoff"):
+            check_non_negative(name, getattr(self, name))
+        check_int("patience", self.patience, 0, 10**9)
 
 
 def planar_jacobian(joints: np.ndarray, effector: np.ndarray) -> np.ndarray:

@@ -318,3 +318,24 @@ def test_figures_of_an_incomplete_run_warn_in_one_line_and_title_the_real_trial_
     warnings = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
     assert len(warnings) == 1 and "incomplete (4 of 6 trials)" in warnings[0], warnings
     assert titles and "4 of 6 trials" in titles[0], titles
+
+
+# --------------------------------------------------------------------------- item 11 (low): loose values
+
+
+def test_a_number_given_as_a_string_is_refused_naming_the_argument():
+    from toolreach_env.config import EnvConfig
+
+    with pytest.raises(ValueError, match=r"arena_size='1500' is invalid: expected"):
+        EnvConfig(arena_size="1500")
+
+
+@pytest.mark.parametrize(("name", "value"), [("gain", [0.5, 0.5]), ("gain", -0.7), ("align_gain", -1.0)])
+def test_a_list_or_negative_oracle_gain_is_refused_in_one_line(name, value, tmp_path, capsys):
+    from baselines.oracle import OracleConfig
+
+    with pytest.raises(ValueError, match=rf"{name}=.* is invalid: expected"):
+        OracleConfig(**{name: value})
+    argv = ["evaluate", "--agent", "oracle", "--agent-option", f"{name}={json.dumps(value)}", "--trials", "2"]
+    line = _one_error_line([*argv, "--steps", "20", "--no-progress", "--out", str(tmp_path / "run")], capsys)
+    assert name in line
