@@ -14,10 +14,14 @@ write; a write that fails is cut back to the lines before it, and a torn last li
 a killed process can leave) is dropped on resume and its trial rerun.
 
 One run at a time: a run holds the directory's exclusive lock (:func:`locked`) from before
-it reads the directory until it has written its summary. A directory holding results of
-another configuration is never written into; a damaged one (a line that is not a trial
-record, a trial stored twice, an unreadable ``config.json`` beside results) is refused with
-a message that says how to repair it, never used silently.
+it reads the directory until it has written its summary, and checks before each write that
+the path still names the directory it locked (:meth:`LockedDir.checked`: a run renamed while
+it runs stops rather than write into a new directory of the old name). A directory holding
+results of another configuration (another protocol, agent, option or code: the changed
+modules are named) is never written into; a damaged one (a line that is not a trial record
+or one whose values are ill-typed or contradict each other, :mod:`~toolreach_env.benchmark.records`;
+a trial stored twice; an unreadable ``config.json`` beside results) is refused with a
+message that says how to repair it, never used silently.
 """
 
 from __future__ import annotations
