@@ -111,15 +111,30 @@ def test_the_loop_helpers_and_the_agents_own_imports_are_in_the_code_digest():
     )
 
 
-def test_a_change_of_the_loop_helpers_between_kill_and_resume_is_refused_naming_the_file(tmp_path):
+def test_an_edit_of_the_loop_helpers_between_kill_and_resume_is_refused_naming_the_file(tmp_path):
+    # a copy of the code, edited as a user would between a kill and --resume
+    import subprocess
+    import sys
+
+    code = tmp_path / "code"
+    for package in ("toolreach_env", "aif_agent", "baselines"):
+        shutil.copytree(REPO / package, code / package, ignore=shutil.ignore_patterns("__pycache__"))
     out = tmp_path / "run"
-    run(_config(), out)
+    argv = [sys.executable, "-m", "toolreach_env.cli", "evaluate", "--agent", "oracle", "--workers", "1"]
+    argv += ["--conditions", "static", "--trials", "4", "--steps", "30", "--batch-size", "2"]
+    argv += ["--no-progress", "--out", str(out)]
+    env = {"PYTHONPATH": str(code), "SDL_VIDEODRIVER": "dummy", "PATH": "/usr/bin:/bin"}
+    assert subprocess.run(argv, env=env, cwd=tmp_path, capture_output=True, timeout=120).returncode == 0
     _cut(out, 2)
-    stored = json.loads((out / "config.json").read_text())
-    stored["code"]["modules"]["toolreach_env/benchmark/policy.py"] = "0" * 64  # the code that ran before
-    (out / "config.json").write_text(json.dumps(stored))
-    with pytest.raises(RunError, match=r"the code of toolreach_env/benchmark/policy\.py, changed since"):
-        run(_config(), out, resume=True)
+    policy = code / "toolreach_env" / "benchmark" / "policy.py"
+    policy.write_text(policy.read_text() + "\nEDITED = 1\n")
+    resumed = subprocess.run(
+        [*argv, "--resume"], env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
+    assert resumed.returncode == 2, resumed.stderr
+    line = resumed.stderr.strip()
+    assert "\n" not in line and "the code of toolreach_env/benchmark/policy.py, changed since" in line, line
+    assert len((out / TRIALS_FILE).read_bytes().splitlines()) == 2  # no new-code record mixed in
 
 
 def test_resuming_a_run_of_the_older_digest_scheme_is_refused_in_one_line(tmp_path):
@@ -339,3 +354,23 @@ def test_a_list_or_negative_oracle_gain_is_refused_in_one_line(name, value, tmp_
     argv = ["evaluate", "--agent", "oracle", "--agent-option", f"{name}={json.dumps(value)}", "--trials", "2"]
     line = _one_error_line([*argv, "--steps", "20", "--no-progress", "--out", str(tmp_path / "run")], capsys)
     assert name in line
+
+
+def test_the_suggested_repair_works_on_a_path_with_spaces(finished_run, tmp_path):
+    import re
+    import subprocess
+
+    from toolreach_env.benchmark.rundir import load_records
+
+    out = tmp_path / "my runs" / "run one"
+    out.parent.mkdir()
+    shutil.copytree(finished_run, out)
+    path = out / TRIALS_FILE
+    lines = path.read_bytes().splitlines(keepends=True)
+    path.write_bytes(b"".join([lines[0], b"not json\n", *lines[1:]]))
+    with pytest.raises(RunError) as raised:
+        load_records(path)
+    command = re.search(r"\((sed -i .*?)\)", str(raised.value))
+    assert command, raised.value
+    subprocess.run(command.group(1), shell=True, check=True)
+    assert len(load_records(path)) == 6
