@@ -67,12 +67,9 @@ def _consistency_problem(record: Mapping[str, Any]) -> str | None:
     ):
         return f"field 'time' ({record['time']}) is before 'pick_step' ({record['pick_step']})"
     spec = record["spec"]
-    stored = (spec.get("condition"), spec.get("index"), spec.get("speed"))
-    if stored != (record["condition"], record["trial"], record["speed"]):
-        return (
-            f"field 'spec' lays out trial {stored[:2]} at speed {stored[2]!r}, not this record's trial"
-            f" {(record['condition'], record['trial'])} at speed {record['speed']!r}"
-        )
+    for field, name in (("condition", "condition"), ("index", "trial"), ("speed", "speed")):
+        if field in spec and spec[field] != record[name]:
+            return f"field 'spec' lays out {field} {spec[field]!r}, not this record's {name} {record[name]!r}"
     return None
 
 
