@@ -39,52 +39,41 @@ def _cut(out: Path, keep: int) -> None:
 
 _FACTORY = '''
 """A policy that holds still, with a helper module of its own."""
-import numpy as np
+from fault_tools import ZeroPolicy
 
 from {package}.helper import scale
 
 
-class Still:
-    obs_mode = "dict"
-
-    def __init__(self, batch_size):
-        self.batch_size = batch_size
-
-    def reset(self, obs):
-        pass
-
-    def act(self, obs):
-        return scale * np.zeros((self.batch_size, 4), dtype=np.float32)
-
-
 def make_policy(batch_size, env_kwargs):
-    return Still(batch_size)
+    return ZeroPolicy(batch_size) if scale else None
 '''
 
 
-def _agent_package(root: Path, name: str) -> Path:
+def _agent_package(root: Path, name: str, namespace: bool = False) -> Path:
     """A package ``name`` under ``root`` whose factory imports ``name.helper``; returns the helper."""
     package = root / name
     package.mkdir()
-    (package / "__init__.py").write_text("")
+    if not namespace:
+        (package / "__init__.py").write_text("")
     (package / "factory.py").write_text(textwrap.dedent(_FACTORY.format(package=name)))
     helper = package / "helper.py"
     helper.write_text('"""Scale of the actions."""\nscale = 1.0\n')
     return helper
 
 
+@pytest.mark.parametrize("namespace", [False, True], ids=["package", "namespace-package"])
 def test_an_edit_of_a_module_the_agent_imports_between_kill_and_resume_is_refused_naming_it(
-    tmp_path, monkeypatch
+    tmp_path, monkeypatch, namespace
 ):
+    name = f"probe_agent_edit_{int(namespace)}"
     monkeypatch.syspath_prepend(str(tmp_path))
-    helper = _agent_package(tmp_path, "probe_agent_edit")
-    config = _config("probe_agent_edit.factory:make_policy")
+    helper = _agent_package(tmp_path, name, namespace)
     out = tmp_path / "run"
-    run(config, out)
+    run(_config(f"{name}.factory:make_policy"), out)
     _cut(out, 2)
     helper.write_text('"""Scale of the actions."""\nscale = 0.5\n')
-    with pytest.raises(RunError, match=r"probe_agent_edit/helper\.py, changed since the run started"):
-        run(_config("probe_agent_edit.factory:make_policy"), out, resume=True)
+    with pytest.raises(RunError, match=rf"{name}/helper\.py, changed since the run started"):
+        run(_config(f"{name}.factory:make_policy"), out, resume=True)
 
 
 def test_a_comment_or_docstring_edit_does_not_strand_a_run(tmp_path, monkeypatch):

@@ -68,7 +68,7 @@ def _locate(name: str) -> _Module | None:
         return None
     if spec is None:
         return None
-    if spec.submodule_search_locations:
+    if spec.submodule_search_locations:  # a package (a namespace package has no __init__.py)
         path = Path(next(iter(spec.submodule_search_locations))) / "__init__.py"
     elif spec.origin and spec.origin.endswith(".py") and not rest:
         path = Path(spec.origin)
@@ -78,9 +78,10 @@ def _locate(name: str) -> _Module | None:
     for part in rest:
         if path.name != "__init__.py":
             return None  # a name inside a module, not a module
-        folder = path.parent / part
-        path = folder / "__init__.py" if (folder / "__init__.py").is_file() else path.parent / f"{part}.py"
-        if not path.is_file():
+        package, module = path.parent / part / "__init__.py", path.parent / f"{part}.py"
+        # Python's order: a regular package, a module, a namespace package
+        path = package if package.is_file() or not module.is_file() else module
+        if not path.is_file() and not path.parent.is_dir():
             return None
     if not path.is_file():
         return None
