@@ -144,8 +144,9 @@ class ProtocolConfig:
                 raise ValueError(f"env_kwargs may not set {key!r}: the runner sets it")
             if key in TRIAL_SPEEDS:
                 raise ValueError(
-                    f"env_kwargs may not set {key!r}: the protocol gives each trial its speed (trial k"
-                    " moves at k mod speed_levels px/step); choose the speeds with speed_levels"
+                    f"env_kwargs may not set {key!r}: the protocol gives each trial its own speed (trial"
+                    f" k moves at k mod speed_levels = {self.speed_levels} px/step); results by speed:"
+                    " the summary's per-speed table (--by-speed)"
                 )
 
     @classmethod
