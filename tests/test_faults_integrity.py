@@ -363,3 +363,14 @@ def test_the_suggested_repair_works_on_a_path_with_spaces(finished_run, tmp_path
     assert command, raised.value
     subprocess.run(command.group(1), shell=True, check=True)
     assert len(load_records(path)) == 6
+
+
+def test_a_ray_node_running_other_code_is_told_which_modules_differ():
+    from toolreach_env.benchmark.ray_backend import CodeMismatchError, check_node_code
+
+    config = _config()
+    code = config.fingerprint()["code"]
+    code["modules"]["toolreach_env/benchmark/policy.py"] = "0" * 64  # what the driver ran
+    code["env"] = code["agent"] = "0" * 64
+    with pytest.raises(CodeMismatchError, match=r"modules that differ: toolreach_env/benchmark/policy\.py"):
+        check_node_code(config.resolved_agent, config.env, code)

@@ -41,7 +41,7 @@ from toolreach_env.benchmark.agents import Agent, AgentLike, load_agent
 from toolreach_env.benchmark.errors import RunError, RunInterrupted
 from toolreach_env.benchmark.files import keep_signal_handlers
 from toolreach_env.benchmark.protocol import TrialSpec
-from toolreach_env.benchmark.provenance import code_digests
+from toolreach_env.benchmark.provenance import changed_code, code_digests
 
 __all__ = [
     "EXTRA_HINT",
@@ -201,6 +201,9 @@ def check_node_code(agent: Agent, env: str, expected: Mapping[str, Any]) -> None
             f"{name} code: driver {str(expected.get(name))[:12]}, node {str(actual.get(name))[:12]}"
             for name in differing
         )
+        changed = [name for name in changed_code(expected, actual) or [] if name.endswith(".py")]
+        if changed:
+            detail += f"; modules that differ: {', '.join(changed)}"
         raise CodeMismatchError(
             f"Ray node {socket.gethostname()} runs other code than the driver ({detail}): install the"
             " same version of toolreach and the agent on every node (the same image)"
