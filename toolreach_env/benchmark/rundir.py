@@ -14,10 +14,14 @@ write; a write that fails is cut back to the lines before it, and a torn last li
 a killed process can leave) is dropped on resume and its trial rerun.
 
 One run at a time: a run holds the directory's exclusive lock (:func:`locked`) from before
-it reads the directory until it has written its summary. A directory holding results of
-another configuration is never written into; a damaged one (a line that is not a trial
-record, a trial stored twice, an unreadable ``config.json`` beside results) is refused with
-a message that says how to repair it, never used silently.
+it reads the directory until it has written its summary, and checks before each write that
+the path still names the directory it locked (:meth:`LockedDir.checked`: a run renamed while
+it runs stops rather than write into a new directory of the old name). A directory holding
+results of another configuration (another protocol, agent, option or code: the changed
+modules are named) is never written into; a damaged one (a line that is not a trial record
+or one whose values are ill-typed or contradict each other, :mod:`~toolreach_env.benchmark.records`;
+a trial stored twice; an unreadable ``config.json`` beside results) is refused with a
+message that says how to repair it, never used silently.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import contextlib
 import errno
 import json
 import os
+import shlex
 import sys
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
@@ -41,6 +46,8 @@ from toolreach_env.benchmark.files import (
     remove_stale_temporaries,
     write_json,
 )
+from toolreach_env.benchmark.provenance import changed_code
+from toolreach_env.benchmark.records import record_problem
 from toolreach_env.benchmark.report import plot_scores, summary_markdown
 from toolreach_env.benchmark.stats import summarize
 from toolreach_env.conditions import CONDITIONS
@@ -52,6 +59,7 @@ __all__ = [
     "SUMMARY_FILE",
     "TABLE_FILE",
     "TRIALS_FILE",
+    "LockedDir",
     "RunContents",
     "append_records",
     "check_run_dir",
@@ -89,7 +97,7 @@ def _write_error(path: Path, exc: OSError, kept: str) -> RunError:
 def _damaged(path: Path, number: int, what: str) -> RunError:
     return RunError(
         f"{path}: line {number} {what}; the file is damaged: delete that line"
-        f" (sed -i '{number}d' {path}) and rerun with --resume to recompute its trial"
+        f" (sed -i '{number}d' {shlex.quote(str(path))}) and rerun with --resume to recompute its trial"
     )
 
 
@@ -107,6 +115,9 @@ def _check_record(path: Path, number: int, record: Any) -> dict[str, Any]:
         or trial < 0
     ):
         raise _damaged(path, number, f"names no trial (condition {record['condition']!r}, trial {trial!r})")
+    problem = record_problem(record)
+    if problem is not None:
+        raise _damaged(path, number, f"is not a valid trial record ({problem})")
     return record
 
 
@@ -150,7 +161,7 @@ def load_records(path: Path, *, repair: bool = False) -> list[dict[str, Any]]:
                 same = "identical" if other == record else "different results"
                 raise RunError(
                     f"{path} holds trial {key} twice (lines {first} and {number}, {same}); the file is"
-                    f" damaged: delete line {number} (sed -i '{number}d' {path})"
+                    f" damaged: delete line {number} (sed -i '{number}d' {shlex.quote(str(path))})"
                     + ("" if other == record else f" and line {first}, then rerun with --resume")
                 )
             seen[key] = (number, record)
@@ -186,6 +197,27 @@ def _read_config(path: Path) -> dict[str, Any]:
     return stored
 
 
+def _other_configuration(out: Path, stored: Mapping[str, Any], fingerprint: Mapping[str, Any]) -> RunError:
+    """The refusal of results of another configuration, naming what differs (the changed
+    modules by path when the code changed)."""
+    changed = changed_code(stored.get("code") or {}, fingerprint["code"])
+    if changed is None:
+        return RunError(
+            f"{out} holds results of a different configuration (made by an older toolreach, whose"
+            " code digests cannot be checked against this code); choose another --out"
+        )
+    other = {key: value for key, value in stored.items() if key != "code"}
+    differing = sorted(_differences(other, {k: v for k, v in fingerprint.items() if k != "code"}))
+    if changed and changed[0] not in ("the env's code", "the agent's code"):
+        differing.append(f"the code of {', '.join(changed)}, changed since the run started")
+    else:
+        differing += changed
+    return RunError(
+        f"{out} holds results of a different configuration (differs in: "
+        f"{'; '.join(differing) or 'format'}); choose another --out"
+    )
+
+
 def check_run_dir(out: Path, fingerprint: Mapping[str, Any], resume: bool) -> list[dict[str, Any]]:
     """Check that ``out`` may take the run of ``fingerprint``; return the records already there.
 
@@ -216,12 +248,7 @@ def check_run_dir(out: Path, fingerprint: Mapping[str, Any], resume: bool) -> li
             f" restore {CONFIG_FILE} from a copy, or choose another --out"
         ) from None
     if stored != fingerprint:
-        names = {"code.agent": "the agent's code", "code.env": "the env's code"}
-        differing = sorted(names.get(d, d) for d in _differences(stored, fingerprint))
-        raise RunError(
-            f"{out} holds results of a different configuration (differs in: "
-            f"{', '.join(differing) or 'format'}); choose another --out"
-        )
+        raise _other_configuration(out, stored, fingerprint)
     if not resume:
         raise RunError(
             f"{out} already holds {len(existing)} trial results; pass --resume to continue it or choose another --out"
@@ -242,19 +269,59 @@ def write_config(out: Path, fingerprint: Mapping[str, Any]) -> None:
         raise _write_error(path, exc, "no trial result was lost") from None
 
 
+@dataclass(frozen=True)
+class LockedDir:
+    """A run directory whose lock this process holds: its path and the locked descriptor."""
+
+    path: Path
+    fd: int
+
+    def checked(self) -> Path:
+        """The path, after checking that it still names the locked directory (call it before
+        each write: a run renamed while it runs must not write into a new directory of the
+        old name).
+
+        Raises:
+            RunError: the directory was moved, replaced or deleted; the message says where
+                the run's results are now.
+        """
+        if files.names_descriptor(self.path, self.fd):
+            return self.path
+        now = files.descriptor_path(self.fd)
+        where = f"its results are in {now}" if now else "its directory was deleted"
+        raise RunError(
+            f"the run directory {self.path} was moved or replaced while the run was writing it ({where}):"
+            f" the run stopped, writing nothing under {self.path}"
+            + (f"; continue it with --out {now} --resume" if now else "")
+        )
+
+
+def _dangling(out: Path) -> RunError | None:
+    if out.is_symlink() and not out.exists():
+        return RunError(
+            f"--out {out} is a symbolic link to {os.readlink(out)}, which does not exist: create that"
+            " directory or choose another --out"
+        )
+    if out.exists() and not out.is_dir():
+        return RunError(f"--out {out} exists and is not a directory")
+    return None
+
+
 @contextlib.contextmanager
-def locked(out: Path) -> Iterator[Path]:
+def locked(out: Path) -> Iterator[LockedDir]:
     """Hold the exclusive lock of the run directory ``out`` (created if missing).
 
     The lock is the directory's own (``flock`` on it, no lock file); the system releases it
     when the process ends, however it ends. A directory this call created and left empty
     is removed again, so a run refused before its first result leaves nothing behind.
+    Writers check :meth:`LockedDir.checked` before each write.
 
     Raises:
         RunError: another process holds the lock, or ``out`` cannot be created.
     """
-    if out.exists() and not out.is_dir():
-        raise RunError(f"--out {out} exists and is not a directory")
+    problem = _dangling(out)
+    if problem is not None:
+        raise problem
     created = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -264,16 +331,16 @@ def locked(out: Path) -> Iterator[Path]:
         ) from None
     with contextlib.ExitStack() as held:
         try:
-            held.enter_context(directory_lock(out))
+            fd = held.enter_context(directory_lock(out))
         except DirectoryLocked:
             raise RunError(
                 f"another run is using {out} (it holds the directory's lock): wait until it ends or choose another --out"
             ) from None
         remove_stale_temporaries(out)  # of a killed writer: no live one while we hold the lock
         try:
-            yield out
+            yield LockedDir(out, fd)
         finally:
-            if created:
+            if created and files.names_descriptor(out, fd):
                 with contextlib.suppress(OSError):
                     out.rmdir()  # only if empty
 
