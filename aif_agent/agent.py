@@ -194,7 +194,7 @@ def accumulate_evidence(state: AgentState, params: Params, dyn: Dynamics) -> Age
 def discrete_step(state: AgentState, inp: Inputs, params: Params) -> AgentState:
     """Algorithm 4: hidden causes by model comparison, state inference, planning, prior.
 
-    ``v = softmax(gain_prior ln(A D) + gain_evidence l)``: the prior of the causes is the
+    ``v = softmax(bmc_precision (gain_prior ln(A D) + gain_evidence l))``: the prior of the causes is the
     prediction ``A D`` of the discrete prior ``D`` the ending period ran under (the causes it
     imposed, Algorithm 4's last loop), and ``l`` the log evidence accumulated over it; then
     :func:`aif_agent.discrete.update` gives ``s, G, q_pi`` and the next prior ``D``. The
@@ -202,8 +202,10 @@ def discrete_step(state: AgentState, inp: Inputs, params: Params) -> AgentState:
     evidence starts again from zero.
     """
     cfg, model = params.cfg, params.model
-    v4 = bmr.hidden_causes(model.A4, state.D, state.log_ev4, cfg.gain_prior, cfg.gain_evidence)
-    v5 = bmr.hidden_causes(model.A5, state.D, state.log_ev5, cfg.gain_prior, cfg.gain_evidence)
+    # the comparison's precision scales both of its terms (AgentConfig.bmc_precision)
+    gains = (cfg.bmc_precision * cfg.gain_prior, cfg.bmc_precision * cfg.gain_evidence)
+    v4 = bmr.hidden_causes(model.A4, state.D, state.log_ev4, *gains)
+    v5 = bmr.hidden_causes(model.A5, state.D, state.log_ev5, *gains)
     s, G, q_pi, D = discrete.update(state.D, v4, v5, inp.touch, model, cfg.w_bmc, cfg.gamma_policy)
     return state._replace(
         s=s,

@@ -20,6 +20,11 @@ from toolreach_env.conditions import DEFAULT_GEOMETRY
 
 EXT_SOLVERS: tuple[str, ...] = ("gauss_newton", "jacobi")
 """The values of :attr:`AgentConfig.ext_solver`; :data:`aif_agent.solvers.SOLVERS` implements each."""
+UNIT_SCHEDULES: tuple[str, ...] = ("simultaneous", "base_to_tip")
+"""The values of :attr:`AgentConfig.unit_schedule`."""
+INTENTION_TARGETS: tuple[str, ...] = ("paper", "grip", "keep_tool_angle")
+"""The values of :attr:`AgentConfig.intention_targets`; :data:`aif_agent.intentions.INTRINSIC_TARGETS`
+implements each."""
 EXT_SOLVER_ALIASES: Mapping[str, str] = MappingProxyType({"sweep": "gauss_newton"})
 """Former names of :attr:`AgentConfig.ext_solver` values, still accepted (run configurations
 stored with them build the same agent): ``"sweep"`` is ``"gauss_newton"``."""
@@ -161,6 +166,14 @@ class AgentConfig:
     condition) reverting it together with ``pi_vis_arm`` gave 99.3 / 97.0 / 96.3 % against
     99.2 / 97.0 / 96.8 %; its effect on the perceived grasp point was under 1.5 px on the
     ablation's perception layouts."""
+    infer_tool_length: bool = True
+    """Whether the virtual link's length (tool and ball pathways) is inferred. The body's
+    link lengths are never updated, by either solver (:func:`aif_agent.state.intrinsic_update_mask`).
+    The paper's intrinsic states carry a length, and whether it is inferred is not stated;
+    the authors' code of the paper (``priorelli/dynamic-planning``,
+    ``4.3_flexible_hierarchies/config.py``: ``lr_len = 0``) updates no length at all, the
+    virtual link's included, which stays at the configured tool length. Default: inferred
+    (the tool pathway fits the seen tool); the paper preset freezes it (False)."""
     pi_x_ext: float = 1.0
     """Extrinsic dynamics precision. ref 1.0."""
     pi_x_ext_tool: float = 0.1
@@ -267,7 +280,13 @@ class AgentConfig:
     ablation (base seed 7, 45 trials per condition): ``"paper"`` instead cost one
     moving_both trial and nothing else, and on the tuning set (base seed 100, 36 moving_both
     trials) nothing (94.4 % both); the priors ``pi_in_hand`` and ``pi_grip`` do the same
-    work. So the paper's maps."""
+    work. So the paper's maps. ``"keep_tool_angle"``: the maps of the authors' code of the
+    paper (``priorelli/dynamic-planning``, ``4.3_flexible_hierarchies/simulation/brain.py``):
+    no intrinsic intention at levels 1-4 (their units keep only the 'stay' prior of zero
+    velocity), and at level 5 one map under every cause, the ball configuration's virtual
+    link pursuing the tool pathway's ("keep tool angle"), so that the ball is to be reached
+    with the tool as it is held. (The pre-grasp's joint offset, ``pre_grasp_distance``, is
+    added to the arm's reach-tool dynamics whatever the maps; the paper preset has it off.)"""
     pre_grasp_distance: float = 40.0
     """Pre-grasp phase of 'reach tool' (:func:`aif_agent.intentions.pre_grasp_offsets`): the
     radius (px) of the circle round the tool's origin on which the arm's hand goes round to
@@ -287,6 +306,15 @@ class AgentConfig:
     pre_grasp_angle: float = 45.0
     """Orientation error (deg) from which the full pre-grasp distance applies; below it the
     distance shrinks in proportion, so the hand closes on the origin as it aligns."""
+    unit_schedule: str = "simultaneous"
+    """Jacobi solver only: the order in which its Euler steps update the levels
+    (:data:`UNIT_SCHEDULES`). ``"simultaneous"``: every level at once from the errors of the
+    previous iteration. ``"base_to_tip"``: level by level from the base, each from the beliefs
+    its parent has just updated (the errors recomputed before each level), the order of the
+    authors' code of the paper (``priorelli/dynamic-planning``,
+    ``4.3_flexible_hierarchies/simulation/brain.py`` updates its modules in turn); Algorithm 3
+    says "for each unit". Costs one evaluation of the errors per level. The Gauss-Newton
+    solver has its own order (a forward and a backward pass) and ignores it."""
     pull_target: bool = False
     """Whether an intention's dynamics error also pulls the target entity's belief.
     Paper's gradient: yes; tuned: no (the target belief stays on its observations)."""
@@ -309,7 +337,17 @@ class AgentConfig:
     both 94.4 % (and 100 % of trials ending at 'at ball / grasped'); with a fixed P = 2
     (below the arm's intrinsic precision 4): 40 -> 86.1 %, 15 -> 88.9 %, 5 -> 94.4 %."""
     w_bmc: float = 2.0
-    """Weight of the hidden causes' message ln A^T v in the discrete state update. ref 2."""
+    """Weight of the hidden causes' message ln A^T v in the discrete state update
+    (:func:`aif_agent.discrete.update`). Algorithm 4: 1. The authors' code of the paper has
+    a parameter of this name and value 2 that does another job: the precision of the model
+    comparison (:attr:`bmc_precision`); its state update weighs ``ln A^T v`` by 1. The
+    default's 2 is this package's choice, carried over by name."""
+    bmc_precision: float = 1.0
+    """Precision of the Bayesian model comparison that gives the hidden causes,
+    ``v = softmax(bmc_precision (gain_prior ln(A D) + gain_evidence l))``. Algorithm 4 and
+    the hidden-causes equation: 1. The authors' code of the paper (``priorelli/dynamic-planning``,
+    ``4.3_flexible_hierarchies/utils.py``, ``bmc``, called with ``w_bmc = 2`` from
+    ``simulation/discrete.py``): 2. Default 1; the paper preset 2."""
     gamma_policy: float = 4.0
     """Precision of the policy posterior softmax(-gamma G). ref 1 (implicit) -> 4: sharper
     commitment to the best plan."""
@@ -362,8 +400,10 @@ class AgentConfig:
                 f"horizon={self.horizon} is invalid: expected an integer in [1, {MAX_HORIZON}]"
                 f" (the plan compares all 3^horizon action sequences every discrete step)"
             )
-        if self.intention_targets not in ("grip", "paper"):
-            raise ValueError(f"intention_targets={self.intention_targets!r}: expected 'grip' or 'paper'")
+        for name, accepted in (("intention_targets", INTENTION_TARGETS), ("unit_schedule", UNIT_SCHEDULES)):
+            if getattr(self, name) not in accepted:
+                expected = ", ".join(map(repr, accepted))
+                raise ValueError(f"{name}={getattr(self, name)!r}: expected one of {expected}")
         if self.ext_solver in EXT_SOLVER_ALIASES:
             # a frozen dataclass: the one place its field is set after __init__
             object.__setattr__(self, "ext_solver", EXT_SOLVER_ALIASES[self.ext_solver])

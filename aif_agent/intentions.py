@@ -32,9 +32,11 @@ __all__ = [
     "INTRINSIC_TARGETS",
     "K_LEVEL4",
     "K_LEVEL4_INT",
+    "K_LEVEL4_INT_KEEP",
     "K_LEVEL4_INT_PAPER",
     "K_LEVEL5_EXT",
     "K_LEVEL5_INT",
+    "K_LEVEL5_INT_KEEP",
     "K_LEVEL5_INT_PAPER",
     "STAY",
     "TOOL",
@@ -79,9 +81,16 @@ K_LEVEL5_INT = intention_matrices([{}, {BALL_E: TOOL_E}])
 K_LEVEL4_INT_PAPER = intention_matrices([{}, {ARM: TOOL_E}, {ARM: BALL_E, TOOL_E: BALL_E}])
 K_LEVEL5_INT_PAPER = intention_matrices([{}, {TOOL_E: BALL_E}])
 
+# The authors' code of the paper: no intrinsic intention at levels 1-4, and at level 5 the
+# same map under both causes ('keep tool angle': the ball configuration's virtual link
+# pursues the tool pathway's), so that it acts whatever the causes.
+K_LEVEL4_INT_KEEP = intention_matrices([{}, {}, {}])
+K_LEVEL5_INT_KEEP = intention_matrices([{BALL_E: TOOL_E}, {BALL_E: TOOL_E}])
+
 INTRINSIC_TARGETS: dict[str, tuple[np.ndarray, np.ndarray]] = {
     "grip": (K_LEVEL4_INT, K_LEVEL5_INT),
     "paper": (K_LEVEL4_INT_PAPER, K_LEVEL5_INT_PAPER),
+    "keep_tool_angle": (K_LEVEL4_INT_KEEP, K_LEVEL5_INT_KEEP),
 }
 """``AgentConfig.intention_targets`` -> the intrinsic ``K_m`` of levels 1-4 and of level 5."""
 

@@ -1,29 +1,40 @@
-"""The paper preset: Algorithms 1-6 as written, with the reference parameters.
+"""The paper preset: Algorithms 1-6 and the paper's equations, with the authors' code of the
+paper deciding every point the paper leaves open.
 
 :data:`PAPER` is the :class:`~aif_agent.config.AgentConfig` registered as the agent
-``aif-paper`` (:func:`aif_agent.policy.make_paper_policy`): plain Euler steps of every unit
-(the Jacobi solver without preconditioner), ``dt`` 0.3 and one iteration per env step, no
-settling at reset, the reference precisions (own-arm vision 0.1, objects 1, extrinsic 0.5 /
-1, dynamics 1 in every unit, BMR posterior 2), the reference gains (``lambda_int`` 0.5,
-``lambda_ext`` 0.8, ``gain_prior`` 0.5, ``gain_evidence`` 15, ``w_bmc`` 2), intentions that
-pull their target's belief too, the same maps at the intrinsic level as at the extrinsic
-one, and none of the tuned additions (no velocity observations, no first-order chain
-likelihood, no feed-forward of targets or actions, no static priors). The action is
-integrated as in Algorithm 3 (``a <- a + dt a_dot``).
+``aif-paper`` (:func:`aif_agent.policy.make_paper_policy`). The authors' code is the public
+``priorelli/dynamic-planning`` repository, folder ``4.3_flexible_hierarchies``. From the
+paper: plain Euler steps of every unit (the Jacobi solver without preconditioner), the
+hidden causes of levels 4 and 5 apart, ``ln D`` in the state update (Algorithm 4), the
+integrated action of Algorithm 3, intentions that pull their target's belief too (the full
+gradient of Algorithms 5 and 6). From the authors' code, where the paper is silent: ``dt``
+0.3 and one iteration per env step, the units updated level by level from the base, no link
+length inferred, deterministic likelihoods A, a one-hot preference for "at ball / grasped",
+no intrinsic intention at levels 1-4 and the always-on "keep tool angle" map at level 5,
+observed object velocities at the objects' visual precision, the precisions (own-arm
+vision 0.1, objects 1, extrinsic 0.5 / 1, dynamics 1, BMR posterior 2), the gains
+(``lambda_int`` 0.5, ``lambda_ext`` 0.8, ``gain_prior`` 0.5, ``gain_evidence`` 15) and the
+model comparison's precision 2; none of this package's additions (no first-order chain
+likelihood, no feed-forward of targets or actions, no static priors, no pre-grasp).
 
-Values the paper does not give and this preset has to choose: ``a_precision`` 0.95 (the
-probability that a discrete state predicts its own cause), the policy precision 1 (plain
-``softmax(-G)``), the discrete constants of :class:`~aif_agent.config.AgentConfig` at their
-defaults, and no prior on the virtual link's length.
+Still this package's choice (the item-by-item table in ``docs/agent.md`` says why): the
+transitions B (``b_success`` 0.9, reaching the free tool grasps it), ``d0_other``, the
+action's gain in the env's units, object velocities only (not the arm's links'), and no
+velocity of the held tool.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from .config import AgentConfig
 
-__all__ = ["PAPER", "PAPER_OVERRIDES"]
+__all__ = ["ONE_HOT_PREFERENCE", "PAPER", "PAPER_OVERRIDES"]
+
+ONE_HOT_PREFERENCE = 16.0 * math.log(10.0)
+"""``pref_ball`` that makes C one-hot on "at ball / grasped" as the authors' code does: the
+other states get ``1e-16`` of it, the floor under which that code's logarithm does not go."""
 
 PAPER_OVERRIDES: dict[str, Any] = {
     "ext_solver": "jacobi",
@@ -38,6 +49,7 @@ PAPER_OVERRIDES: dict[str, Any] = {
     "pi_ext_pos": 0.5,
     "pi_ext_phi": 1.0,
     "pi_len": 0.0,
+    "infer_tool_length": False,
     "pi_x_ext": 1.0,
     "pi_x_ext_tool": 1.0,
     "pi_x_free": 1.0,
@@ -45,24 +57,29 @@ PAPER_OVERRIDES: dict[str, Any] = {
     "pi_x_int": 1.0,
     "pi_x_pot": 1.0,
     "pi_x_grip": 1.0,
-    "pi_vel_obs": 0.0,
+    "pi_vel_obs": 1.0,
     "pi_ext1": 0.0,
     "intention_ff": False,
     "pi_bmr_post": 2.0,
     "lambda_ext": 0.8,
     "lambda_int": 0.5,
     "intrinsic_intentions": True,
-    "intention_targets": "paper",
+    "intention_targets": "keep_tool_angle",
     "pi_body": 0.0,
     "pi_grasp_axis": 0.0,
     "pi_grip": 0.0,
     "pi_in_hand": 0.0,
     "pre_grasp_distance": 0.0,
     "pull_target": True,
-    "a_precision": 0.95,
+    "unit_schedule": "base_to_tip",
+    "a_precision": 1.0,
+    "touch_precision": 0.0,
     "gain_prior": 0.5,
     "gain_evidence": 15.0,
-    "w_bmc": 2.0,
+    "w_bmc": 1.0,
+    "bmc_precision": 2.0,
+    "pref_tool": 0.0,
+    "pref_ball": ONE_HOT_PREFERENCE,
     "gamma_policy": 1.0,
     "action_gain": 0.3,
     "action_ff": 0.0,

@@ -33,6 +33,7 @@ __all__ = [
     "VIRTUAL_SLICE",
     "AgentState",
     "Params",
+    "intrinsic_update_mask",
     "make_params",
     "stay_causes",
 ]
@@ -58,6 +59,8 @@ class Params:
 
     cfg: AgentConfig
     ent_mask: np.ndarray  # (L, E)
+    # (L, E, 2) which intrinsic variables the solvers update (:func:`intrinsic_update_mask`)
+    int_mask: np.ndarray
     vis_mask: np.ndarray  # (L, E)
     pi_vis: np.ndarray  # (L, E)
     pi_ext: np.ndarray  # (L, E, 3)
@@ -115,6 +118,7 @@ def make_params(cfg: AgentConfig) -> Params:
     return Params(
         cfg=cfg,
         ent_mask=ent_mask,
+        int_mask=intrinsic_update_mask(cfg, ent_mask),
         vis_mask=vis_mask,
         pi_vis=pi_vis,
         pi_ext=pi_ext,
@@ -146,6 +150,23 @@ def _masks() -> tuple[np.ndarray, np.ndarray]:
     vis_mask[VIRTUAL_LEVEL, TOOL] = 1.0  # tool tip at the virtual level
     vis_mask[VIRTUAL_LEVEL, BALL] = 1.0  # ball at the virtual level
     return ent_mask, vis_mask
+
+
+def intrinsic_update_mask(cfg: AgentConfig, ent_mask: np.ndarray) -> np.ndarray:
+    """``(L, E, 2)``: 1 where a solver updates an intrinsic variable ``[theta, l]``, else 0.
+
+    Every joint angle of every unit that exists (``ent_mask`` ``(L, E)``); no length of the
+    body's links (levels 1-4: the arm's lengths are known, as in the authors' code of the
+    paper, whose length learning rate is 0); the virtual link's length unless
+    ``cfg.infer_tool_length`` is off. Both solvers apply it: the Gauss-Newton step has no
+    column for a frozen length (:func:`aif_agent.units.joint_gauss_newton_step`), the Jacobi
+    step multiplies its update by this mask.
+    """
+    mask = np.repeat(ent_mask[..., None], 2, axis=-1)
+    mask[:N_JOINT, :, 1] = 0.0
+    if not cfg.infer_tool_length:
+        mask[VIRTUAL_LEVEL, :, 1] = 0.0
+    return mask
 
 
 def _visual_precisions(cfg: AgentConfig, vis_mask: np.ndarray) -> np.ndarray:

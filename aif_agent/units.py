@@ -323,14 +323,16 @@ def joint_gauss_newton_step(
     grad: np.ndarray,
     prior_diag: np.ndarray,
     damping: float,
+    with_length: bool = True,
 ) -> np.ndarray:
     """Damped Gauss-Newton step on the joint angles and the virtual length.
 
     Solves ``(Jp^T Pi Jp + diag(prior) + damping I) step = grad`` per batch element and
     entity: Jp from :func:`pathway_jacobian`, ``pi_rows`` ``(B or 1, E, L * 3)`` the data
     precision of each row, ``grad`` ``(B, L, E, 2)`` and ``prior_diag`` ``(B or 1, L, E, 2)``
-    or broadcastable. Returns ``(B, L, E, 2)`` with zero for the body's link lengths.
-    tests/test_agent_kinematics.py checks it against a reference solve of the normal
+    or broadcastable. Returns ``(B, L, E, 2)`` with zero for the body's link lengths; with
+    ``with_length=False`` the virtual length is frozen too (its column is left out of the
+    solve, ``AgentConfig.infer_tool_length``). tests/test_agent_kinematics.py checks it against a reference solve of the normal
     equations on that full Jacobian.
     """
     b, n_lvl, n_ent = grad.shape[:3]
@@ -342,13 +344,15 @@ def joint_gauss_newton_step(
         np.concatenate((prior[..., 0].transpose(0, 2, 1), prior[:, -1:, :, 1].transpose(0, 2, 1)), axis=-1)
         + damping
     )
+    k = n_lvl + 1 if with_length else n_lvl
+    Jp, g, diag = Jp[..., :k], g[..., :k], diag[..., :k]
     H = np.matmul((Jp * pi_rows[..., None]).swapaxes(-1, -2), Jp)
-    k = n_lvl + 1
     H[..., np.arange(k), np.arange(k)] += diag
     step = np.linalg.solve(H, g[..., None])[..., 0]
     out = np.zeros_like(grad)
     out[..., 0] = step[..., :n_lvl].transpose(0, 2, 1)
-    out[:, -1, :, 1] = step[..., n_lvl]
+    if with_length:
+        out[:, -1, :, 1] = step[..., n_lvl]
     return out
 
 

@@ -128,7 +128,9 @@ def first_order_step(
     pi_data1[...] = pi_xe[None]
     pi_data1[..., :2] += vis1[..., None]
     rows1 = cfg.pi_ext1 * pi_data1.transpose(0, 2, 1, 3).reshape(vis1.shape[0], N_ENTITY, -1)
-    step1 = units.joint_gauss_newton_step(Jp, rows1, grad1 * m, params.prior1, cfg.gn_damping)
+    step1 = units.joint_gauss_newton_step(
+        Jp, rows1, grad1 * m, params.prior1, cfg.gn_damping, cfg.infer_tool_length
+    )
     mu1 = mu_int1 + cfg.lr * step1 * m
     mu_ext1 = (vel + units.forward_deviations(chain, w1 / max(cfg.pi_ext1, 1e-12))) * m
     return mu1, mu_ext1
@@ -158,7 +160,9 @@ def zeroth_order_step(
     m = params.ent_mask[None, :, :, None]
     grad, eps_prop = intrinsic_prior_gradient(mu_int, inp, params, v5)
     grad += units.intrinsic_messages(fixed.chain, fixed.w) + dyn_grad
-    step0 = units.joint_gauss_newton_step(Jp, params.rows0, grad * m, prior_curv, cfg.gn_damping)
+    step0 = units.joint_gauss_newton_step(
+        Jp, params.rows0, grad * m, prior_curv, cfg.gn_damping, cfg.infer_tool_length
+    )
     if cfg.gn_max_step > 0:
         # trust region: bound each pathway's joint-space step (per iteration)
         norm = np.sqrt((step0[..., 0] ** 2).sum(axis=1, keepdims=True))  # (B, 1, E)

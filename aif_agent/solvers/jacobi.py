@@ -7,6 +7,10 @@ per iteration (every stage of the chain is a first-order lag of a moving target)
 of its local curvature (:func:`aif_agent.units.curvature_bounds`) instead of using one
 learning rate for all; the first temporal order still advances the 0th by ``dt``.
 
+Lengths are handled as the Gauss-Newton solver handles them: the body's link lengths are
+never updated, the virtual link's only with ``AgentConfig.infer_tool_length``
+(``Params.int_mask``, :func:`aif_agent.state.intrinsic_update_mask`).
+
 The static priors are those of the Gauss-Newton solver (:func:`aif_agent.priors.static_prior_gradient`:
 link length, ``pi_body``, ``pi_grasp_axis``, ``pi_in_hand``, ``pi_grip``), with their
 curvature in the preconditioner (``Params.curv_int``), so that the solver is the only
@@ -24,7 +28,7 @@ from ..dynamics import backward_error_ext, backward_error_int, level_dynamics
 from ..kinematics import wrap_angle
 from ..observations import Inputs
 from ..priors import gated_prior_curvature, static_prior_gradient
-from ..state import AgentState, Params
+from ..state import N_LEVEL, AgentState, Params
 from .base import Inference, Solver
 
 __all__ = ["SOLVER", "Derivatives", "euler_iteration", "ext_dynamics_precision", "solve", "unit_derivatives"]
@@ -47,20 +51,54 @@ def euler_iteration(
     v5: np.ndarray,
 ) -> Inference:
     """One Euler step of every unit (Algorithms 5 and 6), **in place** on the four belief
-    arrays ``(B, L, E, 2 or 3)``. Returns the errors it started from (the dynamics errors
-    ``eps_x`` are those before the step)."""
+    arrays ``(B, L, E, 2 or 3)``, of the intrinsic variables ``Params.int_mask`` frees (no
+    body link length), in the order ``AgentConfig.unit_schedule`` gives: all levels at once,
+    or level by level from the base, each from the beliefs below it updated. Returns the
+    errors it started from (the dynamics errors ``eps_x`` are those before the step)."""
+    if params.cfg.unit_schedule == "base_to_tip":
+        first = _euler_update(mu_int, mu_int1, mu_ext, mu_ext1, inp, params, (v4, v5), 0)
+        for level in range(1, N_LEVEL):
+            _euler_update(mu_int, mu_int1, mu_ext, mu_ext1, inp, params, (v4, v5), level)
+        return first
+    return _euler_update(mu_int, mu_int1, mu_ext, mu_ext1, inp, params, (v4, v5), None)
+
+
+def _update_masks(params: Params, level: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """``(m (1, L, E, 1), m_int (1, L, E, 2))``: which extrinsic units and intrinsic variables
+    a step updates; every level (``level`` None) or only ``level``."""
+    m, m_int = params.ent_mask[None, :, :, None], params.int_mask[None]
+    if level is None:
+        return m, m_int
+    only = np.zeros((1, N_LEVEL, 1, 1))
+    only[:, level] = 1.0
+    return m * only, m_int * only
+
+
+def _euler_update(
+    mu_int: np.ndarray,
+    mu_int1: np.ndarray,
+    mu_ext: np.ndarray,
+    mu_ext1: np.ndarray,
+    inp: Inputs,
+    params: Params,
+    causes: tuple[np.ndarray, np.ndarray],
+    level: int | None,
+) -> Inference:
+    """The errors of the current beliefs and one Euler step, in place, of every level
+    (``level`` None) or of ``level`` only; ``causes`` are ``(v4 (B, 3), v5 (B, 2))``."""
     cfg = params.cfg
+    v4, v5 = causes
     err = units.prediction_errors(mu_int, mu_ext, params.base, inp.y_prop, inp.y_vis, params.vis_mask)
     dyn = level_dynamics(mu_int, mu_int1, mu_ext, v4, v5, cfg)
     eps_x_ext = mu_ext1 - dyn.eta_ext1
     eps_x_int = mu_int1 - dyn.eta_int1
     d = unit_derivatives(mu_int, mu_int1, mu_ext1, err, eps_x_ext, eps_x_int, inp, params, v4, v5)
+    m, m_int = _update_masks(params, level)
     if cfg.precondition:
-        _preconditioned_step(mu_int, mu_int1, mu_ext, mu_ext1, d, err, inp, params, v5)
+        _preconditioned_step(mu_int, mu_int1, mu_ext, mu_ext1, d, err, inp, params, v5, (m, m_int))
     else:
-        m = params.ent_mask[None, :, :, None]
-        mu_int += cfg.dt * d.d_int * m
-        mu_int1 += cfg.dt * d.d_int1 * m
+        mu_int += cfg.dt * d.d_int * m_int
+        mu_int1 += cfg.dt * d.d_int1 * m_int
         mu_ext += cfg.dt * d.d_ext * m
         mu_ext1 += cfg.dt * d.d_ext1 * m
     mu_int[..., 0] = wrap_angle(mu_int[..., 0])
@@ -134,12 +172,14 @@ def _preconditioned_step(
     inp: Inputs,
     params: Params,
     v5: np.ndarray,
+    masks: tuple[np.ndarray, np.ndarray],
 ) -> None:
     """``AgentConfig.precondition``: the step of every belief, in place, with a per-variable
     learning rate ``lr / D``, ``D`` the Gershgorin bound of its local curvature
-    (:func:`aif_agent.units.curvature_bounds` plus the priors' and dynamics' curvature)."""
+    (:func:`aif_agent.units.curvature_bounds` plus the priors' and dynamics' curvature);
+    ``masks`` ``(m, m_int)`` from :func:`_update_masks`."""
     cfg = params.cfg
-    m = params.ent_mask[None, :, :, None]
+    m, m_int = masks
     # the first temporal order mu' still advances mu by dt (the D operator, not a gradient)
     c_int, c_ext = units.curvature_bounds(mu_int, err, params.pi_ext)
     lam2 = 2.0 * max(cfg.lambda_int, cfg.lambda_ext) ** 2
@@ -152,9 +192,9 @@ def _preconditioned_step(
     D_ext1 = ext_dynamics_precision(params) + cfg.pi_ext1 * c_ext / np.maximum(params.pi_ext, 1e-12) + 1e-9
     D_ext1[..., :2] += cfg.pi_vel_obs * inp.vis1_mask[..., None]
     lr = cfg.lr
-    mu_int += (cfg.dt * mu_int1 + lr * (d.d_int - mu_int1) / D_int) * m
+    mu_int += (cfg.dt * mu_int1 + lr * (d.d_int - mu_int1) / D_int) * m_int
     mu_ext += (cfg.dt * mu_ext1 + lr * (d.d_ext - mu_ext1) / D_ext) * m
-    mu_int1 += lr * d.d_int1 / D_int1 * m
+    mu_int1 += lr * d.d_int1 / D_int1 * m_int
     mu_ext1 += lr * d.d_ext1 / D_ext1 * m
 
 
