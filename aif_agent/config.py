@@ -193,7 +193,11 @@ class AgentConfig:
     follows the intention). ref 1.0 -> 4."""
     pi_vel_obs: float = 4.0
     """Precision of observed object velocities on the first temporal order of the observed
-    extrinsic units (ball, free tool). ref 0 (not used)."""
+    extrinsic units (ball, free tool). The paper's visual observations are positions, its
+    hybrid units observe generalised coordinates; the authors' code of the paper
+    (``priorelli/dynamic-planning``, ``4.3_flexible_hierarchies/environment/window.py``)
+    observes the velocities of the arm's link ends, the tool and the ball at the positions'
+    precision (1 for objects: the paper preset's value). 4: see the ablation."""
     pi_ext1: float = 2.0
     """Precision of the first-order (generalised) extrinsic likelihood
     ``x' = dT/dx_i x_i' + dT/dx_e x_e'``: velocities of every link follow the chain, so an

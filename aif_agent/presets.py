@@ -19,8 +19,9 @@ likelihood, no feed-forward of targets or actions, no static priors, no pre-gras
 
 Still this package's choice (the item-by-item table in ``docs/agent.md`` says why): the
 transitions B (``b_success`` 0.9, reaching the free tool grasps it), ``d0_other``, the
-action's gain in the env's units, object velocities only (not the arm's links'), and no
-velocity of the held tool.
+action's gain in the env's units, and object velocities only (not the arm's links'; a
+held tool's velocity is not observed, which is what the authors' agent sees too: their env
+zeroes it every step before observing it).
 """
 
 from __future__ import annotations

@@ -55,12 +55,13 @@ def euler_iteration(
     body link length), in the order ``AgentConfig.unit_schedule`` gives: all levels at once,
     or level by level from the base, each from the beliefs below it updated. Returns the
     errors it started from (the dynamics errors ``eps_x`` are those before the step)."""
+    beliefs = (mu_int, mu_int1, mu_ext, mu_ext1)
     if params.cfg.unit_schedule == "base_to_tip":
-        first = _euler_update(mu_int, mu_int1, mu_ext, mu_ext1, inp, params, (v4, v5), 0)
+        first = _euler_update(beliefs, inp, params, (v4, v5), 0)
         for level in range(1, N_LEVEL):
-            _euler_update(mu_int, mu_int1, mu_ext, mu_ext1, inp, params, (v4, v5), level)
+            _euler_update(beliefs, inp, params, (v4, v5), level)
         return first
-    return _euler_update(mu_int, mu_int1, mu_ext, mu_ext1, inp, params, (v4, v5), None)
+    return _euler_update(beliefs, inp, params, (v4, v5), None)
 
 
 def _update_masks(params: Params, level: int | None) -> tuple[np.ndarray, np.ndarray]:
@@ -75,18 +76,17 @@ def _update_masks(params: Params, level: int | None) -> tuple[np.ndarray, np.nda
 
 
 def _euler_update(
-    mu_int: np.ndarray,
-    mu_int1: np.ndarray,
-    mu_ext: np.ndarray,
-    mu_ext1: np.ndarray,
+    beliefs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
     inp: Inputs,
     params: Params,
     causes: tuple[np.ndarray, np.ndarray],
     level: int | None,
 ) -> Inference:
-    """The errors of the current beliefs and one Euler step, in place, of every level
-    (``level`` None) or of ``level`` only; ``causes`` are ``(v4 (B, 3), v5 (B, 2))``."""
+    """The errors of the current beliefs ``(mu_int, mu_int1, mu_ext, mu_ext1)`` and one Euler
+    step of them, in place, of every level (``level`` None) or of ``level`` only; ``causes``
+    are ``(v4 (B, 3), v5 (B, 2))``."""
     cfg = params.cfg
+    mu_int, mu_int1, mu_ext, mu_ext1 = beliefs
     v4, v5 = causes
     err = units.prediction_errors(mu_int, mu_ext, params.base, inp.y_prop, inp.y_vis, params.vis_mask)
     dyn = level_dynamics(mu_int, mu_int1, mu_ext, v4, v5, cfg)
