@@ -80,6 +80,9 @@ def test_keep_tool_angle_moves_the_ball_grip_towards_the_tool_grip_under_every_c
     expected = cfg.lambda_int * (virtual[:, TOOL] - virtual[:, BALL])
     np.testing.assert_allclose(dyn.eta_int1[:, VIRTUAL_LEVEL, BALL], expected)
     np.testing.assert_array_equal(dyn.eta_int1[:, VIRTUAL_LEVEL, TOOL], 0.0)
+    # every cause has the same intrinsic dynamics, so the intrinsic units give no evidence
+    np.testing.assert_array_equal(dyn.f4_int, 0.0)
+    np.testing.assert_array_equal(dyn.f5_int[:, 0], dyn.f5_int[:, 1])
 
 
 def test_bmc_precision_sharpens_the_comparison_so_evidence_moves_the_state_more():
