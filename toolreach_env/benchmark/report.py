@@ -22,6 +22,7 @@ __all__ = [
     "plot_scores",
     "pools_speeds",
     "score_points",
+    "stats_row",
     "summary_markdown",
 ]
 
@@ -46,7 +47,9 @@ def _fmt_interval(mean: float | None, interval: Sequence[float | None], digits: 
     return value if low == high else f"{value} [{low}, {high}]"
 
 
-def _row(label: Sequence[str], stats: Mapping[str, Any]) -> str:
+def stats_row(label: Sequence[str], stats: Mapping[str, Any]) -> str:
+    """One markdown line: the ``label`` cells, then n, accuracy, time, error and picked % of a
+    :func:`~toolreach_env.benchmark.stats.group_stats` block, with their intervals."""
     cells = [
         *label,
         str(stats["n"]),
@@ -68,12 +71,12 @@ def summary_markdown(summary: Mapping[str, Any], *, by_speed: bool = True, title
     lines = [f"### {title}", ""] if title else []
     lines += [header.format("condition"), "|---|---:|---:|---:|---:|---:|"]
     for condition, block in summary.items():
-        lines.append(_row([condition], block["overall"]))
+        lines.append(stats_row([condition], block["overall"]))
     if by_speed:
         lines += ["", header.format("condition | speed (px/step)"), "|---|---:|---:|---:|---:|---:|---:|"]
         for condition, block in summary.items():
             for speed, stats in block["by_speed"].items():
-                lines.append(_row([condition, speed], stats))
+                lines.append(stats_row([condition, speed], stats))
     return "\n".join(lines) + "\n"
 
 
