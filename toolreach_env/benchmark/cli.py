@@ -123,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_demo(commands)
     _add_video(commands)
     _add_agents(commands)
+    _add_leaderboard(commands)
     for entry in sorted(metadata.entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
         entry.load()(commands)
     return parser
@@ -252,6 +253,57 @@ def _add_agents(commands: Any) -> None:
         "--options", metavar="AGENT", help="print the options of AGENT (a name or 'module:factory')"
     )
     agents.set_defaults(handler=_agents)
+
+
+def _add_leaderboard(commands: Any) -> None:
+    from toolreach_env.benchmark.leaderboard import BOARD_FILE
+
+    board_help = f"the leaderboard file; its table is the .md beside it (default: {BOARD_FILE})"
+    board = commands.add_parser(
+        "leaderboard",
+        help="print the leaderboard, or add validated runs to it",
+        description=(
+            "Print the leaderboard table; `leaderboard add RUN_DIR ...` validates each run (complete,"
+            " untampered, the declared protocol of 3 conditions x 150 trials x 3000 steps) and adds"
+            " or replaces its row."
+        ),
+    )
+    board.add_argument("--board", type=Path, default=BOARD_FILE, help=board_help)
+    actions = board.add_subparsers(dest="board_command", metavar="ACTION", parser_class=_Parser)
+    add = actions.add_parser("add", help="validate runs and add their rows", description=board.description)
+    add.add_argument("dirs", nargs="+", type=Path, metavar="RUN_DIR", help="run directories")
+    add.add_argument("--board", type=Path, default=argparse.SUPPRESS, help=board_help)
+    add.add_argument(
+        "--models",
+        type=Path,
+        default=Path("models"),
+        help="where to find the models runs name (default: models)",
+    )
+    add.add_argument(
+        "--allow-old-digests",
+        action="store_true",
+        help="add runs whose code digests an older toolreach made (unchecked; the row says so)",
+    )
+    board.set_defaults(handler=_leaderboard)
+
+
+def _leaderboard(args: argparse.Namespace) -> int:
+    from toolreach_env.benchmark import leaderboard
+
+    if args.board_command == "add":
+        rows = leaderboard.add_runs(
+            args.board, args.dirs, allow_old_digests=args.allow_old_digests, models_dir=args.models
+        )
+        for row in rows:
+            print(
+                f"added {row['agent']} ({row['run']}, seed {', '.join(map(str, row['seeds']))}) to {args.board}"
+            )
+        return 0
+    rows = leaderboard.read_board(args.board)
+    if not rows:
+        raise RunError(f"no leaderboard at {args.board}: add a run with `toolreach leaderboard add RUN_DIR`")
+    print(leaderboard.board_markdown(rows), end="")
+    return 0
 
 
 def _run_config(args: argparse.Namespace, agent: str) -> RunConfig:
