@@ -25,9 +25,16 @@ configuration and code digests, and the command that made the run (reconstructed
 
 The committed ``results/leaderboard.{json,md}`` are made, from the repository's root, by::
 
-    toolreach leaderboard add --allow-old-digests \\
-        results/comparison/runs/{oracle,aif,aif-paper,random,ppo-seed0,ppo-seed1,ppo-seed2,sac-seed0,sac-seed1,sac-seed2} \\
-        results/comparison/runs-fresh/{aif,oracle}-seed{1,2,3}
+    toolreach leaderboard add --allow-old-digests results/comparison/runs/oracle
+        results/comparison/runs/aif results/comparison/runs/aif-paper results/comparison/runs/random
+        results/comparison/runs/ppo-seed0 results/comparison/runs/ppo-seed1 results/comparison/runs/ppo-seed2
+        results/comparison/runs/sac-seed0 results/comparison/runs/sac-seed1 results/comparison/runs/sac-seed2
+        results/comparison/runs-fresh/aif-seed1 results/comparison/runs-fresh/aif-seed2
+        results/comparison/runs-fresh/aif-seed3 results/comparison/runs-fresh/oracle-seed1
+        results/comparison/runs-fresh/oracle-seed2 results/comparison/runs-fresh/oracle-seed3
+
+(one command, its lines joined; the ``-static`` runs beside them are of another protocol).
+Those runs predate the current digest scheme, hence ``--allow-old-digests``.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ import json
 import shlex
 import zipfile
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +63,7 @@ __all__ = [
     "BOARD_FILE",
     "DECLARED_PROTOCOL",
     "INTERVALS",
+    "ValidRun",
     "add_runs",
     "board_markdown",
     "make_row",
@@ -76,9 +85,7 @@ _TRAIN_STATE = "train_state.json"
 _TRAIN_CONFIG = "config.yaml"
 
 
-def protocol_differences(
-    protocol: Mapping[str, Any], declared: ProtocolConfig = DECLARED_PROTOCOL
-) -> list[str]:
+def protocol_differences(protocol: Mapping[str, Any], declared: ProtocolConfig) -> list[str]:
     """``"n_trials is 2, not 150"`` for each field of ``protocol`` (a run's stored protocol)
     that differs from ``declared``; the base seed may be any."""
     expected = declared.to_dict()
@@ -93,8 +100,9 @@ def _refusal(run_dir: Path, why: str) -> RunError:
     return RunError(f"leaderboard: cannot add {run_dir}: {why}")
 
 
-def _check_summary(run_dir: Path, contents: RunContents) -> None:
-    """Complete, and the stored summary is the one of these records (untampered)."""
+def _check_summary(run_dir: Path, contents: RunContents) -> dict[str, Any]:
+    """The run's summary, after checking that the run is complete and that the stored summary
+    is the one of its records (untampered)."""
     path = run_dir / SUMMARY_FILE
     finish = f"finish it with `{command_line(contents.config, run_dir)} --resume`"
     if not path.is_file():
@@ -106,20 +114,25 @@ def _check_summary(run_dir: Path, contents: RunContents) -> None:
         raise _refusal(run_dir, f"{path} is unreadable ({exc}): the run cannot be checked") from None
     if not isinstance(stored, dict) or stored.get("config") != contents.config:
         raise _refusal(run_dir, f"tampered: {path} was written for another {CONFIG_FILE}")
-    counted = {c: block["overall"]["n"] for c, block in (stored.get("summary") or {}).items()}
-    if sum(counted.values()) != len(contents.records):
+    try:
+        counted = sum(int(block["overall"]["n"]) for block in stored["summary"].values())
+    except (AttributeError, KeyError, TypeError, ValueError):
+        raise _refusal(run_dir, f"tampered: {path} holds no run summary") from None
+    if counted != len(contents.records):
         raise _refusal(
             run_dir,
             f"tampered: trials.jsonl holds {len(contents.records)} trials, its {SUMMARY_FILE} counts"
-            f" {sum(counted.values())} (a line was deleted or added)",
+            f" {counted} (a line was deleted or added)",
         )
-    if stored.get("summary") != summarize(contents.records):
+    summary = summarize(contents.records)
+    if stored.get("summary") != summary:
         raise _refusal(run_dir, f"tampered: the records of trials.jsonl do not give its {SUMMARY_FILE}")
     if not contents.complete:
         raise _refusal(
             run_dir,
             f"the run is incomplete ({len(contents.records)} of {contents.expected} trials); {finish}",
         )
+    return summary
 
 
 def _check_code(run_dir: Path, config: Mapping[str, Any], allow_old: bool) -> None:
@@ -148,26 +161,36 @@ def _check_code(run_dir: Path, config: Mapping[str, Any], allow_old: bool) -> No
         )
 
 
+@dataclass(frozen=True)
+class ValidRun:
+    """A run that may take a leaderboard row: its directory, checked contents and summary."""
+
+    path: Path
+    contents: RunContents
+    summary: dict[str, Any]
+
+
 def validate_run(
-    run_dir: Path, *, declared: ProtocolConfig = DECLARED_PROTOCOL, allow_old_digests: bool = False
-) -> RunContents:
-    """The checked contents of ``run_dir`` if it may take a leaderboard row.
+    run_dir: Path, *, declared: ProtocolConfig | None = None, allow_old_digests: bool = False
+) -> ValidRun:
+    """The checked contents and summary of ``run_dir`` if it may take a leaderboard row.
 
     Raises:
         RunError: one line saying why not: damaged or tampered records, a protocol other
-            than ``declared`` (naming each differing field), an incomplete run, code
+            than ``declared`` (default :data:`DECLARED_PROTOCOL`; naming each differing
+            field), an incomplete run, code
             digests of other code (or of an older scheme without ``allow_old_digests``).
     """
     try:
         contents = read_run(run_dir)
     except RunError as exc:
         raise _refusal(run_dir, f"tampered or damaged: {exc}") from None
-    differences = protocol_differences(contents.config["protocol"], declared)
+    differences = protocol_differences(contents.config["protocol"], declared or DECLARED_PROTOCOL)
     if differences:
         raise _refusal(run_dir, f"not the declared protocol ({'; '.join(differences)})")
-    _check_summary(run_dir, contents)
+    summary = _check_summary(run_dir, contents)
     _check_code(run_dir, contents.config, allow_old_digests)
-    return contents
+    return ValidRun(run_dir, contents, summary)
 
 
 def _find_model(config: Mapping[str, Any], models_dir: Path) -> Path | None:
@@ -291,10 +314,9 @@ def config_digest(config: Mapping[str, Any]) -> str:
     return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()
 
 
-def make_row(run_dir: Path, contents: RunContents, models_dir: Path = Path("models")) -> dict[str, Any]:
+def make_row(run: ValidRun, models_dir: Path = Path("models")) -> dict[str, Any]:
     """The leaderboard row of a validated run (:func:`validate_run`); plain JSON."""
-    config = contents.config
-    summary = summarize(contents.records)
+    config, summary, run_dir = run.contents.config, run.summary, run.path
     code = dict(config.get("code") or {})
     scheme = code.get("scheme") if code.get("scheme") == DIGEST_SCHEME else OLD_SCHEME
     ids = env_ids(config)
@@ -381,16 +403,16 @@ def _provenance_table(rows: Sequence[Mapping[str, Any]]) -> list[str]:
         scheme = row["code_digest_scheme"]
         code = f"{str(row['code']['env'])[:12]}, {str(row['code']['agent'])[:12]}"
         code += " (code digest scheme: old)" if scheme == OLD_SCHEME else f" ({scheme})"
-        ids = ", ".join(sorted(set(row["env"]["ids"].values()))) or str(row["env"]["entry_point"])
+        ids = ", ".join(dict.fromkeys(row["env"]["ids"].values())) or str(row["env"]["entry_point"])
         command = f"`{row['command']}` ({row['command_source']})"
         cells = [row["agent"], ", ".join(map(str, row["seeds"])), row["run"], ids, row["config_digest"][:12]]
         lines.append("| " + " | ".join(map(str, [*cells, code, command])) + " |")
     return lines
 
 
-def board_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+def board_markdown(rows: Sequence[Mapping[str, Any]], declared: ProtocolConfig | None = None) -> str:
     """The leaderboard as markdown: a results table per condition, then the provenance table."""
-    protocol = DECLARED_PROTOCOL
+    protocol = declared or DECLARED_PROTOCOL
     intro = (
         f"## ToolReach leaderboard\n\n{len(rows)} evaluations, each {len(protocol.conditions)} conditions x"
         f" {protocol.n_trials} trials x {protocol.n_steps} steps; intervals {INTERVALS}.\n"
@@ -406,7 +428,7 @@ def add_runs(
     board: Path,
     run_dirs: Sequence[Path],
     *,
-    declared: ProtocolConfig = DECLARED_PROTOCOL,
+    declared: ProtocolConfig | None = None,
     allow_old_digests: bool = False,
     models_dir: Path = Path("models"),
 ) -> list[dict[str, Any]]:
@@ -419,7 +441,7 @@ def add_runs(
             another ``leaderboard add``.
     """
     added = [
-        make_row(d, validate_run(d, declared=declared, allow_old_digests=allow_old_digests), models_dir)
+        make_row(validate_run(d, declared=declared, allow_old_digests=allow_old_digests), models_dir)
         for d in run_dirs
     ]
     board.parent.mkdir(parents=True, exist_ok=True)
@@ -429,7 +451,7 @@ def add_runs(
             kept = [row for row in read_board(board) if row.get("config_digest") not in new]
             rows = _sorted_rows([*kept, *{row["config_digest"]: row for row in added}.values()])
             files.write_json(board, {"intervals": INTERVALS, "rows": rows})
-            files.write_atomic(board.with_suffix(".md"), board_markdown(rows))
+            files.write_atomic(board.with_suffix(".md"), board_markdown(rows, declared))
     except files.DirectoryLocked:
         raise RunError(
             f"leaderboard: another `leaderboard add` is writing {board}: wait until it ends"
