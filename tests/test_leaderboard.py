@@ -255,3 +255,17 @@ def test_the_committed_leaderboard_is_what_the_documented_command_makes(
         for d in (ROOT / "results/comparison/runs").iterdir()
     }
     assert agents == {row["agent"] for row in _rows(board)}
+
+
+@pytest.mark.parametrize("command", [["leaderboard"], ["leaderboard", "add"]])
+def test_the_leaderboard_commands_have_help(command: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        main([*command, "--help"])
+    assert exit_.value.code == 0 and "150 trials x 3000 steps" in " ".join(capsys.readouterr().out.split())
+
+
+def test_a_directory_that_is_no_run_is_refused_with_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["leaderboard", "--board", str(tmp_path / "b.json"), "add", str(tmp_path)]) == 2
+    assert "not a run directory (no config.json)" in _one_error_line(capsys)

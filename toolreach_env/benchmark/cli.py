@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from toolreach_env import MAX_EPISODE_STEPS, __version__
+from toolreach_env.benchmark import leaderboard
 from toolreach_env.benchmark.agents import (
     agent_info,
     agent_options,
@@ -256,21 +257,30 @@ def _add_agents(commands: Any) -> None:
 
 
 def _add_leaderboard(commands: Any) -> None:
-    from toolreach_env.benchmark.leaderboard import BOARD_FILE
-
-    board_help = f"the leaderboard file; its table is the .md beside it (default: {BOARD_FILE})"
+    declared = leaderboard.DECLARED_PROTOCOL
+    board_help = f"the leaderboard file; its table is the .md beside it (default: {leaderboard.BOARD_FILE})"
+    checks = (
+        "complete, untampered, the declared protocol of"
+        f" {len(declared.conditions)} conditions x {declared.n_trials} trials x {declared.n_steps} steps"
+    )
     board = commands.add_parser(
         "leaderboard",
         help="print the leaderboard, or add validated runs to it",
         description=(
-            "Print the leaderboard table; `leaderboard add RUN_DIR ...` validates each run (complete,"
-            " untampered, the declared protocol of 3 conditions x 150 trials x 3000 steps) and adds"
-            " or replaces its row."
+            f"Print the leaderboard table; `leaderboard add RUN_DIR ...` validates each run ({checks})"
+            " and adds or replaces its row."
         ),
     )
-    board.add_argument("--board", type=Path, default=BOARD_FILE, help=board_help)
+    board.add_argument("--board", type=Path, default=leaderboard.BOARD_FILE, help=board_help)
     actions = board.add_subparsers(dest="board_command", metavar="ACTION", parser_class=_Parser)
-    add = actions.add_parser("add", help="validate runs and add their rows", description=board.description)
+    add = actions.add_parser(
+        "add",
+        help="validate runs and add their rows",
+        description=(
+            f"Validate each RUN_DIR ({checks}) and add its row to the leaderboard, replacing the row of"
+            " the same evaluation (the same config.json); nothing is written unless every run is valid."
+        ),
+    )
     add.add_argument("dirs", nargs="+", type=Path, metavar="RUN_DIR", help="run directories")
     add.add_argument("--board", type=Path, default=argparse.SUPPRESS, help=board_help)
     add.add_argument(
@@ -288,8 +298,6 @@ def _add_leaderboard(commands: Any) -> None:
 
 
 def _leaderboard(args: argparse.Namespace) -> int:
-    from toolreach_env.benchmark import leaderboard
-
     if args.board_command == "add":
         rows = leaderboard.add_runs(
             args.board, args.dirs, allow_old_digests=args.allow_old_digests, models_dir=args.models

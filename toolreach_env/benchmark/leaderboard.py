@@ -181,6 +181,10 @@ def validate_run(
             field), an incomplete run, code
             digests of other code (or of an older scheme without ``allow_old_digests``).
     """
+    if not (run_dir / CONFIG_FILE).is_file():
+        raise _refusal(
+            run_dir, f"not a run directory (no {CONFIG_FILE}): give a directory `toolreach evaluate` wrote"
+        )
     try:
         contents = read_run(run_dir)
     except RunError as exc:
