@@ -49,6 +49,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from gymnasium.envs.registration import registry
+
 from toolreach_env import ENV_IDS
 from toolreach_env.benchmark import files
 from toolreach_env.benchmark.agents import load_agent, registered_agents
@@ -178,8 +180,8 @@ def validate_run(
     Raises:
         RunError: one line saying why not: damaged or tampered records, a protocol other
             than ``declared`` (default :data:`DECLARED_PROTOCOL`; naming each differing
-            field), an incomplete run, code
-            digests of other code (or of an older scheme without ``allow_old_digests``).
+            field), an incomplete run, code digests of other code (or of an older scheme
+            without ``allow_old_digests``).
     """
     if not (run_dir / CONFIG_FILE).is_file():
         raise _refusal(
@@ -202,9 +204,11 @@ def _find_model(config: Mapping[str, Any], models_dir: Path) -> Path | None:
     the stored path (a run made in another checkout stores that checkout's absolute path)."""
     stored = Path(str(config["agent_options"]["model"]))
     digest = config.get("model_sha256")
+    if digest is None:  # nothing to recognise a copy by
+        return stored if stored.is_file() else None
     others = sorted(models_dir.rglob(f"*{stored.suffix}")) if models_dir.is_dir() else []
     for candidate in [*others, stored]:  # the copy under models_dir first: its path is portable
-        if candidate.is_file() and (digest is None or file_sha256(candidate) == digest):
+        if candidate.is_file() and file_sha256(candidate) == digest:
             return candidate
     return None
 
@@ -286,9 +290,11 @@ def env_ids(config: Mapping[str, Any]) -> dict[str, str]:
     """condition -> the registered id of the run's env class for that condition (the id's
     ``-vN`` is the env's version), the most specific id where several name one condition;
     empty for an env class registered under no id."""
-    if config.get("env") != "toolreach_env.env:ToolReachEnv":
-        return {}
-    by_condition = {condition: env_id for env_id, condition in ENV_IDS.items()}  # the last id wins
+    by_condition = {  # the last id of a condition wins: ToolReach-v0 also names moving_both
+        condition: env_id
+        for env_id, condition in ENV_IDS.items()
+        if registry[env_id].entry_point == config.get("env")
+    }
     return {c: by_condition[c] for c in config["protocol"]["conditions"] if c in by_condition}
 
 
