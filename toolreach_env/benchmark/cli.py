@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from toolreach_env import MAX_EPISODE_STEPS, __version__
+from toolreach_env.benchmark import leaderboard
 from toolreach_env.benchmark.agents import (
     agent_info,
     agent_options,
@@ -123,6 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_demo(commands)
     _add_video(commands)
     _add_agents(commands)
+    _add_leaderboard(commands)
     for entry in sorted(metadata.entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
         entry.load()(commands)
     return parser
@@ -252,6 +254,64 @@ def _add_agents(commands: Any) -> None:
         "--options", metavar="AGENT", help="print the options of AGENT (a name or 'module:factory')"
     )
     agents.set_defaults(handler=_agents)
+
+
+def _add_leaderboard(commands: Any) -> None:
+    declared = leaderboard.DECLARED_PROTOCOL
+    board_help = f"the leaderboard file; its table is the .md beside it (default: {leaderboard.BOARD_FILE})"
+    checks = (
+        "complete, untampered, the declared protocol of"
+        f" {len(declared.conditions)} conditions x {declared.n_trials} trials x {declared.n_steps} steps"
+    )
+    board = commands.add_parser(
+        "leaderboard",
+        help="print the leaderboard, or add validated runs to it",
+        description=(
+            f"Print the leaderboard table; `leaderboard add RUN_DIR ...` validates each run ({checks})"
+            " and adds or replaces its row."
+        ),
+    )
+    board.add_argument("--board", type=Path, default=leaderboard.BOARD_FILE, help=board_help)
+    actions = board.add_subparsers(dest="board_command", metavar="ACTION", parser_class=_Parser)
+    add = actions.add_parser(
+        "add",
+        help="validate runs and add their rows",
+        description=(
+            f"Validate each RUN_DIR ({checks}) and add its row to the leaderboard, replacing the row of"
+            " the same evaluation (the same config.json); nothing is written unless every run is valid."
+        ),
+    )
+    add.add_argument("dirs", nargs="+", type=Path, metavar="RUN_DIR", help="run directories")
+    add.add_argument("--board", type=Path, default=argparse.SUPPRESS, help=board_help)
+    add.add_argument(
+        "--models",
+        type=Path,
+        default=Path("models"),
+        help="where to find the models runs name (default: models)",
+    )
+    add.add_argument(
+        "--allow-old-digests",
+        action="store_true",
+        help="add runs whose code digests an older toolreach made (unchecked; the row says so)",
+    )
+    board.set_defaults(handler=_leaderboard)
+
+
+def _leaderboard(args: argparse.Namespace) -> int:
+    if args.board_command == "add":
+        rows = leaderboard.add_runs(
+            args.board, args.dirs, allow_old_digests=args.allow_old_digests, models_dir=args.models
+        )
+        for row in rows:
+            print(
+                f"added {row['agent']} ({row['run']}, seed {', '.join(map(str, row['seeds']))}) to {args.board}"
+            )
+        return 0
+    rows = leaderboard.read_board(args.board)
+    if not rows:
+        raise RunError(f"no leaderboard at {args.board}: add a run with `toolreach leaderboard add RUN_DIR`")
+    print(leaderboard.board_markdown(rows), end="")
+    return 0
 
 
 def _run_config(args: argparse.Namespace, agent: str) -> RunConfig:
