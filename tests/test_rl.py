@@ -164,8 +164,9 @@ def test_train_ppo_command_with_subprocess_workers_writes_model_stats_config_and
     curve = [json.loads(line) for line in (smoke_run / "curve.jsonl").read_text().splitlines()]
     assert [c["steps"] for c in curve] == list(range(2048, 20481, 2048))
     assert set(curve[0]) == {"steps", "ep_return_mean", "episodes", "time"}  # what compare_agents.py reads
-    # a checkpoint at the first rollout end at or past each multiple of 8192 steps
-    assert [s for s, _ in callbacks.checkpoints(smoke_run / "checkpoints")] == [8192, 16384]
+    # a checkpoint after the first rollout at or past each multiple of 8192 steps, and the final
+    # state (model.zip is its copy); the newest two kept
+    assert [s for s, _ in callbacks.checkpoints(smoke_run / "checkpoints")] == [16384, 20480]
     import yaml
 
     config = yaml.safe_load((smoke_run / "config.yaml").read_text())
@@ -299,18 +300,21 @@ def test_model_whose_schedule_class_is_gone_still_loads_for_prediction(
 def test_resume_from_checkpoint_reaches_the_same_steps_and_keeps_statistics(
     algo: str, tmp_path: Path
 ) -> None:
-    full = _train(algo, tmp_path / "full", 384, seed=1)
+    # SAC without its replay buffer (refilled on resuming): only the newest checkpoint keeps
+    # it, and this run loses that one (tests/test_rl_resume.py resumes one with its buffer)
+    hp = _tiny(algo, save_replay_buffer=False)
+    full = train.train(algo, hp, tmp_path / "full", 384, 1)
     assert full.num_timesteps == 384
     # Interrupted: the same run stopped after its 256-step checkpoint (later files gone).
     stopped = tmp_path / "stopped"
-    _train(algo, stopped, 384, seed=1)
+    train.train(algo, hp, stopped, 384, 1)
     (stopped / "model.zip").unlink()
     (stopped / "checkpoints" / "model_384_steps.zip").unlink()
     steps, checkpoint = train.latest_checkpoint(stopped)
     assert steps == 256 and checkpoint.name == "model_256_steps.zip"
     with policy.stats_path(checkpoint).open("rb") as handle:
         saved = pickle.load(handle).obs_rms
-    resumed = _train(algo, stopped, 384, seed=1, resume=True)
+    resumed = train.train(algo, hp, stopped, 384, 1, resume=True)
     assert resumed.num_timesteps == full.num_timesteps == 384
     assert resumed.session_steps == 128
     with policy.stats_path(resumed.model_path).open("rb") as handle:
@@ -548,10 +552,18 @@ def test_resuming_a_finished_run_touches_nothing(algo: str, tmp_path: Path) -> N
 
 
 @every_algo
-def test_resume_continues_a_run_that_holds_only_its_final_model(algo: str, tmp_path: Path) -> None:
+def test_resume_continues_a_run_that_holds_only_its_final_model_unless_it_needs_its_replay_buffer(
+    algo: str, tmp_path: Path
+) -> None:
     run = tmp_path / "run"
     _train(algo, run, 128)
     shutil.rmtree(run / "checkpoints")  # what a committed model directory holds
+    if hasattr(algo_class(algo), "load_replay_buffer") and _tiny(algo)["save_replay_buffer"]:
+        before = _snapshot(run)
+        with pytest.raises(train.OutDirError, match="only with its replay buffer"):
+            _train(algo, run, 256, resume=True)
+        assert _snapshot(run) == before
+        return
     result = _train(algo, run, 256, resume=True)
     assert result.num_timesteps == 256 and result.session_steps == 128
 

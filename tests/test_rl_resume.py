@@ -29,6 +29,7 @@ pytest.importorskip("stable_baselines3")
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList  # noqa: E402
 
 from baselines.rl import hyperparams, saving, train  # noqa: E402
+from toolreach_env.benchmark import cli  # noqa: E402
 
 LEARNING_STARTS = 64
 BUDGET = 320
@@ -142,7 +143,6 @@ def uninterrupted(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     return _run(tmp_path_factory.mktemp("sac") / "run", BUDGET)
 
 
-@pytest.mark.xfail(strict=True, reason="KNOWN BUG: a resume drops SAC's replay buffer (fixed next)")
 @pytest.mark.parametrize(
     ("stop_at", "moved"),
     [
@@ -182,3 +182,40 @@ def test_a_stopped_sac_run_resumes_with_its_replay_buffer_step_count_and_learnin
     assert end["n_updates"] == uninterrupted["end"]["n_updates"] == BUDGET - LEARNING_STARTS
     state = json.loads((out / saving.STATE_FILE).read_text())
     assert state["num_timesteps"] == BUDGET and len(state["sessions"]) == 2
+
+
+def _cli_settings() -> list[str]:
+    return [arg for key, value in SETTINGS.items() for arg in ("--set", f"{key}={json.dumps(value)}")]
+
+
+def test_resuming_sac_states_that_all_lack_their_replay_buffer_is_refused_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "run"
+    _run(out, 128)
+    for buffer in (out / "checkpoints").glob("model_replay_buffer_*_steps.pkl"):
+        buffer.unlink()  # as a model directory committed without its (large) buffer
+    before = sorted(p.name for p in out.rglob("*"))
+    argv = ["train", "--algo", "sac", "--timesteps", "256", "--out", str(out), "--resume", *_cli_settings()]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "only with its replay buffer" in err and "--out" in err
+    assert sorted(p.name for p in out.rglob("*")) == before
+
+
+def test_a_newer_sac_state_without_its_buffer_is_passed_over_for_the_newest_one_with_it(
+    tmp_path: Path,
+) -> None:
+    out, lines = tmp_path / "run", []
+    _run(out, 128)
+    kept = tmp_path / "buffer_128.pkl"
+    shutil.copyfile(out / "checkpoints" / "model_replay_buffer_128_steps.pkl", kept)
+    first = _run(out, 256, resume=True)
+    # the 256-step buffer lost, the 128-step one back (a run of an older version could leave this)
+    (out / "checkpoints" / "model_replay_buffer_256_steps.pkl").unlink()
+    shutil.copyfile(kept, out / "checkpoints" / "model_replay_buffer_128_steps.pkl")
+    resumed = _run(out, BUDGET, resume=True, log=lines.append)
+    assert resumed["start"]["num_timesteps"] == 128
+    assert resumed["start"]["buffer"]["pos"] == 128 < first["end"]["buffer"]["pos"]
+    assert len(lines) == 1 and "at 256 env steps has no replay buffer" in lines[0]
+    assert "continuing from model_128_steps.zip" in lines[0]

@@ -2,9 +2,11 @@
 
 In stable-baselines3's callback style: :class:`AtRolloutEnd` triggers its child callback at
 the first rollout end at or past each multiple of ``every`` env steps (so a resumed run
-keeps the same cadence), with :class:`LearningCurve` (``curve.jsonl``),
-:class:`ProtocolEvaluation` (``eval.jsonl`` and TensorBoard) or
-:class:`RotatingCheckpoints` (atomic checkpoints, the newest few kept) as the child;
+keeps the same cadence), with :class:`LearningCurve` (``curve.jsonl``) or
+:class:`ProtocolEvaluation` (``eval.jsonl`` and TensorBoard) as the child;
+:class:`AtRolloutStart` does the same at the next rollout start (after the update), for
+:class:`RotatingCheckpoints` (atomic checkpoints, the newest few kept);
+:class:`StopWhenAsked` ends training at a rollout start once a signal was caught;
 :class:`ProgressReport` shows a bar on a TTY and plain periodic lines otherwise.
 """
 
@@ -20,18 +22,21 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EventCallback
 
-from baselines.rl.policy import ObsNormalizer, policy_from_model, replay_buffer_path, stats_path
-from baselines.rl.saving import CHECKPOINT_PREFIX, checkpoints, save_model
+from baselines.rl.policy import ObsNormalizer, policy_from_model
+from baselines.rl.saving import CHECKPOINT_PREFIX, checkpoints, save_checkpoint
 from toolreach_env.benchmark import files
 from toolreach_env.conditions import CONDITIONS
 
 __all__ = [
     "CHECKPOINT_PREFIX",
     "AtRolloutEnd",
+    "AtRolloutStart",
     "LearningCurve",
     "ProgressReport",
     "ProtocolEvaluation",
     "RotatingCheckpoints",
+    "StopRequested",
+    "StopWhenAsked",
     "checkpoints",
     "evaluate_on_trials",
 ]
@@ -78,13 +83,52 @@ class AtRolloutEnd(EventCallback):
             self._on_event()
 
 
+class AtRolloutStart(AtRolloutEnd):
+    """Trigger ``callback`` at the first rollout start at or past each multiple of ``every`` env steps.
+
+    The same steps as :class:`AtRolloutEnd`, but after the update that follows the rollout:
+    the state the next rollout starts from, which a resumed run continues exactly (a state
+    saved at a rollout end would skip that update on resuming).
+    """
+
+    def _on_rollout_end(self) -> None:
+        pass
+
+    def _on_rollout_start(self) -> None:
+        super()._on_rollout_end()
+
+
+class StopRequested(Exception):
+    """Raised by :class:`StopWhenAsked` to end ``model.learn`` at a rollout start."""
+
+
+class StopWhenAsked(BaseCallback):
+    """End training at the first rollout start after ``requests`` became non-empty (the signals caught).
+
+    A rollout start is the one point where the algorithm's state is whole: the last update
+    done, its transitions stored, the step count theirs. Stopping there, the saved state
+    is the one an uninterrupted run continues from.
+    """
+
+    def __init__(self, requests: Sequence[int]) -> None:
+        super().__init__()
+        self.requests = requests
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_start(self) -> None:
+        if self.requests:
+            raise StopRequested(f"signal {self.requests[0]}")
+
+
 class RotatingCheckpoints(BaseCallback):
     """At each call, a checkpoint (:func:`~baselines.rl.saving.save_model`: atomic, model before statistics); keep the newest ``keep``.
 
     Files: ``<dir>/model_<N>_steps.zip``, ``model_vecnormalize_<N>_steps.pkl`` and, with
     ``replay_buffer``, ``model_replay_buffer_<N>_steps.pkl`` (only the newest checkpoint
     keeps its buffer: it is large). ``on_saved(N)`` runs after each. Meant as the child of
-    :class:`AtRolloutEnd`.
+    :class:`AtRolloutStart`.
     """
 
     def __init__(
@@ -101,17 +145,10 @@ class RotatingCheckpoints(BaseCallback):
         self.on_saved = on_saved
 
     def _on_step(self) -> bool:
-        self.save_path.mkdir(parents=True, exist_ok=True)
         steps = int(self.model.num_timesteps)
-        save_model(self.model, self.save_path / f"{CHECKPOINT_PREFIX}_{steps}_steps.zip", self.replay_buffer)
+        save_checkpoint(self.model, self.save_path, self.keep, self.replay_buffer)
         if self.on_saved is not None:
             self.on_saved(steps)
-        kept = checkpoints(self.save_path)
-        for _, old in kept[: -self.keep]:
-            stats_path(old).unlink(missing_ok=True)  # statistics first: a model without them is ignored
-            old.unlink(missing_ok=True)
-        for _, old in kept[:-1]:
-            replay_buffer_path(old).unlink(missing_ok=True)
         return True
 
 

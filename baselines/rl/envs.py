@@ -124,6 +124,19 @@ def make_training_env(
     return gym.wrappers.TimeLimit(env, max_episode_steps=max_episode_steps)
 
 
+def _make_in_worker(*args: Any) -> gym.Env:
+    """:func:`make_training_env` in a ``SubprocVecEnv`` worker, which ignores SIGINT and SIGTERM.
+
+    The learner stops at its next rollout start and steps its workers until then (a Ctrl-C
+    reaches the whole process group); a worker ends when the learner closes its pipe, or dies.
+    """
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+    return make_training_env(*args)
+
+
 def make_training_vec_env(
     n_envs: int,
     conditions: Sequence[str],
@@ -148,12 +161,11 @@ def make_training_vec_env(
         return VecMonitor(batched)
     if vec_env != "subproc":
         raise ValueError(f"vec_env={vec_env!r} is invalid: expected one of {', '.join(VEC_ENVS)}")
-    make = functools.partial(
-        make_training_env, tuple(conditions), dict(env_kwargs), max_episode_steps, speed_levels
-    )
+    args = (tuple(conditions), dict(env_kwargs), max_episode_steps, speed_levels)
     if n_envs == 1:
-        return VecMonitor(DummyVecEnv([make]))
-    return VecMonitor(SubprocVecEnv([make] * n_envs, start_method="spawn"))
+        return VecMonitor(DummyVecEnv([functools.partial(make_training_env, *args)]))
+    in_worker = functools.partial(_make_in_worker, *args)
+    return VecMonitor(SubprocVecEnv([in_worker] * n_envs, start_method="spawn"))
 
 
 def training_vec_env(hyperparams: Mapping[str, Any]) -> Any:

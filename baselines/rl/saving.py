@@ -27,12 +27,15 @@ __all__ = [
     "MODEL_FILE",
     "STATE_FILE",
     "CHECKPOINT_PREFIX",
+    "checkpoint_path",
     "checkpoints",
     "file_sha256",
     "final_model_intact",
     "latest_checkpoint",
+    "prune_checkpoints",
     "publish_final",
     "read_state",
+    "save_checkpoint",
     "save_model",
     "write_state",
 ]
@@ -87,20 +90,50 @@ def final_model_intact(out_dir: str | os.PathLike[str]) -> int | None:
     return steps
 
 
-def latest_checkpoint(out_dir: str | os.PathLike[str]) -> tuple[int, Path] | None:
+def latest_checkpoint(
+    out_dir: str | os.PathLike[str], replay_buffer: bool = False
+) -> tuple[int, Path] | None:
     """``(env steps, path)`` of the newest complete saved state in ``out_dir``, or None.
 
     Candidates are the checkpoints that have their statistics (written after the model)
     and the final ``model.zip`` if :func:`final_model_intact`; the final model wins a tie.
+    With ``replay_buffer`` (an off-policy run that saves its buffer) only the states whose
+    replay buffer is saved beside them (:func:`~baselines.rl.policy.replay_buffer_path`)
+    count: a state without its buffer is not the state the run was in.
     """
     found = [(steps, 0, path) for steps, path in checkpoints(Path(out_dir) / CHECKPOINT_DIR)]
     final = final_model_intact(out_dir)
     if final is not None:
         found.append((final, 1, Path(out_dir) / MODEL_FILE))
+    if replay_buffer:
+        found = [entry for entry in found if replay_buffer_path(entry[2]).is_file()]
     if not found:
         return None
     steps, _, path = max(found)
     return steps, path
+
+
+def checkpoint_path(folder: Path, steps: int) -> Path:
+    """The checkpoint of ``steps`` env steps in ``folder``: ``model_<steps>_steps.zip``."""
+    return folder / f"{CHECKPOINT_PREFIX}_{steps}_steps.zip"
+
+
+def save_checkpoint(model: Any, folder: Path, keep: int, replay_buffer: bool = False) -> Path:
+    """Save ``model`` as ``folder``'s checkpoint of its step count (:func:`save_model`), then keep the newest ``keep``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = save_model(model, checkpoint_path(folder, int(model.num_timesteps)), replay_buffer)
+    prune_checkpoints(folder, keep)
+    return path
+
+
+def prune_checkpoints(folder: Path, keep: int) -> None:
+    """Delete all but the newest ``keep`` checkpoints in ``folder``, and every replay buffer but the newest's (they are large)."""
+    kept = checkpoints(folder)
+    for _, old in kept[:-keep]:
+        stats_path(old).unlink(missing_ok=True)  # statistics first: a model without them is ignored
+        old.unlink(missing_ok=True)
+    for _, old in kept[:-1]:
+        replay_buffer_path(old).unlink(missing_ok=True)
 
 
 def save_model(model: Any, path: str | os.PathLike[str], replay_buffer: bool = False) -> Path:

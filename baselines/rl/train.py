@@ -34,7 +34,12 @@ checkpoint only if its statistics (written after it) exist. ``resume=True`` cont
 the newest complete state (the final model or a checkpoint), or starts over when a run was
 stopped before its first checkpoint; model, optimiser, step count and normalisation
 statistics (and SAC's replay buffer, when saved) are restored, the envs start fresh
-episodes. An interruption (Ctrl-C, SIGTERM) saves a checkpoint of the current state first.
+episodes. Every state is saved at a rollout start (the last update done, the step count
+that of the transitions stored), and the final model is a copy of the newest checkpoint,
+so an off-policy run always resumes a state together with its replay buffer, and never
+from one without it (it refuses instead). An interruption (Ctrl-C, SIGTERM) takes effect
+at the next rollout start and saves a checkpoint of that state first. Everything a
+resume reads is in the run directory: a copy of it, elsewhere, resumes as well.
 """
 
 from __future__ import annotations
@@ -64,16 +69,17 @@ from baselines.rl.saving import (
     CHECKPOINT_DIR,
     MODEL_FILE,
     STATE_FILE,
+    final_model_intact,
     latest_checkpoint,
     publish_final,
     read_state,
+    save_checkpoint,
     save_model,
     write_state,
 )
 from toolreach_env.benchmark.files import (
     DirectoryLocked,
     directory_lock,
-    raise_on_signals,
     shield_signals,
     write_atomic,
 )
@@ -217,17 +223,23 @@ def build_model(
         ) from exc
 
 
-def _restore_replay_buffer(model: Any, start: Path) -> None:
-    """Load the replay buffer saved beside ``start`` into an off-policy ``model``; without one, refill it."""
+def _restore_replay_buffer(model: Any, start: Path, saved: bool) -> None:
+    """Load the replay buffer saved beside ``start`` into an off-policy ``model`` (``saved``: the run saves it).
+
+    :meth:`Experiment.starting_state` chose ``start`` for having its buffer. A run that does
+    not save its buffer (``save_replay_buffer: false``, chosen in its config) refills an
+    empty one for ``learning_starts`` steps before its updates resume.
+    """
     if not hasattr(model, "load_replay_buffer"):
         return
-    # KNOWN BUG (a later issue): model.zip wins a step tie with its checkpoint (SIGTERM) and has no buffer
-    buffer = replay_buffer_path(start)
-    if buffer.is_file():
-        model.load_replay_buffer(buffer)
+    if saved:
+        model.load_replay_buffer(replay_buffer_path(start))
     else:
-        # no saved buffer: refill it for learning_starts steps before updates resume
         model.learning_starts = int(model.num_timesteps) + int(model.learning_starts)
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 def _system_info() -> dict[str, str]:
@@ -415,6 +427,9 @@ class Experiment:
 
     def _run_locked(self) -> TrainResult:
         start = self.starting_state()
+        final = final_model_intact(self.out_dir) if self.resume else None
+        if final is not None and final >= self.timesteps:
+            return TrainResult(self.out_dir, self.out_dir / MODEL_FILE, final, 0, 0.0, float("nan"))
         if start is not None and start[0] >= self.timesteps:
             return self._already_trained(*start)
         model = self.setup(start)
@@ -433,10 +448,13 @@ class Experiment:
         Without ``resume`` the directory must hold nothing but the lock note; with it, the
         newest complete state of :func:`~baselines.rl.saving.latest_checkpoint`, after the
         stored configuration was compared with :attr:`record` (a run stopped before writing
-        its config has nothing to compare with: it starts over).
+        its config has nothing to compare with: it starts over). An off-policy run that saves
+        its replay buffer continues only from a state whose buffer is saved beside it: the
+        newest such state (a line says so if a newer one without its buffer is passed over).
 
         Raises:
             HyperparameterError: files without ``resume``, or another configuration.
+            OutDirError: an off-policy run whose saved states all lack their replay buffer.
         """
         out = self.out_dir
         if not self.resume:
@@ -450,7 +468,32 @@ class Experiment:
         checkpoint = latest_checkpoint(out)
         if checkpoint is not None or (out / CONFIG_FILE).is_file():
             _check_resumable(out, self.record)
-        return checkpoint
+        if checkpoint is None or not self._keeps_buffer:
+            return checkpoint
+        buffered = latest_checkpoint(out, replay_buffer=True)
+        if buffered is None and checkpoint[0] < self.timesteps:
+            raise OutDirError(
+                out,
+                "{resume}: "
+                + _literal(
+                    f"{self.algo.upper()} continues only with its replay buffer, and no saved state of"
+                    f" {out} has one ({checkpoint[1].name} at {checkpoint[0]} env steps is the newest)"
+                )
+                + "; train a new run into another {option}",
+            )
+        if buffered is not None and buffered[0] < checkpoint[0]:
+            (self.log or _stderr)(
+                f"resume: {checkpoint[1].name} at {checkpoint[0]} env steps has no replay buffer;"
+                f" continuing from {buffered[1].name} at {buffered[0]}, the newest state saved with it"
+            )
+        return buffered
+
+    @property
+    def _keeps_buffer(self) -> bool:
+        """The algorithm has a replay buffer and the run saves it with every state."""
+        return bool(self.hyperparams["save_replay_buffer"]) and hasattr(
+            algo_class(self.algo), "load_replay_buffer"
+        )
 
     def _already_trained(self, steps: int, path: Path) -> TrainResult:
         """A run at its budget: nothing is trained; a missing or damaged final model is republished from ``path``."""
@@ -504,7 +547,7 @@ class Experiment:
         except Exception:
             venv.close()
             raise
-        _restore_replay_buffer(model, path)
+        _restore_replay_buffer(model, path, self._keeps_buffer)
         model.set_random_seed(self.seed + 7919 * (steps_done // 1000 + 1))  # fresh episodes
         return model
 
@@ -513,22 +556,30 @@ class Experiment:
         return str(self.out_dir / TB_DIR)
 
     def learn(self, model: Any) -> Session:
-        """Train ``model`` up to the budget with :meth:`callbacks`; Ctrl-C or SIGTERM ends the session early."""
+        """Train ``model`` up to the budget with :meth:`callbacks`; Ctrl-C or SIGTERM ends the session early.
+
+        A signal takes effect at the next rollout start (:class:`~baselines.rl.callbacks.StopWhenAsked`:
+        the current rollout, its update and an evaluation in progress finish first), so the
+        state saved is whole and a resumed run continues it exactly.
+        """
+        from stable_baselines3.common.callbacks import CallbackList
+
+        from baselines.rl.callbacks import StopRequested, StopWhenAsked
+
         before = int(model.num_timesteps)
         began = time.perf_counter()
-        callback = self.callbacks()
         interrupted = False
-        with raise_on_signals(lambda signum: KeyboardInterrupt()):
+        with shield_signals() as caught:
             try:
                 if self.timesteps > before:
                     model.learn(
                         total_timesteps=self.timesteps - before,
-                        callback=callback,
+                        callback=CallbackList([StopWhenAsked(caught), self.callbacks()]),
                         tb_log_name=TB_LOG_NAME,
                         reset_num_timesteps=False,
                         progress_bar=False,
                     )
-            except KeyboardInterrupt:
+            except StopRequested:
                 interrupted = True
         wall = time.perf_counter() - began
         steps = int(model.num_timesteps)
@@ -540,6 +591,7 @@ class Experiment:
 
         from baselines.rl.callbacks import (
             AtRolloutEnd,
+            AtRolloutStart,
             LearningCurve,
             ProgressReport,
             ProtocolEvaluation,
@@ -561,9 +613,9 @@ class Experiment:
             )
             callbacks.append(AtRolloutEnd(hp["eval_freq"], evaluation))
         saving = RotatingCheckpoints(
-            out / CHECKPOINT_DIR, hp["keep_checkpoints"], hp["save_replay_buffer"], self._record_checkpoint
+            out / CHECKPOINT_DIR, hp["keep_checkpoints"], self._keeps_buffer, self._record_checkpoint
         )
-        callbacks.append(AtRolloutEnd(hp["checkpoint_freq"], saving))
+        callbacks.append(AtRolloutStart(hp["checkpoint_freq"], saving))
         callbacks.append(ProgressReport(self.timesteps, self.progress, self.log))
         return CallbackList(callbacks)
 
@@ -571,32 +623,28 @@ class Experiment:
         write_state(self.out_dir, {"checkpoint_timesteps": steps, "budget": self.timesteps})
 
     def save(self, model: Any, session: Session) -> None:
-        """Publish ``model`` as the final model, then ``train_state.json`` with ``session`` appended.
+        """Save ``model`` as the checkpoint of its step count, publish it as the final model, then ``train_state.json``.
 
-        A second Ctrl-C or SIGTERM waits for the save. An interrupted session is saved as a
-        checkpoint first and published from it (``model.zip`` is always the newest state:
-        it evaluates, and resumes on its own).
+        ``model.zip`` is always a copy of the newest checkpoint, whose replay buffer (of an
+        off-policy run that saves it) is beside it: it evaluates, and the run resumes from
+        its checkpoint with the buffer. A second Ctrl-C or SIGTERM waits for the save.
 
         Raises:
             TrainingInterrupted: ``session`` was interrupted (after its state is saved).
         """
-        out = self.out_dir
+        out, steps = self.out_dir, session.num_timesteps
         state = session.state(self.timesteps)
         sessions = [*read_state(out).get("sessions", []), state]
-        if not session.interrupted:
-            with shield_signals():
-                publish_final(out, None, model, {**state, "sessions": sessions})
-            return
-        steps = session.num_timesteps
         with shield_signals():
-            path = out / CHECKPOINT_DIR / f"model_{steps}_steps.zip"
-            path.parent.mkdir(exist_ok=True)
-            save_model(model, path, replay_buffer=bool(self.hyperparams["save_replay_buffer"]))
+            path = save_checkpoint(
+                model, out / CHECKPOINT_DIR, self.hyperparams["keep_checkpoints"], self._keeps_buffer
+            )
             publish_final(out, path, None, {**state, "checkpoint_timesteps": steps, "sessions": sessions})
-        raise TrainingInterrupted(
-            f"training interrupted at {steps} of {self.timesteps} env steps; the state is saved"
-            f" ({out / MODEL_FILE} and {path.parent}), continue with --resume (same --out {str(out)!r})"
-        )
+        if session.interrupted:
+            raise TrainingInterrupted(
+                f"training interrupted at {steps} of {self.timesteps} env steps; the state is saved"
+                f" ({out / MODEL_FILE} and {path.parent}), continue with --resume (same --out {str(out)!r})"
+            )
 
 
 def train(
