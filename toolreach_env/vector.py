@@ -62,7 +62,15 @@ from toolreach_env.physics import (
     scene_from_start,
 )
 
-__all__ = ["BatchedScenes", "SingleView", "ToolReachVectorEnv", "scene_from_start", "speed_options"]
+__all__ = [
+    "BatchedScenes",
+    "SingleView",
+    "ToolReachVectorEnv",
+    "check_zero_fraction",
+    "draw_speed_level",
+    "scene_from_start",
+    "speed_options",
+]
 
 _FIELDS = (
     pymunk.batch.BodyFields.BODY_ID
@@ -84,6 +92,31 @@ def speed_options(condition: str, level: int) -> dict[str, float]:
     if ball_moves:
         options["ball_speed"] = float(level)
     return options
+
+
+def draw_speed_level(rng: np.random.Generator, levels: int, zero_fraction: float | None = None) -> int:
+    """A protocol speed level in ``0 .. levels - 1`` drawn with ``rng``.
+
+    Uniform (one ``rng.integers(levels)``) when ``zero_fraction`` is None; else 0 with
+    probability ``zero_fraction`` and uniform in ``1 .. levels - 1`` otherwise (speed 0
+    oversampled for training).
+    """
+    if zero_fraction is None:
+        return int(rng.integers(levels))
+    if levels == 1 or rng.random() < zero_fraction:
+        return 0
+    return int(rng.integers(1, levels))
+
+
+def check_zero_fraction(value: Any, speed_levels: int | None) -> float | None:
+    """``value`` as a fraction in [0, 1] (or None); it needs ``speed_levels``: ValueError naming it otherwise."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 <= value <= 1.0:
+        raise ValueError(f"speed_zero_fraction={value!r} is invalid: expected a number in [0, 1] or None")
+    if speed_levels is None:
+        raise ValueError("speed_zero_fraction needs speed_levels (the protocol's speed levels to draw from)")
+    return float(value)
 
 
 class BatchedScenes:
@@ -351,6 +384,9 @@ class ToolReachVectorEnv(VectorEnv):
             an integer speed uniform in ``0 .. speed_levels - 1`` px/step (the benchmark
             protocol's levels; 0 starts them within reach), drawn by the condition's
             generator; None (default) leaves the env's own speed draw.
+        speed_zero_fraction: with ``speed_levels``, the fraction of episodes at speed 0,
+            the others uniform over the other levels (:func:`draw_speed_level`); None
+            (default): every level equally likely.
         mix_single: draw the condition through the mixing generator even for one condition
             (as the RL baselines' mixed-condition env always does); default False: a single
             condition's sub-env is seeded directly, as a lone ``ToolReachEnv``.
@@ -373,6 +409,7 @@ class ToolReachVectorEnv(VectorEnv):
         max_episode_steps: int | None = MAX_EPISODE_STEPS,
         autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
         speed_levels: int | None = None,
+        speed_zero_fraction: float | None = None,
         mix_single: bool = False,
         **env_kwargs: Any,
     ) -> None:
@@ -384,6 +421,7 @@ class ToolReachVectorEnv(VectorEnv):
         self.autoreset_mode = _autoreset_mode(autoreset_mode)
         self.max_episode_steps = _positive_int("max_episode_steps", max_episode_steps)
         self._speed_levels = _positive_int("speed_levels", speed_levels)
+        self._zero_fraction = check_zero_fraction(speed_zero_fraction, self._speed_levels)
         self._mix_single = bool(mix_single)
         self.num_envs = n
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
@@ -506,7 +544,8 @@ class ToolReachVectorEnv(VectorEnv):
         env = self._templates[i][active]
         gym.Env.reset(env, seed=sub_seed)  # seeds the template's np_random as ToolReachEnv.reset does
         if self._speed_levels is not None and not options:
-            options = speed_options(self.conditions[active], int(env.np_random.integers(self._speed_levels)))
+            level = draw_speed_level(env.np_random, self._speed_levels, self._zero_fraction)
+            options = speed_options(self.conditions[active], level)
         start = env.start_state(options or {})
         self._starts[i] = start
         self._active[i] = active
