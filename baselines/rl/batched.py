@@ -33,6 +33,8 @@ class BatchedVecEnv(VecEnv):
         seed_transform: ``seed(s)`` seeds sub-env ``i`` with ``seed_transform(s + i)``
             (training passes :func:`~baselines.rl.envs.training_seed`, as its subprocess
             workers' :class:`~baselines.rl.envs.MixedConditionEnv` applies it).
+        speed_zero_fraction: with ``speed_levels``, the fraction of episodes at speed 0
+            (the others uniform over the other levels); None: every level equally likely.
     """
 
     def __init__(
@@ -43,6 +45,7 @@ class BatchedVecEnv(VecEnv):
         max_episode_steps: int = MAX_EPISODE_STEPS,
         speed_levels: int | None = None,
         seed_transform: Callable[[int], int] | None = None,
+        speed_zero_fraction: float | None = None,
     ) -> None:
         kwargs = {k: v for k, v in dict(env_kwargs or {}).items() if k != "obs_mode"}
         self.venv = ToolReachVectorEnv(
@@ -50,6 +53,7 @@ class BatchedVecEnv(VecEnv):
             tuple(conditions),
             max_episode_steps=max_episode_steps,
             speed_levels=speed_levels,
+            speed_zero_fraction=speed_zero_fraction,
             mix_single=True,
             obs_mode="vector",
             **kwargs,

@@ -4,7 +4,12 @@ One model is trained for the whole benchmark: each episode draws its condition f
 ``conditions`` hyperparameter (by default the paper's three) and, with ``speed_levels``
 (default 9), a moving object's speed like the benchmark's protocol does, an integer
 uniform in 0..8 px/step (0 included: the object then starts within reach, as in the
-protocol's speed-0 trials), so the same model is evaluated on every condition. Training
+protocol's speed-0 trials), so the same model is evaluated on every condition. A training
+variant (the evaluation is unchanged: it always runs the protocol's trials) may shorten
+the training episodes (``max_episode_steps``: the time-limit truncation is flagged as
+``TimeLimit.truncated``, so SB3 bootstraps it rather than treating it as an end) and
+oversample speed 0 (``speed_zero_fraction``: that fraction of the episodes at speed 0, the
+others uniform over 1..8); the defaults are the protocol's 3000 steps and uniform levels. Training
 episodes are drawn from generators seeded through :func:`training_seed`, a stream of its
 own, disjoint from the benchmark's trial seeds. :func:`make_training_vec_env` (or
 :func:`training_vec_env`, from a hyperparameter section) builds what the algorithm steps:
@@ -25,7 +30,7 @@ import numpy as np
 
 from toolreach_env.conditions import BENCHMARK_CONDITIONS
 from toolreach_env.env import ToolReachEnv
-from toolreach_env.vector import speed_options
+from toolreach_env.vector import check_zero_fraction, draw_speed_level, speed_options
 
 __all__ = [
     "ENV_ID",
@@ -63,6 +68,11 @@ class MixedConditionEnv(gym.Env):
         speed_levels: if set, each episode's moving objects move at an integer speed
             uniform in ``0 .. speed_levels - 1`` px/step (the protocol's levels), drawn by
             the condition's env; None leaves the env's own speed draw.
+        speed_zero_fraction: with ``speed_levels``, the fraction of episodes at speed 0,
+            the others uniform over ``1 .. speed_levels - 1``; None: all levels equally likely.
+
+    Raises:
+        ValueError: ``speed_zero_fraction`` outside [0, 1], or without ``speed_levels``.
     """
 
     metadata = ToolReachEnv.metadata
@@ -72,9 +82,11 @@ class MixedConditionEnv(gym.Env):
         conditions: Sequence[str] = BENCHMARK_CONDITIONS,
         env_kwargs: Mapping[str, Any] | None = None,
         speed_levels: int | None = None,
+        speed_zero_fraction: float | None = None,
     ) -> None:
         kwargs = dict(env_kwargs or {})
         self._speed_levels = speed_levels
+        self._zero_fraction = check_zero_fraction(speed_zero_fraction, speed_levels)
         self._conditions = tuple(conditions)
         self._envs = [ToolReachEnv(condition=c, obs_mode="vector", **kwargs) for c in self._conditions]
         self._seeded = [False] * len(self._envs)
@@ -98,7 +110,8 @@ class MixedConditionEnv(gym.Env):
             if sub_seed is not None:
                 gym.Env.reset(env, seed=sub_seed)
                 sub_seed = None
-            options = speed_options(condition, int(env.np_random.integers(self._speed_levels)))
+            level = draw_speed_level(env.np_random, self._speed_levels, self._zero_fraction)
+            options = speed_options(condition, level)
         obs, info = env.reset(seed=sub_seed, options=options)
         return obs, {**info, "condition": condition}
 
@@ -115,12 +128,13 @@ def make_training_env(
     env_kwargs: Mapping[str, Any],
     max_episode_steps: int,
     speed_levels: int | None = None,
+    speed_zero_fraction: float | None = None,
 ) -> gym.Env:
     """One training env, built in its (fresh) worker process: one torch thread per process."""
     import torch
 
     torch.set_num_threads(1)
-    env = MixedConditionEnv(tuple(conditions), dict(env_kwargs), speed_levels)
+    env = MixedConditionEnv(tuple(conditions), dict(env_kwargs), speed_levels, speed_zero_fraction)
     return gym.wrappers.TimeLimit(env, max_episode_steps=max_episode_steps)
 
 
@@ -144,11 +158,15 @@ def make_training_vec_env(
     max_episode_steps: int,
     speed_levels: int | None = None,
     vec_env: str = "batched",
+    speed_zero_fraction: float | None = None,
 ) -> Any:
     """``VecMonitor`` over ``n_envs`` training envs: batched in one process, or ``SubprocVecEnv`` workers.
 
+    Episodes are truncated after ``max_episode_steps`` env steps, flagged in the step's
+    info as ``TimeLimit.truncated`` (with ``terminal_observation``), which SB3 bootstraps.
+
     Raises:
-        ValueError: ``vec_env`` is not one of :data:`VEC_ENVS`.
+        ValueError: ``vec_env`` is not one of :data:`VEC_ENVS`, or a bad ``speed_zero_fraction``.
     """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
@@ -156,12 +174,18 @@ def make_training_vec_env(
         from baselines.rl.batched import BatchedVecEnv
 
         batched = BatchedVecEnv(
-            n_envs, tuple(conditions), dict(env_kwargs), max_episode_steps, speed_levels, training_seed
+            n_envs,
+            tuple(conditions),
+            dict(env_kwargs),
+            max_episode_steps,
+            speed_levels,
+            training_seed,
+            speed_zero_fraction,
         )
         return VecMonitor(batched)
     if vec_env != "subproc":
         raise ValueError(f"vec_env={vec_env!r} is invalid: expected one of {', '.join(VEC_ENVS)}")
-    args = (tuple(conditions), dict(env_kwargs), max_episode_steps, speed_levels)
+    args = (tuple(conditions), dict(env_kwargs), max_episode_steps, speed_levels, speed_zero_fraction)
     if n_envs == 1:
         return VecMonitor(DummyVecEnv([functools.partial(make_training_env, *args)]))
     in_worker = functools.partial(_make_in_worker, *args)
@@ -177,4 +201,5 @@ def training_vec_env(hyperparams: Mapping[str, Any]) -> Any:
         hyperparams["max_episode_steps"],
         hyperparams["speed_levels"],
         hyperparams["vec_env"],
+        hyperparams.get("speed_zero_fraction"),
     )

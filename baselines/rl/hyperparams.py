@@ -31,6 +31,7 @@ from toolreach_env.env import ToolReachEnv
 
 __all__ = [
     "SET_BY_TRAINING",
+    "TRAINING_DEFAULTS",
     "TRAINING_KEYS",
     "HyperparameterError",
     "algo_kwargs",
@@ -123,6 +124,14 @@ def _speed_levels(name: str, value: Any) -> int | None:
     return None if value is None else _positive_count(name, value)
 
 
+def _fraction(name: str, value: Any) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0.0 <= value <= 1.0:
+        raise HyperparameterError(f"{name}={value!r} is invalid: expected a number in [0, 1] or null")
+    return float(value)
+
+
 TRAINING_KEYS: Mapping[str, tuple[Callable[[str, Any], Any], str]] = {
     "n_timesteps": (_positive_count, "env-step budget (toolreach train --timesteps overrides it)"),
     "n_envs": (_positive_count, "scenes stepped at once (batched) or worker processes (subproc)"),
@@ -134,10 +143,19 @@ TRAINING_KEYS: Mapping[str, tuple[Callable[[str, Any], Any], str]] = {
         _speed_levels,
         "moving objects move at an integer speed uniform in 0..speed_levels-1 px/step (null: uniform in [0, 8])",
     ),
+    "speed_zero_fraction": (
+        _fraction,
+        "training variant: the fraction of episodes whose moving objects have speed 0, the others"
+        " uniform over 1..speed_levels-1 (null: every level equally likely; needs speed_levels)",
+    ),
     "normalize": (_normalize, "VecNormalize: true, false, or its keyword arguments"),
     "conditions": (_conditions, "conditions each training episode draws from, uniformly"),
     "env_kwargs": (_env_kwargs, "extra ToolReachEnv arguments (obs_mode is always 'vector')"),
-    "max_episode_steps": (_positive_count, "env steps per training episode"),
+    "max_episode_steps": (
+        _positive_count,
+        "env steps per training episode (the protocol's trials are 3000; a shorter training episode"
+        " is truncated, flagged TimeLimit.truncated, which SB3 bootstraps; the evaluation is unchanged)",
+    ),
     "checkpoint_freq": (_positive_count, "env steps between checkpoints (at the next rollout end)"),
     "keep_checkpoints": (_positive_count, "how many of the newest checkpoints are kept"),
     "eval_freq": (check_non_negative_int, "env steps between protocol evaluations (0 = none)"),
@@ -150,7 +168,9 @@ TRAINING_KEYS: Mapping[str, tuple[Callable[[str, Any], Any], str]] = {
     "curve_freq": (_positive_count, "env steps between lines of curve.jsonl (at the next rollout end)"),
     "save_replay_buffer": (_bool, "checkpoints of an off-policy algorithm include its replay buffer"),
 }
-"""The keys of a section that are not SB3 arguments: name -> (check, meaning). All required."""
+"""The keys of a section that are not SB3 arguments: name -> (check, meaning). All required but :data:`TRAINING_DEFAULTS`."""
+TRAINING_DEFAULTS: Mapping[str, Any] = {"speed_zero_fraction": None}
+"""Training keys a section may omit, and the value it then has (today's training, unchanged)."""
 
 
 def _parameters(cls: Any, exclude: tuple[str, ...] = ()) -> list[str]:
@@ -185,12 +205,16 @@ def _check_known(algo: str, keys: Any, where: str) -> None:
 def _check(algo: str, section: Mapping[str, Any], where: str) -> dict[str, Any]:
     cls = algo_class(algo)
     _check_known(algo, section, where)
-    missing = [key for key in TRAINING_KEYS if key not in section]
+    missing = [key for key in TRAINING_KEYS if key not in section and key not in TRAINING_DEFAULTS]
     if missing:
         raise HyperparameterError(f"{where}: missing training key(s) {missing}; see {hyperparams_path(algo)}")
     checked = dict(section)
     for key, (check, _) in TRAINING_KEYS.items():
-        checked[key] = check(key, section[key])
+        checked[key] = check(key, section.get(key, TRAINING_DEFAULTS.get(key)))
+    if checked["speed_zero_fraction"] is not None and checked["speed_levels"] is None:
+        raise HyperparameterError(
+            f"{where}: speed_zero_fraction needs speed_levels (the protocol's speed levels, e.g. 9)"
+        )
     policy_kwargs = section.get("policy_kwargs") or {}
     if not isinstance(policy_kwargs, Mapping):
         raise HyperparameterError(f"{where}: policy_kwargs must be a mapping, got {policy_kwargs!r}")

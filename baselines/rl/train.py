@@ -58,6 +58,7 @@ from typing import Any
 from baselines.rl.algos import algo_class
 from baselines.rl.envs import ENV_ID, training_vec_env
 from baselines.rl.hyperparams import (
+    TRAINING_DEFAULTS,
     HyperparameterError,
     algo_kwargs,
     check_non_negative_int,
@@ -306,10 +307,16 @@ def _stored_config(out: Path) -> Mapping[str, Any]:
 
 
 def _comparable(config: Mapping[str, Any]) -> Any:
-    """What must not change between sessions: the :data:`_RESUME_KEYS` without :data:`_FREE_ON_RESUME`."""
+    """What must not change between sessions: the :data:`_RESUME_KEYS` without :data:`_FREE_ON_RESUME`.
+
+    A training key at its :data:`~baselines.rl.hyperparams.TRAINING_DEFAULTS` value counts as
+    absent (a run from before the key existed trained with that value).
+    """
     subset = {k: config.get(k) for k in _RESUME_KEYS}
     subset["hyperparams"] = {
-        k: v for k, v in dict(subset["hyperparams"] or {}).items() if k not in _FREE_ON_RESUME
+        k: v
+        for k, v in dict(subset["hyperparams"] or {}).items()
+        if k not in _FREE_ON_RESUME and not (k in TRAINING_DEFAULTS and v == TRAINING_DEFAULTS[k])
     }
     return json.loads(json.dumps(subset))
 

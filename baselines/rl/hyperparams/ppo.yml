@@ -18,7 +18,11 @@ ToolReachMixed-v0:
   conditions: [moving_tool, moving_ball, moving_both]
   speed_levels: 9
   env_kwargs: {}            # extra ToolReachEnv arguments (obs_mode is always "vector")
-  max_episode_steps: 3000   # env steps per training episode (the protocol's trial length)
+  max_episode_steps: 3000   # env steps per training episode (the protocol's trial length); shorter
+                            # episodes (e.g. 1000) are truncated, flagged, and bootstrapped
+  speed_zero_fraction: null # training variant: fraction of episodes at speed 0, e.g. 0.33 (the others
+                            # uniform over 1..8); null: all 9 levels equally likely. The evaluation
+                            # always runs the protocol's trials.
   checkpoint_freq: 100000   # env steps between checkpoints (at the next rollout end)
   keep_checkpoints: 2
   save_replay_buffer: false # (off-policy algorithms only)

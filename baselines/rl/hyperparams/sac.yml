@@ -13,7 +13,8 @@ ToolReachMixed-v0:
   conditions: [moving_tool, moving_ball, moving_both]
   speed_levels: 9
   env_kwargs: {}
-  max_episode_steps: 3000
+  max_episode_steps: 3000   # as for PPO: e.g. 1000 for shorter (truncated, bootstrapped) episodes
+  speed_zero_fraction: null # as for PPO: e.g. 0.33 oversamples speed 0; null: uniform levels
   checkpoint_freq: 100000
   keep_checkpoints: 2
   save_replay_buffer: true  # the newest checkpoint keeps the buffer (~92 MB at 300k transitions)
