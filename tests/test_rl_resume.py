@@ -103,8 +103,8 @@ class Observed(train.Experiment):
         }
         return model
 
-    def callbacks(self) -> Any:
-        watched = super().callbacks()
+    def callbacks(self, stop_requests: list[int] | None = None) -> Any:
+        watched = super().callbacks(stop_requests)
         return watched if self.stop_at is None else CallbackList([watched, _SigtermAt(self.stop_at)])
 
     def save(self, model: Any, session: train.Session) -> None:
@@ -118,7 +118,8 @@ class Observed(train.Experiment):
 
 def _run(out: Path, budget: int, **options: Any) -> dict[str, Any]:
     """What :class:`Observed` saw of one session in ``out`` (interrupted or not), random actions counted."""
-    experiment = Observed("sac", _sac(), out, budget, seed=0, **options)
+    options.setdefault("hyperparams", _sac())
+    experiment = Observed("sac", out_dir=out, timesteps=budget, seed=0, **options)
     seen = experiment.seen
     seen["random_actions"] = 0
     sample = gym.spaces.Box.sample
@@ -201,6 +202,11 @@ def test_resuming_sac_states_that_all_lack_their_replay_buffer_is_refused_in_one
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "only with its replay buffer" in err and "--out" in err
     assert sorted(p.name for p in out.rglob("*")) == before
+    # the way out it names: an empty buffer, explicitly, refilled for learning_starts steps
+    refilled = _run(out, 256, resume=True, hyperparams=_sac(save_replay_buffer=False))
+    assert refilled["start"]["num_timesteps"] == 128 and refilled["start"]["buffer"]["pos"] == 0
+    assert refilled["start"]["learning_starts"] == 128 + LEARNING_STARTS
+    assert refilled["random_actions"] == LEARNING_STARTS
 
 
 def test_a_newer_sac_state_without_its_buffer_is_passed_over_for_the_newest_one_with_it(
@@ -219,3 +225,27 @@ def test_a_newer_sac_state_without_its_buffer_is_passed_over_for_the_newest_one_
     assert resumed["start"]["buffer"]["pos"] == 128 < first["end"]["buffer"]["pos"]
     assert len(lines) == 1 and "at 256 env steps has no replay buffer" in lines[0]
     assert "continuing from model_128_steps.zip" in lines[0]
+
+
+def test_a_signal_during_a_training_evaluation_stops_at_the_next_rollout_start_with_the_state_saved(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from baselines.rl import callbacks
+    from toolreach_env.benchmark.errors import RunInterrupted
+
+    real, calls = callbacks.evaluate_on_trials, []
+
+    def interrupted_second(*args: Any, **kwargs: Any) -> Any:
+        calls.append(1)
+        if len(calls) == 2:  # what the runner raises when a signal reaches it mid-evaluation
+            raise RunInterrupted("interrupted by signal 15")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(callbacks, "evaluate_on_trials", interrupted_second)
+    out, evaluated = tmp_path / "run", _sac(eval_freq=64, eval_trials=1, eval_steps=5)
+    stopped = _run(out, BUDGET, hyperparams=evaluated)
+    assert stopped["interrupted"] and stopped["end"]["num_timesteps"] == 128
+    assert [json.loads(line)["steps"] for line in (out / "eval.jsonl").read_text().splitlines()] == [64]
+    resumed = _run(out, 192, resume=True, hyperparams=evaluated)
+    _assert_same_buffer(resumed["start"]["buffer"], stopped["end"]["buffer"])
+    assert resumed["end"]["n_updates"] == 192 - LEARNING_STARTS

@@ -200,7 +200,10 @@ class ProtocolEvaluation(BaseCallback):
     """At each call, :func:`evaluate_on_trials` with the live model: one line in ``path``, ``eval/*`` in TensorBoard.
 
     Meant as the child of :class:`AtRolloutEnd`. The observations are normalised with the
-    training env's current statistics.
+    training env's current statistics. A signal during the evaluation (the runner's own
+    handler turns it into ``RunInterrupted``) abandons it, no line written, and is appended
+    to ``stop_requests`` (the list :class:`StopWhenAsked` watches): training stops at the
+    next rollout start.
     """
 
     def __init__(
@@ -211,9 +214,11 @@ class ProtocolEvaluation(BaseCallback):
         n_trials: int,
         n_steps: int,
         seed: int,
+        stop_requests: list[int] | None = None,
     ) -> None:
         super().__init__()
         self.path = path
+        self.stop_requests = stop_requests
         self.trials: dict[str, Any] = {
             "conditions": tuple(conditions),
             "env_kwargs": dict(env_kwargs),
@@ -223,8 +228,16 @@ class ProtocolEvaluation(BaseCallback):
         }
 
     def _on_step(self) -> bool:
+        from toolreach_env.benchmark.errors import RunInterrupted
+
         normalizer = ObsNormalizer.from_vec_normalize(self.model.get_env())
-        result = evaluate_on_trials(self.model, normalizer, **self.trials)
+        try:
+            result = evaluate_on_trials(self.model, normalizer, **self.trials)
+        except RunInterrupted:
+            if self.stop_requests is None:
+                raise
+            self.stop_requests.append(0)  # the signal's number is the runner's to report
+            return True
         for key, value in result.items():
             if value is not None:
                 self.logger.record(f"eval/{key}", value)

@@ -112,7 +112,8 @@ LOCK_FILE = "train.lock"
 TB_DIR = "tb"
 TB_LOG_NAME = "session"
 _RESUME_KEYS = ("algo", "env", "seed", "hyperparams")
-_FREE_ON_RESUME = ("n_timesteps", "vec_env")  # may change between sessions
+# may change between sessions (save_replay_buffer false: an explicit refill of an empty buffer)
+_FREE_ON_RESUME = ("n_timesteps", "vec_env", "save_replay_buffer")
 
 
 class TrainingInterrupted(RuntimeError):
@@ -400,7 +401,7 @@ class Experiment:
 
     @property
     def record(self) -> dict[str, Any]:
-        """What identifies the run in ``config.yaml`` (a resume must match it but for the budget and ``vec_env``)."""
+        """What identifies the run in ``config.yaml`` (a resume must match it but for :data:`_FREE_ON_RESUME`)."""
         return {
             "algo": self.algo,
             "env": ENV_ID,
@@ -486,7 +487,8 @@ class Experiment:
                     f"{self.algo.upper()} continues only with its replay buffer, and no saved state of"
                     f" {out} has one ({checkpoint[1].name} at {checkpoint[0]} env steps is the newest)"
                 )
-                + "; train a new run into another {option}",
+                + "; set save_replay_buffer to false to continue with an empty buffer (refilled for"
+                " learning_starts steps), or train a new run into another {option}",
             )
         if buffered is not None and buffered[0] < checkpoint[0]:
             (self.log or _stderr)(
@@ -581,7 +583,7 @@ class Experiment:
                 if self.timesteps > before:
                     model.learn(
                         total_timesteps=self.timesteps - before,
-                        callback=CallbackList([StopWhenAsked(caught), self.callbacks()]),
+                        callback=CallbackList([StopWhenAsked(caught), self.callbacks(caught)]),
                         tb_log_name=TB_LOG_NAME,
                         reset_num_timesteps=False,
                         progress_bar=False,
@@ -592,8 +594,12 @@ class Experiment:
         steps = int(model.num_timesteps)
         return Session(steps, steps - before, wall, time.strftime("%Y-%m-%dT%H:%M:%S"), interrupted)
 
-    def callbacks(self) -> Any:
-        """One SB3 ``CallbackList``: learning curve, evaluations and checkpoints at rollout ends, progress."""
+    def callbacks(self, stop_requests: list[int] | None = None) -> Any:
+        """One SB3 ``CallbackList``: learning curve and evaluations at rollout ends, checkpoints at rollout starts, progress.
+
+        ``stop_requests``: where an evaluation stopped by a signal records it (see
+        :class:`~baselines.rl.callbacks.ProtocolEvaluation`); None: it raises instead.
+        """
         from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
         from baselines.rl.callbacks import (
@@ -617,6 +623,7 @@ class Experiment:
                 hp["eval_trials"],
                 hp["eval_steps"],
                 hp["eval_seed"],
+                stop_requests,
             )
             callbacks.append(AtRolloutEnd(hp["eval_freq"], evaluation))
         saving = RotatingCheckpoints(
@@ -676,8 +683,9 @@ def train(
             training stops at the first whole rollout at or past it.
         seed: seed of the algorithm and of the training envs.
         resume: continue from the newest complete state in ``out_dir`` (same algorithm,
-            hyperparameters and seed required; the budget and ``vec_env`` may change); a
-            run stopped before its first checkpoint starts over.
+            hyperparameters and seed required; the budget, ``vec_env`` and
+            ``save_replay_buffer`` may change); a run stopped before its first checkpoint
+            starts over.
         progress: a progress bar on a TTY, else plain periodic lines (through ``log``).
         verbose: SB3 verbosity (0 silent, 1 rollout tables).
         log: where progress lines go (default stderr).
