@@ -15,11 +15,11 @@ call. A run directory holds::
     train.lock                           the pid of the one process training here (the lock
                                          is the directory's own flock)
     config.yaml                          algorithm, seed, hyperparameters, system info
-    model.zip                            the final model
+    model.zip                            the final model (a copy of the newest checkpoint)
     model.vecnormalize.pkl               its VecNormalize statistics
     checkpoints/model_<N>_steps.zip      checkpoints, each with model_vecnormalize_<N>_steps.pkl
-                                         (and, for SAC, model_replay_buffer_<N>_steps.pkl);
-                                         the newest few are kept
+                                         (and, for SAC, model_replay_buffer_<N>_steps.pkl, the
+                                         newest checkpoint's only); the newest few are kept
     curve.jsonl                          training episodes: env steps, mean return
     eval.jsonl                           one line per evaluation: env steps, success per condition
     tb/session_<k>/                      TensorBoard event files (SB3's logger, one per session)
