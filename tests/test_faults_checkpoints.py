@@ -105,16 +105,33 @@ def test_a_truncated_newest_checkpoint_is_skipped_and_resume_continues_from_the_
     assert saving.final_model_intact(run) == 384
 
 
+def _forget_digests(run: Path) -> None:
+    """Make ``run`` look like a run from before the digests: its checkpoints are trusted by name."""
+    state = json.loads((run / saving.STATE_FILE).read_text())
+    state.pop("checkpoints", None)
+    (run / saving.STATE_FILE).write_text(json.dumps(state))
+
+
 def test_a_checkpoint_whose_step_count_is_not_its_names_is_refused_in_one_line(tmp_path: Path) -> None:
     run = tmp_path / "run"
     _train(run, 128)
-    state = json.loads((run / saving.STATE_FILE).read_text())
-    state.pop("checkpoints", None)  # a run from before the digests: trusted by name, checked by content
-    (run / saving.STATE_FILE).write_text(json.dumps(state))
+    _forget_digests(run)
     planted = _plant(saving.checkpoint_path(run / saving.CHECKPOINT_DIR, 128), run, 192)
-    with pytest.raises(train.OutDirError, match=f"{planted.name}.*128 env steps") as refused:
+    with pytest.raises(train.OutDirError, match=f"{planted.name} holds a model at 128 env steps") as refused:
         _resume(run, 256)
     assert "\n" not in str(refused.value)
+
+
+def test_a_sac_checkpoint_in_a_run_without_digests_is_refused_after_loading(tmp_path: Path) -> None:
+    run, sac = tmp_path / "ppo", tmp_path / "sac"
+    _train(run, 128)
+    _train(sac, 128, "sac")
+    _forget_digests(run)
+    planted = _plant(saving.checkpoint_path(sac / saving.CHECKPOINT_DIR, 128), run, 256)
+    with pytest.raises(train.OutDirError, match=f"{planted.name} .*PPO") as refused:
+        _resume(run, 384)
+    assert "\n" not in str(refused.value)
+    assert saving.final_model_intact(run) == 128  # nothing published
 
 
 TINY_CLI = [f"--set={key}={json.dumps(value)}" for key, value in PPO.items()]

@@ -72,6 +72,7 @@ from baselines.rl.saving import (
     STATE_FILE,
     final_model_intact,
     latest_checkpoint,
+    newest_state,
     publish_final,
     read_state,
     save_checkpoint,
@@ -473,12 +474,18 @@ class Experiment:
                     " or choose another {option}",
                 )
             return None
-        checkpoint = latest_checkpoint(out)
+        checkpoint, skipped = newest_state(out)
         if checkpoint is not None or (out / CONFIG_FILE).is_file():
             _check_resumable(out, self.record)
         if checkpoint is None or not self._keeps_buffer:
+            self._say_skipped(skipped, checkpoint)
             return checkpoint
-        buffered = latest_checkpoint(out, replay_buffer=True)
+        return self._buffered_state(checkpoint)
+
+    def _buffered_state(self, checkpoint: tuple[int, Path]) -> tuple[int, Path] | None:
+        """The newest intact state saved with its replay buffer (``checkpoint``: the newest intact one)."""
+        out = self.out_dir
+        buffered, skipped = newest_state(out, replay_buffer=True)
         if buffered is None and checkpoint[0] < self.timesteps:
             raise OutDirError(
                 out,
@@ -490,12 +497,21 @@ class Experiment:
                 + "; set save_replay_buffer to false to continue with an empty buffer (refilled for"
                 " learning_starts steps), or train a new run into another {option}",
             )
+        self._say_skipped(skipped, buffered)
         if buffered is not None and buffered[0] < checkpoint[0]:
             (self.log or _stderr)(
                 f"resume: {checkpoint[1].name} at {checkpoint[0]} env steps has no replay buffer;"
                 f" continuing from {buffered[1].name} at {buffered[0]}, the newest state saved with it"
             )
         return buffered
+
+    def _say_skipped(self, skipped: list[str], start: tuple[int, Path] | None) -> None:
+        """One line per saved file newer than ``start`` that is not an intact state of this run."""
+        then = (
+            "starting over" if start is None else f"continuing from {start[1].name} at {start[0]} env steps"
+        )
+        for why in skipped:
+            (self.log or _stderr)(f"resume: skipped {why}; {then}")
 
     @property
     def _keeps_buffer(self) -> bool:
@@ -543,7 +559,12 @@ class Experiment:
         )
 
     def _load(self, steps_done: int, path: Path) -> Any:
-        """The saved state at ``path`` on a new training env, its statistics still updating."""
+        """The saved state at ``path`` on a new training env, its statistics still updating.
+
+        Raises:
+            OutDirError: ``path`` does not load as this run's algorithm, or its step count is
+                not ``steps_done`` (the one its name or ``train_state.json`` gives).
+        """
         from stable_baselines3.common.vec_env import VecNormalize
 
         venv = VecNormalize.load(str(stats_path(path)), training_vec_env(self.hyperparams))
@@ -553,12 +574,38 @@ class Experiment:
             model = algo_class(self.algo).load(
                 path, env=venv, device="cpu", verbose=self.verbose, tensorboard_log=self._tensorboard_log
             )
-        except Exception:
+            self._check_loaded(model, steps_done, path)
+        except Exception as exc:
             venv.close()
-            raise
+            if isinstance(exc, OutDirError):
+                raise
+            raise self._foreign(
+                path, f"does not load as a {self.algo.upper()} model ({type(exc).__name__})"
+            ) from exc
         _restore_replay_buffer(model, path, self._keeps_buffer)
         model.set_random_seed(self.seed + 7919 * (steps_done // 1000 + 1))  # fresh episodes
         return model
+
+    def _check_loaded(self, model: Any, steps_done: int, path: Path) -> None:
+        """Refuse a loaded ``model`` of another algorithm, or whose step count is not ``steps_done``."""
+        policies = tuple(algo_class(self.algo).policy_aliases.values())
+        if not isinstance(model.policy, policies):
+            raise self._foreign(
+                path, f"holds a {type(model.policy).__name__}, not a {self.algo.upper()} policy"
+            )
+        if int(model.num_timesteps) != steps_done:
+            raise self._foreign(
+                path,
+                f"holds a model at {int(model.num_timesteps)} env steps, not the {steps_done} its name gives",
+            )
+
+    def _foreign(self, path: Path, why: str) -> OutDirError:
+        return OutDirError(
+            self.out_dir,
+            "{resume}: "
+            + _literal(f"{path} {why}: it is not this run's state; move it (and its statistics) out")
+            + " and resume again, or train into another {option}",
+        )
 
     @property
     def _tensorboard_log(self) -> str:
