@@ -137,13 +137,24 @@ def test_a_sac_checkpoint_in_a_run_without_digests_is_refused_after_loading(tmp_
 TINY_CLI = [f"--set={key}={json.dumps(value)}" for key, value in PPO.items()]
 
 
+# The command's own module imported (an interruption before its main cannot be caught in it),
+# a line says so, then its main runs.
+STARTER = r"""
+import sys
+from toolreach_env.benchmark.cli import main
+print("imported", flush=True)
+sys.exit(main(sys.argv[1:]))
+"""
+
+
 def _interrupt_early(argv: list[str], cwd: Path, after: float) -> subprocess.CompletedProcess[str]:
-    """Run ``toolreach ARGV`` and send it SIGINT ``after`` seconds in (its handler the default, as in a terminal)."""
+    """Run ``toolreach ARGV``; SIGINT ``after`` seconds into its main (its handler the default, as in a terminal)."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "toolreach_env.benchmark.cli", *argv],
+        [sys.executable, "-c", STARTER, *argv],
         cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
+    assert proc.stdout is not None and proc.stdout.readline() == "imported\n"
     time.sleep(after)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
@@ -153,7 +164,7 @@ def _interrupt_early(argv: list[str], cwd: Path, after: float) -> subprocess.Com
 @pytest.mark.parametrize(
     ("argv", "after"),
     [
-        (["evaluate", "--agent", "random", "--trials", "100000"], 2.0),  # laying out the trials
+        (["evaluate", "--agent", "random", "--trials", "100000"], 1.0),  # laying out the trials
         (
             ["train", "--algo", "ppo", "--timesteps", "100000", "--no-progress", *TINY_CLI],
             1.0,

@@ -531,7 +531,20 @@ def _print_options(agent: str) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``toolreach`` console script; returns the exit code."""
+    """Entry point of the ``toolreach`` console script; returns the exit code.
+
+    A Ctrl-C that a command does not handle itself (during the imports of an agent or of
+    the RL baselines, the trial layout, a model build) is one line and exit code 130, as an
+    interruption the command handles.
+    """
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("toolreach: interrupted (Ctrl-C)", file=sys.stderr)
+        return 130
+
+
+def _main(argv: Sequence[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if os.getcwd() not in sys.path:  # so that --agent mymodule:make_policy finds ./mymodule.py
         sys.path.insert(0, os.getcwd())
