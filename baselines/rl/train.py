@@ -24,14 +24,18 @@ call. A run directory holds::
     eval.jsonl                           one line per evaluation: env steps, success per condition
     tb/session_<k>/                      TensorBoard event files (SB3's logger, one per session)
     train_state.json                     num_timesteps, the sha256 of the saved model and
-                                         statistics, wall time and throughput of each session
+                                         statistics and of each checkpoint's files, wall time
+                                         and throughput of each session
 
 Safety. The lock is taken before anything in the directory is read, so two trainings never
 share one. Every file is written atomically (:mod:`toolreach_env.benchmark.files`), a model
 before its statistics, and ``train_state.json`` last, naming the sha256 of the model and
 statistics it describes: a final model counts only if its files have those digests, a
-checkpoint only if its statistics (written after it) exist. ``resume=True`` continues from
-the newest complete state (the final model or a checkpoint), or starts over when a run was
+checkpoint only if its statistics (written after it) exist and its files have the digests
+recorded for it when it was saved. ``resume=True`` continues from the newest intact state
+(the final model or a checkpoint; a newer file of another run, or damaged, is skipped with
+one line saying why), checks that the loaded model is of the run's algorithm and at the
+step count its name gives (else it refuses in one line), or starts over when a run was
 stopped before its first checkpoint; model, optimiser, step count and normalisation
 statistics (and SAC's replay buffer, when saved) are restored, the envs start fresh
 episodes. Every state is saved at a rollout start (the last update done, the step count
