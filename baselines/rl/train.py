@@ -24,14 +24,18 @@ call. A run directory holds::
     eval.jsonl                           one line per evaluation: env steps, success per condition
     tb/session_<k>/                      TensorBoard event files (SB3's logger, one per session)
     train_state.json                     num_timesteps, the sha256 of the saved model and
-                                         statistics, wall time and throughput of each session
+                                         statistics and of each checkpoint's files, wall time
+                                         and throughput of each session
 
 Safety. The lock is taken before anything in the directory is read, so two trainings never
 share one. Every file is written atomically (:mod:`toolreach_env.benchmark.files`), a model
 before its statistics, and ``train_state.json`` last, naming the sha256 of the model and
 statistics it describes: a final model counts only if its files have those digests, a
-checkpoint only if its statistics (written after it) exist. ``resume=True`` continues from
-the newest complete state (the final model or a checkpoint), or starts over when a run was
+checkpoint only if its statistics (written after it) exist and its files have the digests
+recorded for it when it was saved. ``resume=True`` continues from the newest intact state
+(the final model or a checkpoint; a newer file of another run, or damaged, is skipped with
+one line saying why), checks that the loaded model is of the run's algorithm and at the
+step count its name gives (else it refuses in one line), or starts over when a run was
 stopped before its first checkpoint; model, optimiser, step count and normalisation
 statistics (and SAC's replay buffer, when saved) are restored, the envs start fresh
 episodes. Every state is saved at a rollout start (the last update done, the step count
@@ -72,6 +76,7 @@ from baselines.rl.saving import (
     STATE_FILE,
     final_model_intact,
     latest_checkpoint,
+    newest_state,
     publish_final,
     read_state,
     save_checkpoint,
@@ -473,12 +478,18 @@ class Experiment:
                     " or choose another {option}",
                 )
             return None
-        checkpoint = latest_checkpoint(out)
+        checkpoint, skipped = newest_state(out)
         if checkpoint is not None or (out / CONFIG_FILE).is_file():
             _check_resumable(out, self.record)
         if checkpoint is None or not self._keeps_buffer:
+            self._say_skipped(skipped, checkpoint)
             return checkpoint
-        buffered = latest_checkpoint(out, replay_buffer=True)
+        return self._buffered_state(checkpoint)
+
+    def _buffered_state(self, checkpoint: tuple[int, Path]) -> tuple[int, Path] | None:
+        """The newest intact state saved with its replay buffer (``checkpoint``: the newest intact one)."""
+        out = self.out_dir
+        buffered, skipped = newest_state(out, replay_buffer=True)
         if buffered is None and checkpoint[0] < self.timesteps:
             raise OutDirError(
                 out,
@@ -490,12 +501,21 @@ class Experiment:
                 + "; set save_replay_buffer to false to continue with an empty buffer (refilled for"
                 " learning_starts steps), or train a new run into another {option}",
             )
+        self._say_skipped(skipped, buffered)
         if buffered is not None and buffered[0] < checkpoint[0]:
             (self.log or _stderr)(
                 f"resume: {checkpoint[1].name} at {checkpoint[0]} env steps has no replay buffer;"
                 f" continuing from {buffered[1].name} at {buffered[0]}, the newest state saved with it"
             )
         return buffered
+
+    def _say_skipped(self, skipped: list[str], start: tuple[int, Path] | None) -> None:
+        """One line per saved file newer than ``start`` that is not an intact state of this run."""
+        then = (
+            "starting over" if start is None else f"continuing from {start[1].name} at {start[0]} env steps"
+        )
+        for why in skipped:
+            (self.log or _stderr)(f"resume: skipped {why}; {then}")
 
     @property
     def _keeps_buffer(self) -> bool:
@@ -543,7 +563,12 @@ class Experiment:
         )
 
     def _load(self, steps_done: int, path: Path) -> Any:
-        """The saved state at ``path`` on a new training env, its statistics still updating."""
+        """The saved state at ``path`` on a new training env, its statistics still updating.
+
+        Raises:
+            OutDirError: ``path`` does not load as this run's algorithm, or its step count is
+                not ``steps_done`` (the one its name or ``train_state.json`` gives).
+        """
         from stable_baselines3.common.vec_env import VecNormalize
 
         venv = VecNormalize.load(str(stats_path(path)), training_vec_env(self.hyperparams))
@@ -553,12 +578,38 @@ class Experiment:
             model = algo_class(self.algo).load(
                 path, env=venv, device="cpu", verbose=self.verbose, tensorboard_log=self._tensorboard_log
             )
-        except Exception:
+            self._check_loaded(model, steps_done, path)
+        except Exception as exc:
             venv.close()
-            raise
+            if isinstance(exc, OutDirError):
+                raise
+            raise self._foreign(
+                path, f"does not load as a {self.algo.upper()} model ({type(exc).__name__})"
+            ) from exc
         _restore_replay_buffer(model, path, self._keeps_buffer)
         model.set_random_seed(self.seed + 7919 * (steps_done // 1000 + 1))  # fresh episodes
         return model
+
+    def _check_loaded(self, model: Any, steps_done: int, path: Path) -> None:
+        """Refuse a loaded ``model`` of another algorithm, or whose step count is not ``steps_done``."""
+        policies = tuple(algo_class(self.algo).policy_aliases.values())
+        if not isinstance(model.policy, policies):
+            raise self._foreign(
+                path, f"holds a {type(model.policy).__name__}, not a {self.algo.upper()} policy"
+            )
+        if int(model.num_timesteps) != steps_done:
+            raise self._foreign(
+                path,
+                f"holds a model at {int(model.num_timesteps)} env steps, not the {steps_done} its name gives",
+            )
+
+    def _foreign(self, path: Path, why: str) -> OutDirError:
+        return OutDirError(
+            self.out_dir,
+            "{resume}: "
+            + _literal(f"{path} {why}: it is not this run's state; move it (and its statistics) out")
+            + " and resume again, or train into another {option}",
+        )
 
     @property
     def _tensorboard_log(self) -> str:
