@@ -32,7 +32,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from toolreach_env.benchmark.arguments import add_key_values, non_negative_int, positive_int
+from toolreach_env.benchmark.arguments import (
+    add_key_values,
+    add_ray_arguments,
+    non_negative_int,
+    positive_int,
+)
 from toolreach_env.benchmark.errors import RunError
 from toolreach_env.benchmark.files import write_atomic, write_json
 from toolreach_env.benchmark.search_space import SearchSpace, describe, parse_grid, parse_search, point_name
@@ -353,13 +358,7 @@ def add_tune_rl(commands: Any) -> None:
         parser, "--set", "fix one hyperparameter for every trial (repeatable)", parse=_hyperparameter_value
     )
     _add_search_arguments(parser)
-    parser.add_argument("--address", help="the Ray cluster's head, HOST:PORT (default: a local Ray instance)")
-    parser.add_argument(
-        "--ray-cpus",
-        type=positive_int,
-        metavar="N",
-        help="CPUs of the local Ray instance (default: all cores)",
-    )
+    add_ray_arguments(parser)
     parser.add_argument("--out", type=Path, help="experiment directory (default models/tune-<algo>)")
     parser.add_argument("--resume", action="store_true", help="continue the experiment in --out")
     parser.set_defaults(handler=_tune_rl)

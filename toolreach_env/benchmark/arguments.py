@@ -28,6 +28,7 @@ __all__ = [
     "add_backend_arguments",
     "add_key_values",
     "add_protocol_arguments",
+    "add_ray_arguments",
     "bounded_int",
     "conditions",
     "json_value",
@@ -180,6 +181,17 @@ def add_protocol_arguments(parser: argparse.ArgumentParser, *, trials: int, step
         parser, "--env", "extra ToolReachEnv argument (JSON value), e.g. vision_noise_std=2; repeatable"
     )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def add_ray_arguments(parser: argparse.ArgumentParser) -> None:
+    """Where a Ray Tune command runs: ``--address`` (a cluster's head) or ``--ray-cpus`` (a local instance)."""
+    parser.add_argument("--address", help="the Ray cluster's head, HOST:PORT (default: a local Ray instance)")
+    parser.add_argument(
+        "--ray-cpus",
+        type=positive_int,
+        metavar="N",
+        help="CPUs of the local Ray instance (default: all cores)",
+    )
 
 
 def add_backend_arguments(parser: argparse.ArgumentParser) -> None:

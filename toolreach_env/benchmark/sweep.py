@@ -21,6 +21,7 @@ from typing import Any
 from toolreach_env.benchmark.arguments import (
     add_key_values,
     add_protocol_arguments,
+    add_ray_arguments,
     conditions,
     non_negative_int,
     positive_int,
@@ -56,13 +57,7 @@ def add_sweep(commands: Any) -> None:
     parser.set_defaults(seed=100)
     parser.add_argument("--model", type=Path, help="model file, for agents that need one")
     add_key_values(parser, "--agent-option", "option common to every point (JSON value), repeatable")
-    parser.add_argument("--address", help="the Ray cluster's head, HOST:PORT (default: a local Ray instance)")
-    parser.add_argument(
-        "--ray-cpus",
-        type=positive_int,
-        metavar="N",
-        help="CPUs of the local Ray instance (default: all cores)",
-    )
+    add_ray_arguments(parser)
     parser.add_argument(
         "--max-concurrent", type=positive_int, default=2, help="points evaluated at once (default 2)"
     )
