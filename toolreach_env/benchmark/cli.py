@@ -189,8 +189,9 @@ def _add_demo(commands: Any) -> None:
         description=(
             f"Run {DEMO_TRIALS} trials x {DEMO_STEPS} steps per condition with the best agent"
             " installed (the one with the highest demo priority, else the oracle), print its"
-            " table and write its plot. About 20 s on 2 cores with the aif agent (`make demo` on"
-            " a fresh clone: about 2 min, the install included)."
+            f" table and write its plot: {len(CONDITIONS)} conditions x {DEMO_TRIALS} x {DEMO_STEPS} ="
+            f" {len(CONDITIONS) * DEMO_TRIALS * DEMO_STEPS:,} agent steps in all, spread over the"
+            " cores (see --workers)."
         ),
     )
     demo.add_argument("--agent", help=agent_help("to run instead of the best installed"))
