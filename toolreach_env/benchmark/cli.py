@@ -182,6 +182,9 @@ def _add_compare(commands: Any) -> None:
     compare.set_defaults(handler=_compare)
 
 
+_DEMO_WORK = len(ProtocolConfig().conditions) * DEMO_TRIALS * DEMO_STEPS
+
+
 def _add_demo(commands: Any) -> None:
     demo = commands.add_parser(
         "demo",
@@ -189,9 +192,8 @@ def _add_demo(commands: Any) -> None:
         description=(
             f"Run {DEMO_TRIALS} trials x {DEMO_STEPS} steps per condition with the best agent"
             " installed (the one with the highest demo priority, else the oracle), print its"
-            f" table and write its plot: {len(CONDITIONS)} conditions x {DEMO_TRIALS} x {DEMO_STEPS} ="
-            f" {len(CONDITIONS) * DEMO_TRIALS * DEMO_STEPS:,} agent steps in all, spread over the"
-            " cores (see --workers)."
+            f" table and write its plot: {_DEMO_WORK:,} agent steps in all (the protocol's"
+            " moving conditions), spread over the cores (see --workers)."
         ),
     )
     demo.add_argument("--agent", help=agent_help("to run instead of the best installed"))
