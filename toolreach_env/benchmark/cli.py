@@ -149,7 +149,7 @@ def _add_evaluate(commands: Any) -> None:
     evaluate.add_argument(
         "--resume", action="store_true", help="continue the run in --out, rerunning nothing"
     )
-    evaluate.add_argument("--model", type=Path, help="model file, for agents that need one (ppo)")
+    evaluate.add_argument("--model", type=Path, help=_MODEL_HELP)
     add_key_values(
         evaluate, "--agent-option", "extra keyword option for the agent factory (JSON value), repeatable"
     )
@@ -182,6 +182,7 @@ def _add_compare(commands: Any) -> None:
     compare.set_defaults(handler=_compare)
 
 
+_MODEL_HELP = "model file, for agents that need one (the RL agents: ppo, sac)"
 _DEMO_WORK = len(ProtocolConfig().conditions) * DEMO_TRIALS * DEMO_STEPS
 
 
@@ -236,7 +237,7 @@ def _add_video(commands: Any) -> None:
         "--every", type=positive_int, default=3, help="keep one frame every N steps (default 3)"
     )
     video.add_argument("--fps", type=positive_int, default=30, help="frames per second (default 30)")
-    video.add_argument("--model", type=Path, help="model file, for agents that need one (ppo)")
+    video.add_argument("--model", type=Path, help=_MODEL_HELP)
     add_key_values(video, "--env", "env keyword argument (JSON value), repeatable", keys=env_argument_names())
     video.add_argument("--out", type=Path, required=True, help="output file, .mp4 or .gif")
     video.add_argument("--no-progress", action="store_true", help="no progress bar")
