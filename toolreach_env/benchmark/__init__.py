@@ -8,7 +8,10 @@ tables, the score figure), :mod:`~.episode` (the one episode loop), :mod:`~.back
 :mod:`~.rundir` (run directories and resume), :mod:`~.records` (the checks of a stored
 record), :mod:`~.provenance` (code digests from the import graph, model digests),
 :mod:`~.memory` (how many envs a batch may hold), :mod:`~.runner` (a whole run),
-:mod:`~.ray_backend` (batches as Ray tasks), :mod:`~.paired` (paired comparison of two runs),
+:mod:`~.ray_backend` (batches as Ray tasks), :mod:`~.paired` (paired comparison of two runs, and
+of an agent's seeds against a reference run: McNemar, Holm, seed-level bootstrap),
+:mod:`~.aggregates` (IQM, probability of improvement and performance profiles over runs x
+conditions on normalised scores),
 :mod:`~.leaderboard` (validated runs, one row each), :mod:`~.progress`, :mod:`~.video`; the
 parameter sweep and RL tuning on Ray Tune (:mod:`~.search_space`, :mod:`~.tuning`,
 :mod:`~.sweep_spec`, :mod:`~.sweep_run`, :mod:`~.sweep_report`, :mod:`~.sweep`); and the

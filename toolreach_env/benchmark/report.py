@@ -1,7 +1,9 @@
 """Reports of runs: markdown tables and the score figure (accuracy, time, error against speed).
 
 One table (:func:`summary_markdown`) and one figure (:func:`plot_scores`) serve a single
-run and several runs alike; :func:`comparison_table` puts several runs side by side.
+run and several runs alike; :func:`comparison_table` puts several runs side by side;
+:func:`plot_performance_profiles` draws the performance profiles of
+:func:`~toolreach_env.benchmark.aggregates.aggregate`.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from toolreach_env.conditions import CONDITIONS
 __all__ = [
     "MIN_TRIALS_PER_SPEED",
     "comparison_table",
+    "plot_performance_profiles",
     "plot_scores",
     "pools_speeds",
     "score_points",
@@ -181,6 +184,23 @@ def _set_limits(ax: Any, key: str, peak: float) -> None:
         ax.set_ylim(0, 1.3 * peak)
 
 
+def _pyplot() -> Any:
+    """matplotlib's pyplot on the Agg backend: figures are files, no display needed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(plt: Any, fig: Any, path: str | os.PathLike[str]) -> None:
+    """Write ``fig`` as a PNG to ``path`` atomically and free it."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+
+
 def plot_scores(
     summaries: Mapping[str, Mapping[str, Any] | Sequence[Mapping[str, Any]]], path: str | os.PathLike[str]
 ) -> None:
@@ -192,11 +212,7 @@ def plot_scores(
     their mean, shaded from the lowest to the highest. With few trials per speed
     (:func:`pools_speeds`) the x axis shows the speed bands 0-2, 3-5 and 6-8 px/step.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     runs = [s for v in summaries.values() for s in (v if isinstance(v, Sequence) else [v])]
     conditions = [c for c in CONDITIONS if any(c in s for s in runs)]
     pooled = pools_speeds(runs)
@@ -205,9 +221,7 @@ def plot_scores(
         fig = _plot_single(plt, next(iter(summaries)), first, conditions, pooled)
     else:
         fig = _plot_grid(plt, summaries, conditions, pooled)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
+    _save(plt, fig, path)
 
 
 def _plot_single(
@@ -286,3 +300,39 @@ def _run_series(
     if condition in summary:
         return _series(summary[condition], key, ci_key, scale, pooled)
     return None
+
+
+def plot_performance_profiles(
+    thresholds: np.ndarray,
+    profiles: Mapping[str, np.ndarray],
+    path: str | os.PathLike[str],
+    *,
+    title: str = "",
+) -> None:
+    """Performance profiles as a PNG, written atomically: for each agent the fraction of its
+    runs x conditions whose normalised score exceeds tau, against tau, shaded over its 95 %
+    interval (``profiles``: agent -> ``(3, thresholds)``, the fraction, low, high)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8.5, 4.2))
+    styles = ("-", "--", "-.", ":")  # lines that coincide (e.g. at 0 or 1) stay distinguishable
+    for index, (agent, (fraction, low, high)) in enumerate(profiles.items()):
+        color = f"C{index}"
+        ax.plot(
+            thresholds,
+            fraction,
+            color=color,
+            ls=styles[index % 4],
+            lw=1.6,
+            label=agent,
+            drawstyle="steps-post",
+        )
+        ax.fill_between(thresholds, low, high, color=color, alpha=0.2, step="post")
+    ax.set_xlabel("normalised score tau (random = 0, oracle = 100)")
+    ax.set_ylabel("fraction of runs x conditions\nwith score > tau")
+    ax.set_ylim(-0.03, 1.03)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small", loc="center left", bbox_to_anchor=(1.01, 0.5))
+    if title:
+        ax.set_title(title)
+    fig.tight_layout()
+    _save(plt, fig, path)
