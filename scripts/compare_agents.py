@@ -2,7 +2,7 @@
 
     python scripts/compare_agents.py                       # full protocol: 3 x 150 x 3000
     python scripts/compare_agents.py --trials 45           # a reduced protocol (stated in the table)
-    python scripts/compare_agents.py --no-run              # only rebuild table/figures from run dirs
+    python scripts/compare_agents.py --no-run --allow-old-digests   # rebuild table/figures from run dirs
 
 For each agent (``aif``, ``aif-paper`` when registered, ``ppo`` and ``sac`` once per seed
 model ``models/<algo>/seed*/model.zip`` (or ``--ppo-models`` / ``--sac-models``), ``oracle``,
@@ -18,8 +18,15 @@ skipped with a note. Then it writes into ``OUT``:
 
 * ``table.md``: accuracy, time and error per condition and per speed band (0-2, 3-5, 6-8
   px/step) for every agent; PPO as mean +- standard deviation over its seeds, and each
-  seed on its own;
+  seed on its own; then the paired tests of every agent against ``aif`` per condition
+  (accuracy with its interval, the exact McNemar p of every run with Holm's correction over
+  the table, the seed-level intervals of the difference:
+  :func:`toolreach_env.benchmark.paired.seed_comparisons`) and the aggregates over runs x
+  conditions on scores normalised random = 0, oracle = 100 (IQM and P(aif > agent) with
+  stratified-bootstrap intervals: :func:`toolreach_env.benchmark.aggregates.aggregate`);
 * ``comparison.json``: the same numbers;
+* ``performance_profile.png``: the fraction of each agent's runs x conditions whose
+  normalised score exceeds tau, against tau, with 95 % bands;
 * ``scores.png``: accuracy, time and error against speed per condition (PPO: the mean over
   seeds, shaded from the worst to the best seed);
 * ``learning_curves.png``: PPO's protocol success (fixed evaluation trials) and mean
@@ -32,7 +39,10 @@ skipped with a note. Then it writes into ``OUT``:
   mean reaches the aif line (or none).
 
 ``--curves-only`` draws only the two curve figures (no protocol run; aif and oracle lines
-from their existing run directories).
+from their existing run directories). ``--no-run`` runs nothing: it reads the run
+directories, and uses a run only if it is complete, untampered and of the protocol (the
+checks of ``toolreach leaderboard add``); a run whose code digests are of an older scheme is
+read only with ``--allow-old-digests``.
 """
 
 from __future__ import annotations
@@ -55,9 +65,12 @@ if str(ROOT) not in sys.path:
 
 from toolreach_env.benchmark import files  # noqa: E402
 from toolreach_env.benchmark.agents import agent_available  # noqa: E402
+from toolreach_env.benchmark.aggregates import aggregate, aggregates_markdown, outcomes  # noqa: E402
+from toolreach_env.benchmark.leaderboard import validate_run  # noqa: E402
+from toolreach_env.benchmark.paired import seed_comparison_markdown, seed_comparisons  # noqa: E402
 from toolreach_env.benchmark.protocol import DEFAULT_CONDITIONS, ProtocolConfig  # noqa: E402
-from toolreach_env.benchmark.report import plot_scores  # noqa: E402
-from toolreach_env.benchmark.rundir import load_records  # noqa: E402
+from toolreach_env.benchmark.report import plot_performance_profiles, plot_scores  # noqa: E402
+from toolreach_env.benchmark.rundir import CONFIG_FILE, load_records  # noqa: E402
 from toolreach_env.benchmark.runner import RunConfig, RunError, run  # noqa: E402
 from toolreach_env.benchmark.stats import SPEED_BANDS, group_stats, summarize  # noqa: E402
 
@@ -144,7 +157,9 @@ def markdown_table(
         f"Protocol: {len(conditions)} conditions x {protocol.n_trials} trials x {protocol.n_steps} steps,"
         f" base seed {protocol.seed}; speed of trial k = k mod 9 px/step. PPO: mean ± standard"
         " deviation over seeds (each seed also on its own row). Columns: all speeds, then speed"
-        " bands in px/step. Regenerate with `python scripts/compare_agents.py` (see docs/rl.md).",
+        " bands in px/step. Made by `python scripts/compare_agents.py` (see docs/rl.md); this file is"
+        " rebuilt from the run directories under runs/ by `python scripts/compare_agents.py --no-run"
+        " --allow-old-digests` (the statistics: docs/benchmark.md, Statistics).",
         "",
     ]
     for metric in METRICS:
@@ -324,8 +339,10 @@ def _run_agent(
 ) -> list[dict[str, Any]] | None:
     run_dir = _runs_dir(out, protocol) / name
     if args.no_run:
-        records = load_records(run_dir / "trials.jsonl")
-        return records or None
+        if not (run_dir / CONFIG_FILE).is_file():
+            return None
+        checked = validate_run(run_dir, declared=protocol, allow_old_digests=args.allow_old_digests)
+        return list(checked.contents.records)
     if args.fresh and run_dir.exists():
         shutil.rmtree(run_dir)
     config = RunConfig(
@@ -378,7 +395,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=None, help="worker processes (default: all cores)")
     parser.add_argument("--batch-size", type=int, default=None)
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "comparison")
-    parser.add_argument("--no-run", action="store_true", help="only rebuild outputs from existing run dirs")
+    parser.add_argument(
+        "--no-run", action="store_true", help="only rebuild outputs from existing (checked) run dirs"
+    )
+    parser.add_argument(
+        "--allow-old-digests",
+        action="store_true",
+        help="with --no-run, also read runs whose code digests are of an older scheme (cannot be checked)",
+    )
     parser.add_argument("--fresh", action="store_true", help="delete and redo the agents' run dirs")
     parser.add_argument(
         "--keep-stale",
@@ -438,9 +462,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     notes: list[str] = []
     per_seed: dict[str, Any] = {}
     summaries: dict[str, Any] = {}
+    runs_of: dict[str, dict[str, list[dict[str, Any]]]] = {}  # label -> {run -> records}: the paired tests'
     for agent in args.agents:
         if agent in rl_models:
             seeds = []
+            seed_records: dict[str, list[dict[str, Any]]] = {}
             for model in rl_models[agent]:
                 name = f"{agent}-{model.parent.name}"
                 try:
@@ -451,12 +477,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 if records:
                     per_seed[name] = summarize(records)
                     seeds.append(per_seed[name])
+                    seed_records[name] = records
             if not seeds:
                 notes.append(
                     f"{agent}: no trained model found under models/{agent}/seed*/ (train one: docs/rl.md)"
                 )
                 continue
             label = f"{agent} ({len(seeds)} seeds)"
+            runs_of[label] = seed_records
             rows[label] = seed_spread(seeds, conditions)
             summaries[label] = seeds
             continue
@@ -480,6 +508,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if records:
             summaries[label] = summarize(records)
             rows[label] = _single(summaries[label], conditions)
+            runs_of[label] = {label: records}
     for name, summary in per_seed.items():
         rows[f"  {name}"] = _single(summary, conditions)
     curves = plot_learning_curves(rl_dirs["ppo"], out / "learning_curves.png")
@@ -492,22 +521,77 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("compare_agents: nothing to compare", file=sys.stderr)
         return 1
     table = markdown_table(rows, conditions, protocol)
+    statistics_text, statistics = paired_statistics(runs_of, out / "performance_profile.png", notes)
+    table += statistics_text
     if notes:
         table += "\nNotes:\n\n" + "\n".join(f"- {n}" for n in notes) + "\n"
     files.write_atomic(out / "table.md", table)
     files.write_atomic(
         out / "comparison.json",
         json.dumps(
-            {"protocol": protocol.to_dict(), "rows": rows, "notes": notes}, indent=1, default=_json_default
+            {"protocol": protocol.to_dict(), "rows": rows, **statistics, "notes": notes},
+            indent=1,
+            default=_json_default,
         )
         + "\n",
     )
     plot_scores(summaries, out / "scores.png")
     print(table)
     print(
-        f"written: {out}/table.md, comparison.json, scores.png" + (", learning_curves.png" if curves else "")
+        f"written: {out}/table.md, comparison.json, scores.png"
+        + (", performance_profile.png" if "aggregates" in statistics else "")
+        + (", learning_curves.png" if curves else "")
     )
     return 0
+
+
+REFERENCE, RANDOM, ORACLE = "aif", "random", "oracle"
+"""The agent every other is tested against, and the two that fix the normalised score (0, 100)."""
+
+
+def paired_statistics(
+    runs_of: Mapping[str, Mapping[str, Sequence[Mapping[str, Any]]]], figure: Path, notes: list[str]
+) -> tuple[str, dict[str, Any]]:
+    """The markdown sections and JSON entries of the paired tests against :data:`REFERENCE`
+    and of the aggregates (which also draw ``figure``); a section that lacks its agents is
+    left out with a note."""
+    if REFERENCE not in runs_of:
+        notes.append(f"no paired tests or aggregates: the {REFERENCE} run is missing")
+        return "", {}
+    (reference,) = runs_of[REFERENCE].values()
+    others = {label: runs for label, runs in runs_of.items() if label != REFERENCE}
+    paired = seed_comparisons(reference, others)
+    text = f"\n## Paired tests against {REFERENCE} (accuracy, same trials)\n\n"
+    text += seed_comparison_markdown(paired, REFERENCE)
+    numbers: dict[str, Any] = {"paired": [dataclasses.asdict(row) for row in paired]}
+    if RANDOM not in runs_of or ORACLE not in runs_of:
+        notes.append(f"no aggregates: they need the {RANDOM} and {ORACLE} runs (the score's 0 and 100)")
+        return text, numbers
+    data = outcomes({label: list(runs.values()) for label, runs in runs_of.items()})
+    result = aggregate(data, reference=REFERENCE, random=RANDOM, oracle=ORACLE)
+    trials = data.speeds.shape[1]
+    text += f"\n## Aggregates over runs x conditions (normalised scores, {trials} shared trials per condition)\n\n"
+    text += aggregates_markdown(result, random=RANDOM, oracle=ORACLE)
+    text += "\nPerformance profiles (the fraction of runs x conditions above each score): `performance_profile.png`.\n"
+    plot_performance_profiles(
+        result.thresholds,
+        result.profiles,
+        figure,
+        title="performance profiles, 95 % stratified-bootstrap bands",
+    )
+    numbers["aggregates"] = {
+        "conditions": list(result.conditions),
+        "normalisers": {"zero": RANDOM, "hundred": ORACLE},
+        "trials_per_condition": trials,
+        "scores": {agent: scores.tolist() for agent, scores in result.scores.items()},
+        "iqm": {agent: dataclasses.asdict(e) for agent, e in result.iqm.items()},
+        f"probability_{REFERENCE}_better": {
+            agent: dataclasses.asdict(e) for agent, e in result.improvement.items()
+        },
+        "profile_thresholds": result.thresholds.tolist(),
+        "profiles": {agent: p.tolist() for agent, p in result.profiles.items()},
+    }
+    return text, numbers
 
 
 def _json_default(value: Any) -> Any:
