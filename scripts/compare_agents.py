@@ -567,8 +567,12 @@ def paired_statistics(
     if RANDOM not in runs_of or ORACLE not in runs_of:
         notes.append(f"no aggregates: they need the {RANDOM} and {ORACLE} runs (the score's 0 and 100)")
         return text, numbers
-    data = outcomes({label: list(runs.values()) for label, runs in runs_of.items()})
-    result = aggregate(data, reference=REFERENCE, random=RANDOM, oracle=ORACLE)
+    try:
+        data = outcomes({label: list(runs.values()) for label, runs in runs_of.items()})
+        result = aggregate(data, reference=REFERENCE, random=RANDOM, oracle=ORACLE)
+    except ValueError as exc:  # e.g. an oracle that never beats random on a short protocol
+        notes.append(f"no aggregates: {exc}")
+        return text, numbers
     trials = data.speeds.shape[1]
     text += f"\n## Aggregates over runs x conditions (normalised scores, {trials} shared trials per condition)\n\n"
     text += aggregates_markdown(result, random=RANDOM, oracle=ORACLE)

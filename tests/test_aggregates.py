@@ -3,6 +3,8 @@ their stratified-bootstrap intervals, checked against hand-computed values."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -135,3 +137,44 @@ def test_aggregates_table_and_profile_figure(tmp_path):
     path = tmp_path / "profile.png"
     plot_performance_profiles(result.thresholds, result.profiles, path)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _compare_agents():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "compare_agents.py"
+    spec = importlib.util.spec_from_file_location("compare_agents", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_compare_agents_table_carries_the_paired_tests_and_the_aggregates(tmp_path):
+    script = _compare_agents()
+    common = [
+        "--agents",
+        "aif",
+        "oracle",
+        "random",
+        "--trials",
+        "3",
+        "--steps",
+        "600",
+        "--out",
+        str(tmp_path),
+    ]
+    assert script.main([*common, "--workers", "1", "--no-progress"]) == 0  # runs the three agents
+    made = (tmp_path / "table.md").read_text()
+    assert script.main([*common, "--no-run"]) == 0  # rebuilt from the checked run directories
+    table = (tmp_path / "table.md").read_text()
+    assert table == made
+    assert "## Paired tests against aif" in table and "| oracle | 1 | 3 |" in table
+    assert "Holm: that p adjusted over all 6 tests" in table  # oracle and random, 3 conditions each
+    numbers = json.loads((tmp_path / "comparison.json").read_text())
+    # on these 3 trials the oracle beats random in every condition, so the score is defined
+    assert "## Aggregates over runs x conditions (normalised scores, 3 shared trials per condition)" in table
+    assert numbers["aggregates"]["probability_aif_better"]["aif"]["value"] == 0.5
+    assert numbers["aggregates"]["iqm"]["oracle"]["value"] == 100.0
+    assert (tmp_path / "performance_profile.png").read_bytes()[:4] == b"\x89PNG"

@@ -153,7 +153,8 @@ def stratified_indices(
 
     Position j of every resample draws, with replacement, one of the members of j's stratum
     (``strata``: n labels, e.g. the trials' speeds), so each resample holds as many trials
-    of each stratum as the data do, as the protocol's trials do.
+    of each stratum as the data do, as the protocol's trials do. A stratum of one trial is
+    always drawn as itself: stratification needs several trials per stratum to resample.
     """
     labels = np.asarray(strata)
     if labels.ndim != 1:
@@ -407,7 +408,9 @@ def _seed_t(tests: Sequence[SeedTest]) -> MeanDifference | None:
     """The seeds' mean difference with its Student t interval; None for fewer than two seeds."""
     if len(tests) < 2:
         return None
-    mean, low, high = mean_interval([test.difference.mean or 0.0 for test in tests])
+    mean, low, high = mean_interval(
+        [test.difference.mean for test in tests if test.difference.mean is not None]
+    )
     return MeanDifference(len(tests), mean, low, high)
 
 
@@ -481,10 +484,11 @@ SIGNIFICANCE = 0.05
 def _significant(difference: MeanDifference, seed_t: MeanDifference | None, test: SeedTest | None) -> str:
     """ "yes" if every interval shown excludes 0 and, for a tested run, its Holm p is below
     :data:`SIGNIFICANCE`; else "no" (the difference is not significant)."""
-    intervals = [(d.low, d.high) for d in (difference, seed_t) if d is not None]
-    if any(low is None or high is None for low, high in intervals):
+    intervals = [d for d in (difference, seed_t) if d is not None]
+    bounds = [(d.low, d.high) for d in intervals if d.low is not None and d.high is not None]
+    if len(bounds) < len(intervals):
         return "-"
-    excluded = all(low > 0.0 or high < 0.0 for low, high in intervals)  # type: ignore[operator]
+    excluded = all(low > 0.0 or high < 0.0 for low, high in bounds)
     return "yes" if excluded and (test is None or test.holm_p < SIGNIFICANCE) else "no"
 
 
