@@ -63,6 +63,8 @@ __all__ = [
 
 BOOTSTRAP_RESAMPLES = 10_000
 """Bootstrap resamples per interval."""
+SIGNIFICANCE = 0.05
+"""The level of the tables' "significant" column."""
 
 
 def mcnemar_exact(first_only: int, second_only: int) -> float:
@@ -477,13 +479,9 @@ def _percent(rate: tuple[float, float, float]) -> str:
     return f"{100 * rate[0]:.1f} [{100 * rate[1]:.1f}, {100 * rate[2]:.1f}]"
 
 
-SIGNIFICANCE = 0.05
-"""The level of the tables' "significant" column."""
-
-
 def _significant(difference: MeanDifference, seed_t: MeanDifference | None, test: SeedTest | None) -> str:
-    """ "yes" if every interval shown excludes 0 and, for a tested run, its Holm p is below
-    :data:`SIGNIFICANCE`; else "no" (the difference is not significant)."""
+    """The "significant" cell: yes if every interval shown excludes 0 and, for a tested run,
+    its Holm p is below :data:`SIGNIFICANCE`; else no (the difference is not significant)."""
     intervals = [d for d in (difference, seed_t) if d is not None]
     bounds = [(d.low, d.high) for d in intervals if d.low is not None and d.high is not None]
     if len(bounds) < len(intervals):
