@@ -30,6 +30,7 @@ from toolreach_env.physics import (
     scene_from_start,
 )
 from toolreach_env.planar import wrap_angle
+from toolreach_env.success import RunningSuccess
 
 __all__ = ["RESET_OPTION_KEYS", "ToolReachEnv", "drawing_state", "grip_angle", "reward_terms"]
 
@@ -151,8 +152,11 @@ class ToolReachEnv(gym.Env):
 
     ## Info
     `grasped` (bool), `grasp_step` (env step of the grasp, -1 before), `hand_to_origin`,
-    `tip_to_ball` (px), `success_now` (bool: grasped and `tip_to_ball` < 100 px),
-    `is_success` (the same value under the name stable-baselines3, rl-zoo and HER read),
+    `tip_to_ball` (px), `success_now` (bool, this step: grasped and `tip_to_ball` < 100 px),
+    `is_success` (bool, the episode so far, by the benchmark's rule: grasped, and `tip_to_ball`
+    averaged over the last 300 steps, or all steps if fewer, < 100 px; False at reset; so its
+    value at the last step, where stable-baselines3's `Monitor` and `EvalCallback` and rl-zoo3
+    read it, is the benchmark's success of the episode; `toolreach_env.success`),
     `tool_speed`, `ball_speed` (px/step),
     `grip_angle` (degrees in [-180, 180): the tool's direction, origin to tip, relative to the
     last link's; fixed from the grasp on, so its value once `grasped` is the grip; |angle| >
@@ -193,7 +197,9 @@ class ToolReachEnv(gym.Env):
     ## Version History
     * v0: initial version (pymunk 7, Gymnasium 1.x). Package 0.2.0 adds `info["is_success"]`
       (episodes unchanged). Package 0.3.0: `info` gains the reward's terms `reward_reach`,
-      `reward_track` and `reward_success` (episodes unchanged). Any change that alters
+      `reward_track` and `reward_success`, and `info["is_success"]` becomes the episode's
+      success by the benchmark's rule (the per-step value stays `success_now`; episodes
+      unchanged). Any change that alters
       episodes bumps the version (CHANGELOG.md).
     """
 
@@ -253,6 +259,7 @@ class ToolReachEnv(gym.Env):
         self._start: StartState | None = None
         self._step_count = 0
         self._grasp_step = -1
+        self._success = RunningSuccess()
         self._renderer: Any = None
 
     # ------------------------------------------------------------------ API
@@ -265,6 +272,7 @@ class ToolReachEnv(gym.Env):
         self._start = start
         self._step_count = 0
         self._grasp_step = -1
+        self._success.reset()
         obs, _, info = self._outcome()
         if self._renderer is not None:
             self._renderer.reset()
@@ -481,8 +489,9 @@ class ToolReachEnv(gym.Env):
             "hand_to_origin": math.hypot(hx - ox, hy - oy),
             "tip_to_ball": tip_to_ball,
             "success_now": success,
-            # the key SB3's Monitor/EvalCallback, rl-zoo and HER read
-            "is_success": success,
+            # the episode's success so far by the benchmark's rule: at the last step, what SB3's
+            # Monitor/EvalCallback and rl-zoo3 read is the benchmark's success (no step yet at reset)
+            "is_success": self._step_count > 0 and self._success.update(tip_to_ball, grasped),
             "tool_speed": start.tool_speed,
             "ball_speed": start.ball_speed,
             "grip_angle": grip_angle(math.atan2(ty - oy, tx - ox), state[_LAST_LINK_ANGLE]),

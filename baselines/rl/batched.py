@@ -88,7 +88,7 @@ class BatchedVecEnv(VecEnv):
                 infos[i]["terminal_observation"] = info["final_obs"][i]
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
                 final = info["final_info"][i]
-                infos[i]["is_success"] = bool(final["success_now"])
+                infos[i]["is_success"] = bool(final["is_success"])  # the episode's, by the benchmark's rule
                 infos[i]["condition"] = str(final["condition"])
         return obs, reward.astype(np.float32), done, infos
 
