@@ -61,6 +61,7 @@ from toolreach_env.physics import (
     grasp_check_needed,
     scene_from_start,
 )
+from toolreach_env.success import RunningSuccessBatch
 
 __all__ = [
     "BatchedScenes",
@@ -442,6 +443,7 @@ class ToolReachVectorEnv(VectorEnv):
         self._starts: list[StartState | None] = [None] * n
         self._steps = np.zeros(n, dtype=np.int64)
         self._grasp_step = np.full(n, -1, dtype=np.int64)
+        self._success = RunningSuccessBatch(n)
         self._tool_speed = np.zeros(n)  # px/step, of each episode's start
         self._ball_speed = np.zeros(n)
         self._needs_reset = np.ones(n, dtype=bool)
@@ -489,6 +491,7 @@ class ToolReachVectorEnv(VectorEnv):
         newly = self._scenes.grasped & (self._grasp_step < 0)
         self._grasp_step[newly] = self._steps[newly]
         obs, info = self._observe()
+        info["is_success"] = self._success.update(info["tip_to_ball"], info["grasped"])
         reward = self._reward(info)
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = (
@@ -552,6 +555,7 @@ class ToolReachVectorEnv(VectorEnv):
         self._scenes.replace(i, start)
         self._steps[i] = 0
         self._grasp_step[i] = -1
+        self._success.reset(i)
         self._tool_speed[i] = start.tool_speed
         self._ball_speed[i] = start.ball_speed
 
@@ -641,7 +645,7 @@ class ToolReachVectorEnv(VectorEnv):
             "hand_to_origin": hand_to_origin,
             "tip_to_ball": tip_to_ball,
             "success_now": success,
-            "is_success": success.copy(),
+            "is_success": self._success.value.copy(),  # updated by step()
             "tool_speed": self._tool_speed.copy(),
             "ball_speed": self._ball_speed.copy(),
             "grip_angle": grip_angle(tool_direction, st[:, ANGLES][:, -1]),

@@ -36,6 +36,7 @@ from toolreach_env.conditions import (
     moving,
 )
 from toolreach_env.layout import sample_start
+from toolreach_env.success import FINAL_WINDOW, episode_success, final_error
 
 __all__ = [
     "CONDITIONS",
@@ -60,8 +61,6 @@ DEFAULT_CONDITIONS: tuple[str, ...] = BENCHMARK_CONDITIONS
 """The paper's three conditions (``static`` is a sanity condition, on request)."""
 DEFAULT_N_TRIALS = 150
 """Trials per condition of the paper's protocol (the steps per trial: ``MAX_EPISODE_STEPS``)."""
-FINAL_WINDOW = 300
-"""The last steps of a trial over which success and error are averaged."""
 CURVE_BINS = 30
 """Bins of a record's tip-ball distance curve."""
 MAX_TRIALS = 100_000
@@ -349,9 +348,8 @@ def trial_metrics(
         raise ValueError("tip_to_ball holds NaN or inf")
     picked = bool(held.any())
     pick_step = int(np.argmax(held)) + 1 if picked else None
-    window = distance[-min(final_window, distance.size) :]
-    error = float(window.mean())
-    success = picked and error < success_distance
+    error = final_error(distance, final_window)
+    success = episode_success(picked, error, success_distance)
     reached = held & (distance < success_distance)
     time = int(np.argmax(reached)) + 1 if reached.any() else None
     bins = np.array_split(distance, min(curve_bins, distance.size))
