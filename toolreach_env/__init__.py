@@ -6,8 +6,10 @@ The world knows nothing of agents or of the benchmark; the agent-agnostic harnes
 Importing the package registers the ids ``toolreach/ToolReach-v0`` (moving tool and ball),
 ``toolreach/ToolReachStatic-v0``, ``toolreach/ToolReachMovingTool-v0``,
 ``toolreach/ToolReachMovingBall-v0`` and ``toolreach/ToolReachMovingBoth-v0``, and the
-goal-conditioned ``toolreach/ToolReachGoal-v0`` (sparse reward) and
-``toolreach/ToolReachGoalDense-v0`` (:mod:`toolreach_env.goal`). Each id's
+goal-conditioned ``toolreach/ToolReachGoal-v1`` (sparse reward) and
+``toolreach/ToolReachGoalDense-v1`` (:mod:`toolreach_env.goal`), whose observation holds no
+goal, beside their ``-v0`` forms, which leak the goal into the observation (kept so that
+results obtained with them reproduce). Each id's
 ``vector_entry_point`` is the batched env (:mod:`toolreach_env.vector`, and its goal form), so
 ``gym.make_vec(id, num_envs=8, vectorization_mode="vector_entry_point")`` steps 8 scenes in
 one call.
@@ -36,9 +38,16 @@ ENV_IDS = MappingProxyType(
     }
 )
 GOAL_ENV_IDS = MappingProxyType(
-    {"toolreach/ToolReachGoal-v0": "sparse", "toolreach/ToolReachGoalDense-v0": "dense"}
+    {
+        "toolreach/ToolReachGoal-v0": "sparse",
+        "toolreach/ToolReachGoalDense-v0": "dense",
+        "toolreach/ToolReachGoal-v1": "sparse",
+        "toolreach/ToolReachGoalDense-v1": "dense",
+    }
 )
 """Goal-conditioned ids -> their reward mode (condition ``static`` unless given)."""
+GOAL_LEAKING_ENV_IDS = frozenset({"toolreach/ToolReachGoal-v0", "toolreach/ToolReachGoalDense-v0"})
+"""The goal ids whose ``observation`` holds the ball (the goal): use their ``-v1`` forms, which do not."""
 
 try:
     __version__ = metadata.version("toolreach")
@@ -56,12 +65,14 @@ for _id, _condition in ENV_IDS.items():
         )
 for _id, _reward in GOAL_ENV_IDS.items():
     if _id not in registry:
+        # -v0's kwargs stay what they were (the class default keeps the goal in the observation)
+        _goal_free = {} if _id in GOAL_LEAKING_ENV_IDS else {"goal_in_observation": False}
         register(
             id=_id,
             entry_point="toolreach_env.goal:ToolReachGoalEnv",
             vector_entry_point="toolreach_env.goal:ToolReachGoalVectorEnv",
             max_episode_steps=MAX_EPISODE_STEPS,
-            kwargs={"reward_mode": _reward},
+            kwargs={"reward_mode": _reward, **_goal_free},
         )
 
 __all__ = [
@@ -70,6 +81,7 @@ __all__ = [
     "ENV_IDS",
     "EnvConfig",
     "GOAL_ENV_IDS",
+    "GOAL_LEAKING_ENV_IDS",
     "Geometry",
     "MAX_EPISODE_STEPS",
     "ToolReachEnv",
