@@ -42,5 +42,8 @@ goal: &goal
   normalize: {norm_obs: false, norm_reward: true}
   policy: MultiInputPolicy
 
+# -v1: the observation holds no goal (use these); -v0 leaks the ball into it (kept to reproduce)
+toolreach/ToolReachGoal-v1: *goal
+toolreach/ToolReachGoalDense-v1: *goal
 toolreach/ToolReachGoal-v0: *goal
 toolreach/ToolReachGoalDense-v0: *goal

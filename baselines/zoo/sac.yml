@@ -1,5 +1,5 @@
 # SAC for rl-baselines3-zoo, one section per ToolReach id (README, "Train with rl-zoo3"):
-#   python -m rl_zoo3.train --algo sac --env toolreach/ToolReachGoal-v0 \
+#   python -m rl_zoo3.train --algo sac --env toolreach/ToolReachGoal-v1 \
 #       --gym-packages toolreach_env --conf-file baselines/zoo/sac.yml -f runs/zoo
 # (-f: the zoo's log folder, its models and curves; without it the zoo writes ./logs)
 # Every key is the zoo's own (env_wrapper, normalize, n_envs, n_timesteps, monitor_kwargs,
@@ -43,5 +43,8 @@ goal: &goal
   replay_buffer_class: HerReplayBuffer
   replay_buffer_kwargs: "dict(goal_selection_strategy='future', n_sampled_goal=4)"
 
+# -v1: the observation holds no goal (use these); -v0 leaks the ball into it (kept to reproduce)
+toolreach/ToolReachGoal-v1: *goal
+toolreach/ToolReachGoalDense-v1: *goal
 toolreach/ToolReachGoal-v0: *goal
 toolreach/ToolReachGoalDense-v0: *goal
