@@ -91,14 +91,14 @@ def test_zoo_trains_ppo_with_the_shipped_file_and_the_benchmark_evaluates_it(tmp
 def test_zoo_trains_sac_with_her_on_the_goal_id(tmp_path):
     log = tmp_path / "logs"
     done = _zoo_train(
-        "sac", "toolreach/ToolReachGoal-v0", 300, log,
+        "sac", "toolreach/ToolReachGoal-v1", 300, log,
         "--env-kwargs", "max_episode_steps:100", "-params", "learning_starts:200", "batch_size:64",
     )  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
-    model = log / "sac" / "toolreach-ToolReachGoal-v0_1" / "toolreach-ToolReachGoal-v0.zip"
+    model = log / "sac" / "toolreach-ToolReachGoal-v1_1" / "toolreach-ToolReachGoal-v1.zip"
     from stable_baselines3 import SAC, HerReplayBuffer
 
-    env = gym.make("toolreach/ToolReachGoal-v0")
+    env = gym.make("toolreach/ToolReachGoal-v1")
     loaded = SAC.load(model, env=env, device="cpu")
     assert loaded.replay_buffer_class is HerReplayBuffer
     obs, _ = env.reset(seed=0)
