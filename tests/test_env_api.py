@@ -271,4 +271,4 @@ def test_info_holds_the_reward_terms_and_the_reward_is_made_of_them() -> None:
         assert r_dense == min(
             2.0, max(-2.0, info["reward_track"] if info["grasped"] else info["reward_reach"])
         )
-        assert r_sparse == sparse_info["reward_success"] == float(sparse_info["is_success"])
+        assert r_sparse == sparse_info["reward_success"] == float(sparse_info["success_now"])

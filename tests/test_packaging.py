@@ -62,7 +62,7 @@ def test_is_success_is_in_every_info():
     assert info["is_success"] is False
     for _ in range(5):
         _, _, _, _, info = env.step(np.zeros(4, np.float32))
-        assert info["is_success"] == info["success_now"]
+        assert info["is_success"] is False and not info["grasped"]  # the episode's success: no grasp, none
     env.close()
 
 
