@@ -55,10 +55,7 @@ class RunningSuccess:
     __slots__ = ("_count", "_picked", "_sum", "_window")
 
     def __init__(self) -> None:
-        self._window = [0.0] * FINAL_WINDOW
-        self._sum = 0.0
-        self._count = 0
-        self._picked = False
+        self.reset()
 
     def reset(self) -> None:
         """Start a new episode (no step yet)."""
