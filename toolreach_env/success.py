@@ -10,7 +10,7 @@ step, wherever a ``TimeLimit`` cuts it, is the benchmark's success of that episo
 stable-baselines3's ``Monitor`` and ``EvalCallback`` and rl-zoo3 read.
 
 The running form keeps the window's sum up to date (one subtraction and one addition per
-step) and decides by it unless the mean is within :data:`_EXACT_MARGIN` of the threshold,
+step) and decides by it unless the mean is within 10^-6 px of the threshold,
 where it computes :func:`final_error` on the window itself: the answer is always the one
 :func:`final_error` gives, at a constant cost per step.
 """
