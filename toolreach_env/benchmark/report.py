@@ -18,10 +18,12 @@ from toolreach_env.conditions import CONDITIONS
 
 __all__ = [
     "MIN_TRIALS_PER_SPEED",
+    "STATS_COLUMNS",
     "comparison_table",
     "plot_scores",
     "pools_speeds",
     "score_points",
+    "stats_cells",
     "stats_row",
     "summary_markdown",
 ]
@@ -29,6 +31,8 @@ __all__ = [
 MIN_TRIALS_PER_SPEED = 5
 """Below this many trials at some speed the score figure pools speeds into :data:`SPEED_BANDS`:
 the interval of two trials spans most of the axis and says little."""
+STATS_COLUMNS = ("n", "accuracy % [95% CI]", "time (steps) [95% CI]", "error (px) [95% CI]", "picked %")
+"""The headers of the statistics cells of a table row (:func:`stats_cells`)."""
 _BAND_CENTRES = {name: (low + high) / 2.0 for name, low, high in SPEED_BANDS}
 
 
@@ -47,11 +51,10 @@ def _fmt_interval(mean: float | None, interval: Sequence[float | None], digits: 
     return value if low == high else f"{value} [{low}, {high}]"
 
 
-def stats_row(label: Sequence[str], stats: Mapping[str, Any]) -> str:
-    """One markdown line: the ``label`` cells, then n, accuracy, time, error and picked % of a
+def stats_cells(stats: Mapping[str, Any]) -> list[str]:
+    """The cells of :data:`STATS_COLUMNS` (n, accuracy, time, error, picked %) of a
     :func:`~toolreach_env.benchmark.stats.group_stats` block, with their intervals."""
-    cells = [
-        *label,
+    return [
         str(stats["n"]),
         _fmt_interval(
             None if stats["accuracy"] is None else 100 * stats["accuracy"],
@@ -62,12 +65,16 @@ def stats_row(label: Sequence[str], stats: Mapping[str, Any]) -> str:
         _fmt_interval(stats["error_mean"], stats["error_ci"], 1),
         _fmt(None if stats["pick_rate"] is None else 100 * stats["pick_rate"], 1),
     ]
-    return "| " + " | ".join(cells) + " |"
+
+
+def stats_row(label: Sequence[str], stats: Mapping[str, Any]) -> str:
+    """One markdown line: the ``label`` cells, then the :func:`stats_cells` of ``stats``."""
+    return "| " + " | ".join([*label, *stats_cells(stats)]) + " |"
 
 
 def summary_markdown(summary: Mapping[str, Any], *, by_speed: bool = True, title: str = "") -> str:
     """Markdown tables of a :func:`summarize` result (per condition, then per speed)."""
-    header = "| {} | n | accuracy % [95% CI] | time (steps) [95% CI] | error (px) [95% CI] | picked % |"
+    header = "| {} | " + " | ".join(STATS_COLUMNS) + " |"
     lines = [f"### {title}", ""] if title else []
     lines += [header.format("condition"), "|---|---:|---:|---:|---:|---:|"]
     for condition, block in summary.items():
