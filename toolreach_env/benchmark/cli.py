@@ -44,6 +44,7 @@ from toolreach_env.benchmark.arguments import (
 from toolreach_env.benchmark.episode import TrialRef
 from toolreach_env.benchmark.errors import AgentNotFoundError, RunError, RunInterrupted, did_you_mean
 from toolreach_env.benchmark.files import write_atomic
+from toolreach_env.benchmark.html_report import DEFAULT_WORST, write_report
 from toolreach_env.benchmark.paired import paired_markdown
 from toolreach_env.benchmark.protocol import DEFAULT_N_TRIALS, ProtocolConfig
 from toolreach_env.benchmark.report import comparison_table, plot_scores, summary_markdown
@@ -123,6 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_compare(commands)
     _add_demo(commands)
     _add_video(commands)
+    _add_report_page(commands)
     _add_agents(commands)
     _add_leaderboard(commands)
     for entry in sorted(metadata.entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
@@ -242,6 +244,38 @@ def _add_video(commands: Any) -> None:
     video.add_argument("--out", type=Path, required=True, help="output file, .mp4 or .gif")
     video.add_argument("--no-progress", action="store_true", help="no progress bar")
     video.set_defaults(handler=_video)
+
+
+def _add_report_page(commands: Any) -> None:
+    page = commands.add_parser(
+        "report",
+        help="one self-contained HTML page of a run: its tables, plots, trials and worst trials filmed",
+        description=(
+            "Write one HTML file with everything inlined: the run's summary with 95% intervals, the"
+            " score figure, every trial in a table that sorts by any column, and the --worst trials"
+            " replayed with the run's agent and filmed (MP4, the agent's beliefs drawn where it has them)."
+        ),
+    )
+    page.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run directory of `toolreach evaluate`")
+    page.add_argument("--out", type=Path, help="the page, .html (default: RUN_DIR/report.html)")
+    page.add_argument(
+        "--worst",
+        type=non_negative_int,
+        default=DEFAULT_WORST,
+        help=f"trials to film, the worst first (default {DEFAULT_WORST})",
+    )
+    page.add_argument("--no-media", action="store_true", help="film nothing (runs no agent)")
+    page.add_argument("--no-progress", action="store_true", help="no progress lines while filming")
+    page.set_defaults(handler=_report_page)
+
+
+def _report_page(args: argparse.Namespace) -> int:
+    result = write_report(
+        args.run_dir, args.out, worst=args.worst, media=not args.no_media, progress=not args.no_progress
+    )
+    films = f"{result.films} film{'s' if result.films != 1 else ''}"
+    print(f"wrote {result.path} ({result.size / 1e6:.1f} MB: {result.trials} trials, {films})")
+    return 0
 
 
 def _add_agents(commands: Any) -> None:
