@@ -334,13 +334,15 @@ def _success_rule(protocol: Mapping[str, Any]) -> str:
     )
 
 
-def _stats_table(rows: Sequence[tuple[Sequence[str], Mapping[str, Any]]], labels: Sequence[str]) -> str:
+def _stats_table(
+    name: str, rows: Sequence[tuple[Sequence[str], Mapping[str, Any]]], labels: Sequence[str]
+) -> str:
     head = "".join(f"<th>{_text(h)}</th>" for h in [*labels, *STATS_COLUMNS])
     body = "".join(
         "<tr>" + "".join(f"<td>{_text(cell)}</td>" for cell in [*label, *stats_cells(stats)]) + "</tr>"
         for label, stats in rows
     )
-    return f'<table class="stats"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
+    return f'<table class="stats" id="{name}"><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>'
 
 
 def _summary_section(summary: Mapping[str, Any]) -> str:
@@ -354,9 +356,9 @@ def _summary_section(summary: Mapping[str, Any]) -> str:
     return (
         "<h2>Summary</h2>\n<p>Means with their 95 % intervals: Wilson for accuracy, Student t for"
         " the mean time (of the successful trials) and the mean error.</p>\n"
-        + _stats_table(overall, ["condition"])
+        + _stats_table("summary", overall, ["condition"])
         + "\n<details><summary>By speed</summary>\n"
-        + _stats_table(by_speed, ["condition", "speed (px/step)"])
+        + _stats_table("summary-by-speed", by_speed, ["condition", "speed (px/step)"])
         + "\n</details>"
     )
 
