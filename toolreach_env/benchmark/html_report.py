@@ -15,10 +15,11 @@ artifact, with nothing beside it. It shows
   the run's layout, the agent's overlay (its beliefs) drawn where the agent has one, and
   beside each film whether the replay ended as the record says.
 
-The films are H.264 MP4, which Chromium, Chrome, Firefox and Safari play: one frame per 3
-steps of a 3000-step trial at 650 px is about 0.6 MB, where a GIF of a third of those frames
-at half the size is about 2 MB. A run of another env class than the ToolReach world, or
-whose agent or model is not here, gets the page without films and a line that says why.
+The films are H.264 MP4, which Chrome, Firefox, Safari and Debian's Chromium play: the MP4 of the
+frames of a 3000-step trial is about a twentieth of the GIF of the same frames (measured:
+0.12 MB against 2.2 MB for 300 frames of 326 px). A run of another env class than the
+ToolReach world, or whose agent or model is not here, gets the page without films and a line
+that says why.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from toolreach_env.benchmark.files import write_atomic
 from toolreach_env.benchmark.report import STATS_COLUMNS, plot_scores, stats_cells
 from toolreach_env.benchmark.rundir import RunContents, read_run
 from toolreach_env.benchmark.stats import summarize
+from toolreach_env.benchmark.video import record_trial_video
 from toolreach_env.conditions import CONDITIONS
 
 __all__ = [
@@ -63,7 +65,7 @@ FILM_EVERY = 3
 """One frame every this many steps at least (as ``toolreach video``)..."""
 FILM_FRAMES = 500
 """...and at most this many frames per film (17 s; a longer trial keeps fewer of its steps):
-the page of the full protocol with its 3 worst trials stays near 6 MB."""
+the pages of the committed full-protocol runs with their 3 worst trials filmed are 4 to 7 MB."""
 FILM_FPS = 30
 REPLAY_TOLERANCE = 0.01
 """px: a replay whose final tip-ball distance is this close to the record's ended as recorded
@@ -231,8 +233,6 @@ def _film(
     path: Path,
     progress: bool,
 ) -> Film:
-    from toolreach_env.benchmark.video import record_trial_video
-
     options = dict(config.get("agent_options") or {})
     every = film_every(ref.steps)
     result = record_trial_video(
@@ -265,7 +265,7 @@ def _page(
 ) -> str:
     """The whole page."""
     config = contents.config
-    title = f"{config['agent']}: {run_dir.resolve().name}"
+    title = f"toolreach run of {config['agent']}"
     filmed = {(f.record["condition"], f.record["trial"]) for f in films}
     body = [
         f"<h1>{_text(title)}</h1>",
@@ -504,7 +504,7 @@ h1 { font-size: 1.5rem; } h2 { font-size: 1.2rem; margin-top: 2rem; border-botto
 table { border-collapse: collapse; font-size: 0.85rem; margin: 0.5rem 0; }
 th, td { padding: 0.2rem 0.5rem; border-bottom: 1px solid #eee; text-align: right; }
 th:first-child, td:first-child, .facts th, .facts td { text-align: left; }
-.facts th { font-weight: 600; padding-right: 1.5rem; }
+.facts th { font-weight: 600; padding-right: 1.5rem; white-space: nowrap; vertical-align: top; }
 code { font-size: 0.8rem; word-break: break-all; }
 .plot { max-width: 100%; }
 .trials thead th { position: sticky; top: 0; background: #f4f4f6; cursor: pointer; user-select: none; }
@@ -514,8 +514,8 @@ code { font-size: 0.8rem; word-break: break-all; }
 tr.failed { background: #fdecea; }
 svg polyline { fill: none; stroke: #3465a4; stroke-width: 1.2; }
 svg line.goal { stroke: #c00; stroke-dasharray: 3 2; stroke-width: 0.8; }
-.film { display: inline-block; margin: 0 1rem 1rem 0; vertical-align: top; max-width: 650px; }
-.film video { max-width: 100%; height: auto; background: #000; }
+.film { display: inline-block; margin: 0 0.8rem 1rem 0; vertical-align: top; width: 24rem; }
+.film video { width: 100%; height: auto; background: #000; }
 .warning { color: #a40000; } .note { color: #555; } .made { color: #777; font-size: 0.8rem; }
 """
 
