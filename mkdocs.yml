@@ -22,6 +22,7 @@ nav:
   - User guide:
       - Environment: environment.md
       - Benchmark: benchmark.md
+      - Run report page: report.md
       - The agent: agent.md
       - Baselines: baselines.md
       - RL baselines (PPO, SAC): rl.md

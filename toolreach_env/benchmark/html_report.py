@@ -418,7 +418,7 @@ def _anchor(record: Mapping[str, Any]) -> str:
 _TRIAL_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("condition", "condition", "text"),
     ("trial", "trial", "int"),
-    ("speed (px/step)", "speed", "float"),
+    ("speed (px/step)", "speed", "level"),
     ("picked", "picked", "bool"),
     ("pick step", "pick_step", "int"),
     ("success", "success", "bool"),
@@ -440,7 +440,12 @@ def _cell(value: Any, kind: str) -> str:
     if kind == "bool":
         return f'<td data-v="{int(bool(value))}">{"yes" if value else "no"}</td>'
     number = float(value)
-    shown = f"{int(number)}" if kind == "int" else f"{number:.1f}" if abs(number) >= 10 else f"{number:.2f}"
+    if kind == "level":  # the protocol's speeds are whole px/step; another protocol's shown as they are
+        shown = f"{number:g}"
+    else:
+        shown = (
+            f"{int(number)}" if kind == "int" else f"{number:.1f}" if abs(number) >= 10 else f"{number:.2f}"
+        )
     return f'<td data-v="{number!r}">{shown}</td>'
 
 
@@ -477,7 +482,7 @@ def _trials_section(
     rows = sorted(records, key=lambda r: (order[r["condition"]], int(r["trial"])))
     peaks = [max(r["curve"]) for r in rows if r.get("curve")]
     ceiling = max(peaks) if peaks else 0.0
-    kinds = {"text": "text", "bool": "number", "int": "number", "float": "number"}
+    kinds = {"text": "text", "bool": "number", "int": "number", "float": "number", "level": "number"}
     head = "".join(f'<th data-type="{kinds[kind]}">{_text(name)}</th>' for name, _, kind in _TRIAL_COLUMNS)
     head += f'<th data-type="none">tip-ball distance (0 to {ceiling:.0f} px)</th>'
     head += '<th data-type="text">agent\'s end state</th><th data-type="none">film</th>'
