@@ -150,6 +150,10 @@ def test_figures_shown_by_the_site_are_the_committed_ones():
     shown = {p.as_posix() for p in hook.figure_paths()}
     named = {m for page in PAGES for m in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", page.read_text())}
     assert named, "no page shows a figure"
+    # images committed under docs/ (a page's img/x.png, the README's docs/img/x.png) need no hook
+    named -= {
+        n for n in named if (ROOT / "docs" / n).is_file() or (n.startswith("docs/") and (ROOT / n).is_file())
+    }
     assert named <= shown, f"pages show images the docs hook does not serve: {sorted(named - shown)}"
 
 
