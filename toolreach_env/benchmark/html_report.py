@@ -395,7 +395,7 @@ def _films_section(films: Sequence[Film], no_films: str | None, protocol: Mappin
             f" {protocol['n_steps']}, {FILM_FPS} frames per second.</p>"
         )
     if no_films is not None:
-        parts.append(f'<p class="note">{"Some" if films else "No"} films: {_text(no_films)}.</p>')
+        parts.append(f'<p class="note">{"Not filmed" if films else "No films"}: {_text(no_films)}.</p>')
     for film in films:
         record = film.record
         caption = (
