@@ -18,6 +18,7 @@ import pytest
 from toolreach_env.benchmark.cli import main
 from toolreach_env.benchmark.html_report import worst_trials, write_report
 from toolreach_env.benchmark.rundir import TABLE_FILE, read_run
+from toolreach_env.benchmark.video import FRAME_SIZE
 
 REPO = Path(__file__).resolve().parent.parent
 COMMITTED_RUN = REPO / "results" / "comparison" / "runs" / "random"
@@ -295,5 +296,4 @@ def test_in_a_browser_the_films_play(browser: Any, page: Path) -> None:
         assert state, browser.execute_script(
             script + "return [v.readyState, v.currentTime, v.error && v.error.code];"
         )
-        width = browser.execute_script(script + "return v.videoWidth;")
-        assert width == 650
+        assert browser.execute_script(script + "return v.videoWidth;") == FRAME_SIZE

@@ -40,10 +40,11 @@ from toolreach_env.benchmark.agents import Agent, load_agent
 from toolreach_env.benchmark.episode import DEFAULT_ENV, TrialRef
 from toolreach_env.benchmark.errors import AgentNotFoundError, RunError
 from toolreach_env.benchmark.files import write_atomic
+from toolreach_env.benchmark.protocol import ProtocolConfig
 from toolreach_env.benchmark.report import STATS_COLUMNS, plot_scores, stats_cells
 from toolreach_env.benchmark.rundir import RunContents, read_run
 from toolreach_env.benchmark.stats import summarize
-from toolreach_env.benchmark.video import record_trial_video
+from toolreach_env.benchmark.video import FRAME_SIZE, record_trial_video
 from toolreach_env.conditions import CONDITIONS
 
 __all__ = [
@@ -70,6 +71,8 @@ FILM_FPS = 30
 REPLAY_TOLERANCE = 0.01
 """px: a replay whose final tip-ball distance is this close to the record's ended as recorded
 (a batch of one may round differently from the run's batch in the last digits)."""
+_DEFAULTS = ProtocolConfig()
+"""Where a stored protocol lacks a field (none of today's runs does), its default."""
 _SPARK_WIDTH, _SPARK_HEIGHT = 120, 26
 """px: the per-trial distance curve of the trial table."""
 
@@ -274,7 +277,7 @@ def _page(
         "<h2>Scores against speed</h2>",
         f'<img class="plot" alt="accuracy, time and error against speed" src="{_data_uri("image/png", plot)}">',
         _films_section(films, no_films, config["protocol"]),
-        _trials_section(contents.records, filmed, float(config["protocol"].get("success_distance", 100.0))),
+        _trials_section(contents.records, filmed, float(_protocol_value(config, "success_distance"))),
         f'<p class="made">Made by toolreach {_text(__version__)} with <code>toolreach report</code>.</p>',
     ]
     return (
@@ -310,7 +313,7 @@ def _run_section(run_dir: Path, contents: RunContents) -> str:
             "env",
             f"<code>{_text(config['env'])}</code>, arguments {_json_text(protocol.get('env_kwargs') or {})}",
         ),
-        ("success", _text(_success_rule(protocol))),
+        ("success", _text(_success_rule(config))),
         ("code digests", _json_text(config.get("code"))),
         ("trials", f"{len(contents.records)} of {contents.expected}"),
     ]
@@ -325,8 +328,12 @@ def _run_section(run_dir: Path, contents: RunContents) -> str:
     return "<h2>Run</h2>\n" + warning + _definitions(items)
 
 
-def _success_rule(protocol: Mapping[str, Any]) -> str:
-    distance, window = protocol.get("success_distance", "?"), protocol.get("final_window", "?")
+def _protocol_value(config: Mapping[str, Any], name: str) -> Any:
+    return config["protocol"].get(name, getattr(_DEFAULTS, name))
+
+
+def _success_rule(config: Mapping[str, Any]) -> str:
+    distance, window = _protocol_value(config, "success_distance"), _protocol_value(config, "final_window")
     return (
         f"the tool grasped and the mean tip-ball distance over the last {window} steps (the error)"
         f" under {distance} px; time: the first step holding the tool with the tip within {distance} px"
@@ -404,7 +411,7 @@ def _films_section(films: Sequence[Film], no_films: str | None, protocol: Mappin
         )
         parts.append(
             f'<figure class="film" id="{_anchor(record)}"><video controls autoplay muted loop playsinline'
-            f' preload="auto" width="650" height="650" src="{_data_uri("video/mp4", film.mp4)}">'
+            f' preload="auto" width="{FRAME_SIZE}" height="{FRAME_SIZE}" src="{_data_uri("video/mp4", film.mp4)}">'
             "This browser does not play H.264 MP4.</video>"
             f"<figcaption><b>{_text(caption)}</b><br>{_replay_line(film)}</figcaption></figure>"
         )
