@@ -257,11 +257,14 @@ def _add_report_page(commands: Any) -> None:
         ),
     )
     page.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run directory of `toolreach evaluate`")
-    page.add_argument("--out", type=Path, help="the page, .html (default: RUN_DIR/report.html)")
+    page.add_argument(
+        "--out", type=Path, metavar="FILE", help="the page, .html (default: RUN_DIR/report.html)"
+    )
     page.add_argument(
         "--worst",
         type=non_negative_int,
         default=DEFAULT_WORST,
+        metavar="N",
         help=f"trials to film, the worst first (default {DEFAULT_WORST})",
     )
     page.add_argument("--no-media", action="store_true", help="film nothing (runs no agent)")
