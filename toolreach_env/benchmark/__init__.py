@@ -12,7 +12,8 @@ record), :mod:`~.provenance` (code digests from the import graph, model digests)
 of an agent's seeds against a reference run: McNemar, Holm, seed-level bootstrap),
 :mod:`~.aggregates` (IQM, probability of improvement and performance profiles over runs x
 conditions on normalised scores),
-:mod:`~.leaderboard` (validated runs, one row each), :mod:`~.progress`, :mod:`~.video`; the
+:mod:`~.leaderboard` (validated runs, one row each), :mod:`~.progress`, :mod:`~.video`,
+:mod:`~.html_report` (one self-contained HTML page of a run); the
 parameter sweep and RL tuning on Ray Tune (:mod:`~.search_space`, :mod:`~.tuning`,
 :mod:`~.sweep_spec`, :mod:`~.sweep_run`, :mod:`~.sweep_report`, :mod:`~.sweep`); and the
 ``toolreach`` command (:mod:`~.cli`, :mod:`~.arguments`). It imports the world (:mod:`toolreach_env`) and never an
