@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from toolreach_env import MAX_EPISODE_STEPS, __version__
-from toolreach_env.benchmark import leaderboard
+from toolreach_env.benchmark import dataset, leaderboard
 from toolreach_env.benchmark.agents import (
     agent_info,
     agent_options,
@@ -125,6 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_video(commands)
     _add_agents(commands)
     _add_leaderboard(commands)
+    dataset.add_command(commands)
     for entry in sorted(metadata.entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
         entry.load()(commands)
     return parser
