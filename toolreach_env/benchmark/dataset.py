@@ -28,8 +28,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 import re
+import shlex
 import shutil
 import sys
 from collections.abc import Iterator, Mapping, Sequence
@@ -659,6 +661,20 @@ def add_command(commands: Any) -> None:
     parser.set_defaults(handler=_dataset)
 
 
+def _command(args: argparse.Namespace, config: DatasetConfig) -> str:
+    """The command line that makes the dataset again, every choice explicit."""
+    words = ["toolreach", "dataset", "--agent", args.agent, "--episodes", str(config.episodes)]
+    words += ["--out", str(args.out), "--name", args.name or default_dataset_id(load_agent(args.agent).label)]
+    words += ["--max-episode-steps", str(config.max_episode_steps), "--seed", str(config.seed)]
+    words += ["--conditions", *config.conditions]
+    for flag, pairs in (("--agent-option", args.agent_option), ("--env", args.env)):
+        for key, value in pairs:
+            words += [flag, f"{key}={json.dumps(value)}"]
+    if args.model is not None:
+        words += ["--model", str(args.model)]
+    return shlex.join(words)
+
+
 def _dataset(args: argparse.Namespace) -> int:
     options = dict(args.agent_option)
     if args.model is not None:
@@ -680,7 +696,7 @@ def _dataset(args: argparse.Namespace) -> int:
             dataset_id=args.name,
             force=args.force,
             show_progress=not args.no_progress,
-            command=" ".join(["toolreach", *sys.argv[1:]]),
+            command=_command(args, config),
         )
     except RunInterrupted:
         print("toolreach: dataset interrupted; nothing was written", file=sys.stderr)
