@@ -26,6 +26,7 @@ nav:
       - Baselines: baselines.md
       - RL baselines (PPO, SAC): rl.md
       - Ray, sweeps and clusters: ray.md
+      - Datasets and behaviour cloning: datasets.md
       - Resuming and safety: safety.md
   - Reference:
       - Command line: cli.md
