@@ -115,10 +115,23 @@ def transitions(dataset: Any, successful_only: bool = True) -> tuple[np.ndarray,
     return obs, np.concatenate(actions)
 
 
-def _network(hidden: tuple[int, ...]) -> Any:
+def _network(hidden: tuple[int, ...], obs: np.ndarray | None = None) -> Any:
+    """The MLP: inputs standardised (by ``obs``'s mean and deviation, kept as buffers), ReLU layers, tanh out."""
     import torch
 
-    layers: list[Any] = []
+    class Standardize(torch.nn.Module):
+        # the vector's entries differ in scale by orders (positions / D, velocities / 20, touch)
+        def __init__(self) -> None:
+            super().__init__()
+            mean = np.zeros(VECTOR_OBS_SIZE) if obs is None else obs.mean(axis=0)
+            std = np.ones(VECTOR_OBS_SIZE) if obs is None else np.maximum(obs.std(axis=0), 1e-3)
+            self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32))
+            self.register_buffer("std", torch.as_tensor(std, dtype=torch.float32))
+
+        def forward(self, x: Any) -> Any:
+            return (x - self.mean) / self.std
+
+    layers: list[Any] = [Standardize()]
     width = VECTOR_OBS_SIZE
     for size in hidden:
         layers += [torch.nn.Linear(width, size), torch.nn.ReLU()]
@@ -128,7 +141,7 @@ def _network(hidden: tuple[int, ...]) -> Any:
 
 
 def train(dataset: Any, config: BCConfig | None = None, *, show_progress: bool = True) -> dict[str, Any]:
-    """Fit the clone to ``dataset`` (a ``MinariDataset`` of ``toolreach dataset``).
+    """Fit the clone to ``dataset`` (a ``MinariDataset`` of ``toolreach dataset``), with one torch thread.
 
     Returns:
         The model as :func:`save_model` writes it: ``format``, ``hidden``, ``state_dict``,
@@ -139,8 +152,10 @@ def train(dataset: Any, config: BCConfig | None = None, *, show_progress: bool =
 
     cfg = config or BCConfig()
     obs, actions = transitions(dataset, cfg.successful_only)
+    # one thread: the small network gains nothing from more, and threads sharing busy cores wait on each other
+    torch.set_num_threads(1)
     torch.manual_seed(cfg.seed)
-    network = _network(cfg.hidden)
+    network = _network(cfg.hidden, obs)
     optimiser = torch.optim.Adam(network.parameters(), lr=cfg.learning_rate)
     x, y = torch.from_numpy(obs), torch.from_numpy(actions)
     shuffle = torch.Generator().manual_seed(cfg.seed)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import sys
 from pathlib import Path
 
@@ -186,6 +188,33 @@ class _WrongPolicy:
 
 def make_wrong_policy(batch_size, env_kwargs):
     return _WrongPolicy()
+
+
+class _SelfStopping(_WrongPolicy):
+    """Acts, and sends SIGTERM to its own process at its 8th step (in the second episode of 5 steps)."""
+
+    steps = 0
+
+    def act(self, obs):
+        type(self).steps += 1
+        if type(self).steps == 8:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return np.zeros((len(obs), 4), dtype=np.float32)
+
+
+def make_self_stopping_policy(batch_size, env_kwargs):
+    return _SelfStopping()
+
+
+def test_an_interrupted_collection_leaves_nothing_and_says_so(tmp_path, capsys):
+    code = main(
+        ["dataset", "--agent", f"{__name__}:make_self_stopping_policy", "--episodes", "2", "--batch-size", "1"]
+        + ["--max-episode-steps", "5", "--out", str(tmp_path), "--no-progress"]
+    )
+    assert code == 130 and _SelfStopping.steps == 8
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "interrupted" in err and "nothing was written" in err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_without_minari_the_error_names_the_data_extra(tmp_path, capsys, monkeypatch):
