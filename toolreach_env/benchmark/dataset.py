@@ -649,7 +649,9 @@ def add_command(commands: Any) -> None:
         default=DEFAULT_BATCH,
         help=f"episodes collected (and written) together, at most (default {DEFAULT_BATCH})",
     )
-    parser.add_argument("--model", type=Path, help="model file, for agents that need one (ppo, sac)")
+    parser.add_argument(
+        "--model", type=Path, help="model file, for agents that need one (ppo, sac, baselines.bc:make_policy)"
+    )
     add_key_values(
         parser, "--agent-option", "extra keyword option for the agent factory (JSON value), repeatable"
     )
