@@ -67,7 +67,7 @@ class BCConfig:
     """
 
     hidden: tuple[int, ...] = (256, 256)
-    epochs: int = 10
+    epochs: int = 20
     batch_size: int = 1024
     learning_rate: float = 1e-3
     seed: int = 0

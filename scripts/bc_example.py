@@ -30,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
         "--name", default="toolreach/oracle-v0", help="the dataset's id (default toolreach/oracle-v0)"
     )
     parser.add_argument("--out", type=Path, required=True, help="the model file to write (.pt)")
-    parser.add_argument("--epochs", type=int, default=10, help="passes over the transitions (default 10)")
+    parser.add_argument("--epochs", type=int, default=20, help="passes over the transitions (default 20)")
     parser.add_argument("--all-episodes", action="store_true", help="train on failed episodes too")
     args = parser.parse_args(argv)
 
