@@ -59,7 +59,7 @@ from toolreach_env.benchmark.protocol import DEFAULT_CONDITIONS, ProtocolConfig,
 from toolreach_env.benchmark.provenance import file_sha256
 from toolreach_env.benchmark.runner import RunConfig, check_agent
 from toolreach_env.observation import vector_observation
-from toolreach_env.vector import ToolReachVectorEnv
+from toolreach_env.vector import SingleView, ToolReachVectorEnv
 
 __all__ = [
     "DATASET_ENV_ID",
@@ -97,15 +97,13 @@ def dataset_env(
     speed_levels: int | None = ProtocolConfig.speed_levels,
     speed_zero_fraction: float | None = None,
     **env_kwargs: Any,
-) -> Any:
+) -> SingleView:
     """The training distribution as one ``gym.Env``: the entry point of a dataset's env spec.
 
     One sub-env of the batched env (vector observation, the condition and the speed drawn
     at each reset as training draws them, truncation after ``max_episode_steps``): reset
     with an episode's ``seed`` it replays that episode of the dataset.
     """
-    from toolreach_env.vector import SingleView
-
     # SingleView hands its first argument to ToolReachVectorEnv as the conditions
     return SingleView(
         tuple(conditions),  # type: ignore[arg-type]
@@ -649,9 +647,7 @@ def add_command(commands: Any) -> None:
         default=DEFAULT_BATCH,
         help=f"episodes collected (and written) together, at most (default {DEFAULT_BATCH})",
     )
-    parser.add_argument(
-        "--model", type=Path, help="model file, for agents that need one (ppo, sac, baselines.bc:make_policy)"
-    )
+    parser.add_argument("--model", type=Path, help="model file, for agents that need one (e.g. ppo, sac)")
     add_key_values(
         parser, "--agent-option", "extra keyword option for the agent factory (JSON value), repeatable"
     )
