@@ -208,7 +208,15 @@ def make_self_stopping_policy(batch_size, env_kwargs):
 
 def test_an_interrupted_collection_leaves_nothing_and_says_so(tmp_path, capsys):
     code = main(
-        ["dataset", "--agent", f"{__name__}:make_self_stopping_policy", "--episodes", "2", "--batch-size", "1"]
+        [
+            "dataset",
+            "--agent",
+            f"{__name__}:make_self_stopping_policy",
+            "--episodes",
+            "2",
+            "--batch-size",
+            "1",
+        ]
         + ["--max-episode-steps", "5", "--out", str(tmp_path), "--no-progress"]
     )
     assert code == 130 and _SelfStopping.steps == 8
@@ -235,6 +243,31 @@ def test_behaviour_cloning_trains_on_the_dataset_and_runs_through_the_benchmark(
     config = RunConfig("baselines.bc:make_policy", protocol, agent_options=(("model", str(path)),), workers=1)
     records = run_trials(config, make_trials(protocol))
     assert len(records) == 2 and all(r["condition"] == "moving_ball" and "success" in r for r in records)
+
+
+def test_a_dataset_of_a_vector_agent_with_a_model_names_the_model_and_replays(tmp_path, dataset):
+    pytest.importorskip("torch")
+    from baselines.bc import BCConfig, save_model, train
+    from toolreach_env.benchmark.provenance import file_sha256
+
+    path = save_model(
+        train(dataset, BCConfig(hidden=(8,), epochs=1, successful_only=False), show_progress=False),
+        tmp_path / "bc.pt",
+    )
+    code = main(
+        ["dataset", "--agent", "baselines.bc:make_policy", "--model", str(path), "--episodes", "2"]
+        + ["--max-episode-steps", "20", "--out", str(tmp_path / "root"), "--no-progress"]
+    )
+    assert code == 0
+    clone = minari.MinariDataset(tmp_path / "root" / "toolreach" / "baselines_bc_make_policy-v0" / "data")
+    info = clone.storage.metadata["toolreach"]
+    assert info["agent_options"] == {"model": str(path)} and info["model_sha256"] == file_sha256(path)
+    assert "--model" in info["command"]
+    env = clone.recover_environment()
+    for episode, meta in zip(clone, _episode_metadata(clone), strict=True):
+        obs, _ = env.reset(seed=meta["seed"])
+        observed = [obs] + [env.step(action)[0] for action in episode.actions]
+        assert np.array_equal(np.array(observed), episode.observations)
 
 
 def test_behaviour_cloning_needs_a_model_and_refuses_another_file(tmp_path, capsys):
