@@ -3,14 +3,14 @@
 Layers, each module one concept: :mod:`~.policy` (what is driven, its optional hooks) and
 :mod:`~.agents` (finding agents: one :class:`~.agents.Agent` value per run),
 :mod:`~.protocol` (trials and metrics), :mod:`~.stats` and :mod:`~.report` (summaries,
-tables, the score figure), :mod:`~.episode` (the one episode loop), :mod:`~.backends`
-(where batches run), :mod:`~.files` (atomic files, appends, locks, signals),
+tables, the score figure), :mod:`~.episode` (the one episode loop), :mod:`~.dataset`
+(Minari datasets of an agent's episodes), :mod:`~.backends` (where batches run),
+:mod:`~.files` (atomic files, appends, locks, signals),
 :mod:`~.rundir` (run directories and resume), :mod:`~.records` (the checks of a stored
 record), :mod:`~.provenance` (code digests from the import graph, model digests),
 :mod:`~.memory` (how many envs a batch may hold), :mod:`~.runner` (a whole run),
 :mod:`~.ray_backend` (batches as Ray tasks), :mod:`~.paired` (paired comparison of two runs),
-:mod:`~.leaderboard` (validated runs, one row each), :mod:`~.dataset` (Minari datasets of
-an agent's episodes), :mod:`~.progress`, :mod:`~.video`; the
+:mod:`~.leaderboard` (validated runs, one row each), :mod:`~.progress`, :mod:`~.video`; the
 parameter sweep and RL tuning on Ray Tune (:mod:`~.search_space`, :mod:`~.tuning`,
 :mod:`~.sweep_spec`, :mod:`~.sweep_run`, :mod:`~.sweep_report`, :mod:`~.sweep`); and the
 ``toolreach`` command (:mod:`~.cli`, :mod:`~.arguments`). It imports the world (:mod:`toolreach_env`) and never an
