@@ -155,6 +155,13 @@ def test_a_bad_dataset_name_is_one_error_line(tmp_path, capsys):
     assert len(err.splitlines()) == 1 and "--name" in err and "NAMESPACE/NAME-vVERSION" in err
 
 
+def test_a_bad_env_argument_is_one_error_line_before_any_episode(tmp_path, capsys):
+    assert _make(tmp_path, "--env", "frame_skip=0") == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--env" in err and "frame_skip" in err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_failing_agent_leaves_no_dataset_behind(tmp_path, capsys):
     assert (
         main(

@@ -301,7 +301,10 @@ class _Collector:
                     f"agent {self.agent.label!r} returned actions of shape {actions.shape},"
                     f" expected {(len(seeds), 4)}"
                 )
-            obs, reward, _, truncated, info = env.step(actions)
+            try:
+                obs, reward, _, truncated, info = env.step(actions)
+            except ValueError as exc:  # NaN or unreadable actions: the env's message names them
+                raise RunError(f"agent {self.agent.label!r}: {exc}") from None
             steps.record(t + 1, self._vector(env, obs), info, actions, reward, truncated)
             bar.update(len(seeds))
         return steps.episodes(indices, seeds, condition)
@@ -404,6 +407,14 @@ class DatasetResult:
     episodes: int
     steps: int
     successes: int
+
+
+def _check_env(config: DatasetConfig) -> None:
+    """Build the dataset's env once, so that a bad env argument is refused before any episode runs."""
+    try:
+        dataset_env(**config.env_arguments()).close()
+    except (ValueError, TypeError) as exc:
+        raise RunError(f"--env: {exc}") from None
 
 
 def _import_minari() -> Any:
@@ -579,6 +590,7 @@ def make_dataset(
     _check_dataset_id(dataset_id)
     check_option_names(resolved, config.options, flag="--agent-option")
     check_agent(RunConfig(resolved, agent_options=config.agent_options, workers=1, progress=False))
+    _check_env(config)
     root = Path(root)
     if (root / dataset_id).exists() and not force:
         raise RunError(
