@@ -3,8 +3,9 @@
 Layers, each module one concept: :mod:`~.policy` (what is driven, its optional hooks) and
 :mod:`~.agents` (finding agents: one :class:`~.agents.Agent` value per run),
 :mod:`~.protocol` (trials and metrics), :mod:`~.stats` and :mod:`~.report` (summaries,
-tables, the score figure), :mod:`~.episode` (the one episode loop), :mod:`~.backends`
-(where batches run), :mod:`~.files` (atomic files, appends, locks, signals),
+tables, the score figure), :mod:`~.episode` (the one episode loop), :mod:`~.dataset`
+(Minari datasets of an agent's episodes), :mod:`~.backends` (where batches run),
+:mod:`~.files` (atomic files, appends, locks, signals),
 :mod:`~.rundir` (run directories and resume), :mod:`~.records` (the checks of a stored
 record), :mod:`~.provenance` (code digests from the import graph, model digests),
 :mod:`~.memory` (how many envs a batch may hold), :mod:`~.runner` (a whole run),
