@@ -17,13 +17,14 @@ from typing import Any
 import numpy as np
 
 from toolreach_env.conditions import CONDITIONS, MAX_SPEED, Geometry, moving
-from toolreach_env.layout import MIN_TOOL_START_RADIUS
+from toolreach_env.layout import MIN_TOOL_START_RADIUS, START_LAYOUTS
 
 __all__ = [
     "DEFAULT_FRAME_SKIP",
     "OBS_MODES",
     "STEP_DT",
     "REWARD_MODES",
+    "VELOCITY_NOISE_MODES",
     "EnvConfig",
     "check_choice",
     "check_speed",
@@ -36,6 +37,8 @@ STEP_DT = 1.0 / 60.0
 """Seconds of simulated time per env step."""
 REWARD_MODES = ("dense", "sparse")
 OBS_MODES = ("dict", "vector")
+VELOCITY_NOISE_MODES = ("exact", "finite_difference")
+"""``velocity_noise``: observed velocities exact, or noised as one-step differences of noised readings."""
 MAX_ARENA_SIZE = 100_000.0
 """px: the largest arena the env accepts."""
 
@@ -169,6 +172,15 @@ def _joint_limits(value: Any) -> tuple[tuple[float, float], ...] | None:
     return tuple((float(lo), float(hi)) for lo, hi in limits)
 
 
+def _speed_scale(value: Any) -> float:
+    scale = _as_float(value)
+    if not 0.0 < scale <= 1.0:
+        raise ValueError(
+            f"speed_scale={value!r} is invalid: expected a float in (0, 1] (px/step per unit of speed)"
+        )
+    return scale
+
+
 @dataclass(frozen=True, kw_only=True)
 class EnvConfig(Geometry):
     """Every setting of a ToolReach env (lengths px, angles degrees, speeds per env step).
@@ -188,6 +200,13 @@ class EnvConfig(Geometry):
         motor_max_force: the joint motors' force cap.
         solver_iterations: pymunk's solver iterations per substep.
         pivot_error_bias: joint error left after 1 s (pymunk's default: 0.9**60).
+        velocity_noise: ``exact`` (velocities carry no noise) or ``finite_difference`` (each
+            observed velocity gets Gaussian noise of sqrt(2) x the std of the reading it is
+            the rate of: ``vision_noise_std`` for the tool and ball, ``proprio_noise_std``
+            for the joints; see :func:`toolreach_env.observation.add_sensor_noise`).
+        start_layout: ``reachable`` or ``arena`` (:data:`toolreach_env.layout.START_LAYOUTS`).
+        speed_scale: px/step per unit of the speeds given or drawn, in (0, 1]; 1/6 reads them
+            as px/s of a world that advances 1/6 s per step.
         start_radians: ``start_angles`` in rad, None when they are ``"random"`` (derived).
         joint_limit_radians: ``joint_limits`` in rad (derived).
 
@@ -209,6 +228,9 @@ class EnvConfig(Geometry):
     motor_max_force: float = 5.0e7
     solver_iterations: int = 30
     pivot_error_bias: float = 1e-6
+    velocity_noise: str = "exact"
+    start_layout: str = "reachable"
+    speed_scale: float = 1.0
     start_radians: tuple[float, ...] | None = field(init=False, repr=False, compare=False)
     joint_limit_radians: tuple[tuple[float, float], ...] | None = field(init=False, repr=False, compare=False)
 
@@ -248,6 +270,9 @@ class EnvConfig(Geometry):
         for name in ("ball_radius", "step_dt", "motor_max_force", "pivot_error_bias"):
             checked[name] = check_positive(name, getattr(self, name))
         checked["solver_iterations"] = check_int("solver_iterations", self.solver_iterations, 1, 10_000)
+        checked["velocity_noise"] = check_choice("velocity_noise", self.velocity_noise, VELOCITY_NOISE_MODES)
+        checked["start_layout"] = check_choice("start_layout", self.start_layout, START_LAYOUTS)
+        checked["speed_scale"] = _speed_scale(self.speed_scale)
         return checked
 
     @property

@@ -119,8 +119,12 @@ class ToolReachEnv(gym.Env):
 
     Gaussian sensor noise is optional: `vision_noise_std` (px) on link positions, tool and ball,
     `proprio_noise_std` (rad) on joint angles, drawn from `self.np_random`; `info` always holds
-    the true values. `obs_mode="vector"`: one float32 vector of 35 values in [-1, 1] for RL
-    (see `toolreach_env.observation.vector_observation`).
+    the true values. The velocities stay exact unless `velocity_noise="finite_difference"`:
+    then each gets independent noise of sqrt(2) x its reading's std (tool and ball
+    `vision_noise_std`, joints `proprio_noise_std`), the error of a one-step difference of two
+    noised readings, drawn after each observation's position noise. `obs_mode="vector"`: one
+    float32 vector of 35 values in [-1, 1] for RL (see
+    `toolreach_env.observation.vector_observation`).
 
     ## Rewards
     The reward has three terms, each in `info` every step (as Reacher's `reward_dist` and
@@ -139,9 +143,11 @@ class ToolReachEnv(gym.Env):
     [-180, 180) degrees each). A moving object starts uniformly in the arena (its whole extent
     inside); a static one (speed 0) where the task is possible: a tool's origin uniformly in the annulus 100 px to 0.9 x arm length around
     the base, a static ball uniformly in the disc of radius 0.9 x (arm + tool). Neither starts
-    within 60 px of the hand. Tool angle and directions of motion are uniform. A moving
-    object's speed is `tool_speed` / `ball_speed`, or uniform in [0, 8] px/step at each reset
-    when that is None. `reset(options=...)` fixes any of `tool_pos`, `tool_angle`,
+    within 60 px of the hand. `start_layout="arena"` starts every object, static or moving,
+    uniformly in the arena (the paper's trials): a static object may then be out of reach.
+    Tool angle and directions of motion are uniform. A moving object's speed is `tool_speed` / `ball_speed`, or uniform in [0, 8] px/step at each reset
+    when that is None; every speed (given, drawn or in `reset` options) is multiplied by
+    `speed_scale` (default 1). `reset(options=...)` fixes any of `tool_pos`, `tool_angle`,
     `tool_direction`, `tool_speed`, `ball_pos`, `ball_direction`, `ball_speed`, `start_angles`
     (degrees) for one episode.
 
@@ -185,6 +191,9 @@ class ToolReachEnv(gym.Env):
     | `render_mode`      | str or None           | None               | `rgb_array` or `human`                               |
     | `joint_limits`     | 4 (lo, hi) or None    | None               | relative joint limits, degrees                       |
     | `render_size`      | int                   | 650                | side of the rendered image, px                       |
+    | `velocity_noise`   | str                   | `"exact"`          | `exact` or `finite_difference` (see Observation Space) |
+    | `start_layout`     | str                   | `"reachable"`      | `reachable` or `arena` (see Starting State)          |
+    | `speed_scale`      | float                 | 1                  | in (0, 1]: px/step per unit of speed; 1/6: px/s of the authors' code |
 
     The settings, validated, are `env.config` (a frozen `toolreach_env.config.EnvConfig`).
     The batched form of every id is `gym.make_vec(id, num_envs=n,
@@ -219,6 +228,9 @@ class ToolReachEnv(gym.Env):
         render_mode: str | None = None,
         joint_limits: tuple[tuple[float, float], ...] | None = None,
         render_size: int = 650,
+        velocity_noise: str = "exact",
+        start_layout: str = "reachable",
+        speed_scale: float = 1.0,
     ) -> None:
         self._config = EnvConfig(
             condition=condition,
@@ -237,23 +249,31 @@ class ToolReachEnv(gym.Env):
             obs_mode=obs_mode,
             joint_limits=joint_limits,
             render_size=render_size,
+            velocity_noise=velocity_noise,
+            start_layout=start_layout,
+            speed_scale=speed_scale,
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is invalid: expected None, 'rgb_array' or 'human'")
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (4,), np.float32)
         self.observation_space = observation_space(self._config)
-        # read every step: kept as plain attributes
-        self._half = self._config.half_width
-        self._max_joint_speed = self._config.max_joint_speed
-        self._dense = self._config.reward_mode == "dense"
-        self._vector = self._config.obs_mode == "vector"
-        self._noisy = self._config.noisy
+        self._bind_settings()
         self._scene: Scene | None = None
         self._start: StartState | None = None
         self._step_count = 0
         self._grasp_step = -1
         self._renderer: Any = None
+
+    def _bind_settings(self) -> None:
+        """The settings read every step, kept as plain attributes."""
+        cfg = self._config
+        self._half = cfg.half_width
+        self._max_joint_speed = cfg.max_joint_speed
+        self._dense = cfg.reward_mode == "dense"
+        self._vector = cfg.obs_mode == "vector"
+        self._noisy = cfg.noisy
+        self._noisy_velocities = cfg.velocity_noise == "finite_difference"
 
     # ------------------------------------------------------------------ API
     def reset(
@@ -365,6 +385,8 @@ class ToolReachEnv(gym.Env):
             arena_size=cfg.arena_size,
             tool_speed=options.get("tool_speed", cfg.tool_speed),
             ball_speed=options.get("ball_speed", cfg.ball_speed),
+            layout=cfg.start_layout,
+            speed_scale=cfg.speed_scale,
         )
         fields = self._fixed_placement(options)
         if "tool_pos" in fields or "tool_angle" in fields:
@@ -462,7 +484,9 @@ class ToolReachEnv(gym.Env):
         if self._noisy:
             cfg = self._config
             values = np.array(flat)
-            add_sensor_noise(values, self.np_random, cfg.vision_noise_std, cfg.proprio_noise_std)
+            add_sensor_noise(
+                values, self.np_random, cfg.vision_noise_std, cfg.proprio_noise_std, self._noisy_velocities
+            )
             flat = values.tolist()
         if self._vector:
             return vector_of_values(flat, self._half, self._max_joint_speed)

@@ -14,13 +14,20 @@ import numpy as np
 from toolreach_env.conditions import BENCHMARK_SPEED_RANGE, moving
 from toolreach_env.planar import forward_kinematics
 
-__all__ = ["MAX_DRAWS", "MIN_TOOL_START_RADIUS", "StartState", "sample_start"]
+__all__ = ["MAX_DRAWS", "MIN_TOOL_START_RADIUS", "START_LAYOUTS", "StartState", "sample_start"]
 
 MIN_TOOL_START_RADIUS = 100.0
 """px: a static tool's origin starts at least this far from the base (so an arm must exceed it / 0.9)."""
 MAX_DRAWS = 10_000
 """Draws per object before :func:`sample_start` gives up. Every geometry the env accepts
 keeps at least about 30 % of the draws, so this is reached only for geometries it refuses."""
+START_LAYOUTS: tuple[str, ...] = ("reachable", "arena")
+"""Where objects start (:func:`sample_start`'s ``layout``; the env's ``start_layout``).
+``"reachable"`` (the default): an object that does not move starts where the task is
+possible. ``"arena"``: every object starts uniformly in the arena whatever its speed, as the
+paper describes its trials ("we randomly sampled tool and ball positions" in an arena twice
+the reach, so that objects "were out of reach for a significant period"); a static object
+may then start, and stay, out of reach."""
 
 
 @dataclass(frozen=True)
@@ -58,15 +65,20 @@ def sample_start(
     arena_size: float,
     tool_speed: float | None = None,
     ball_speed: float | None = None,
+    layout: str = "reachable",
+    speed_scale: float = 1.0,
 ) -> StartState:
     """Draw a start state by the task's placement rules.
 
     A moving object starts uniformly in the arena (its whole extent inside, a margin of its
     radius from the walls); a static one (speed 0, whatever the condition) where the task is
     possible: the tool origin within 0.9 x arm length of the base and over 100 px from it, the
-    ball within 0.9 x (arm + tool).
+    ball within 0.9 x (arm + tool). With ``layout="arena"`` (:data:`START_LAYOUTS`) a static
+    object starts as a moving one does, anywhere in the arena, so it may be out of reach.
     Neither starts within 60 px of the hand. Tool angle and directions are uniform; a speed of
-    None is drawn uniformly in [0, 8] px/step for a moving object (0 for a static one).
+    None is drawn uniformly in [0, 8] for a moving object (0 for a static one). The given or
+    drawn speed times ``speed_scale`` is the object's speed in px/step (1: the speeds are
+    px/step; see the env's ``speed_scale``); the layout's draws do not depend on it.
     The draws from ``rng`` come in this order: the speeds, the tool, the ball, the directions.
 
     Raises:
@@ -75,13 +87,14 @@ def sample_start(
     """
     tool_moving, ball_moving = moving(condition)
     hand = forward_kinematics(start_angles, link_lengths)[-1]
-    t_speed = _speed(rng, tool_moving, tool_speed)
-    b_speed = _speed(rng, ball_moving, ball_speed)
+    t_speed = _speed(rng, tool_moving, tool_speed) * speed_scale
+    b_speed = _speed(rng, ball_moving, ball_speed) * speed_scale
+    anywhere = _anywhere(layout)
     place = _Placement(rng, hand, float(np.sum(link_lengths)), tool_length, arena_size / 2.0)
-    tool = place.tool(moving=t_speed > 0.0)
+    tool = place.tool(anywhere=anywhere or t_speed > 0.0)
     if tool is None:
         raise _no_room("tool", condition, link_lengths, tool_length, arena_size)
-    ball = place.ball(ball_radius, moving=b_speed > 0.0)
+    ball = place.ball(ball_radius, anywhere=anywhere or b_speed > 0.0)
     if ball is None:
         raise _no_room("ball", condition, link_lengths, tool_length, arena_size)
     origin, angle = tool
@@ -97,8 +110,15 @@ def sample_start(
     )
 
 
+def _anywhere(layout: str) -> bool:
+    """Whether ``layout`` starts every object anywhere in the arena (ValueError for an unknown one)."""
+    if layout not in START_LAYOUTS:
+        raise ValueError(f"layout={layout!r} is invalid: expected one of {', '.join(START_LAYOUTS)}")
+    return layout == "arena"
+
+
 def _speed(rng: np.random.Generator, moves: bool, given: float | None) -> float:
-    """An object's speed, px/step: 0 if it does not move, else ``given`` or a uniform draw."""
+    """An object's speed before ``speed_scale``: 0 if it does not move, else ``given`` or a uniform draw."""
     if not moves:
         return 0.0
     return float(rng.uniform(*BENCHMARK_SPEED_RANGE)) if given is None else float(given)
@@ -120,13 +140,13 @@ class _Placement:
         a = self.rng.uniform(-math.pi, math.pi)
         return np.array([r * math.cos(a), r * math.sin(a)])
 
-    def tool(self, moving: bool) -> tuple[np.ndarray, float] | None:
-        """(origin, angle) of the tool, None if no draw is admissible."""
+    def tool(self, anywhere: bool) -> tuple[np.ndarray, float] | None:
+        """(origin, angle) of the tool, None if no draw is admissible: ``anywhere`` in the arena, or within reach."""
         margin = 4.0  # px: the tool's collision radius plus a little
         half = self.half
         for _ in range(MAX_DRAWS):
             angle = float(self.rng.uniform(-math.pi, math.pi))
-            if moving:
+            if anywhere:
                 origin = self.rng.uniform(-half + margin, half - margin, size=2)
             else:
                 origin = self._in_disc(MIN_TOOL_START_RADIUS, 0.9 * self.arm)
@@ -136,11 +156,11 @@ class _Placement:
                 return origin, angle
         return None
 
-    def ball(self, radius: float, moving: bool) -> np.ndarray | None:
-        """The ball's centre, None if no draw is admissible."""
+    def ball(self, radius: float, anywhere: bool) -> np.ndarray | None:
+        """The ball's centre, None if no draw is admissible: ``anywhere`` in the arena, or within reach of the tip."""
         half = self.half
         for _ in range(MAX_DRAWS):
-            if moving:
+            if anywhere:
                 ball = self.rng.uniform(-half + radius, half - radius, size=2)
             else:
                 ball = self._in_disc(0.0, 0.9 * (self.arm + self.tool_length))

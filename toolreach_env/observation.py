@@ -43,6 +43,7 @@ if TYPE_CHECKING:
     from toolreach_env.config import EnvConfig
 
 __all__ = [
+    "DIFFERENCE_NOISE_FACTOR",
     "FLAT_SIZE",
     "TOUCH",
     "VECTOR_OBS_LAYOUT",
@@ -58,6 +59,8 @@ __all__ = [
     "vector_of_values",
 ]
 
+DIFFERENCE_NOISE_FACTOR = math.sqrt(2.0)
+"""A velocity's noise std over its reading's: a one-step difference of two independently noised readings."""
 TOUCH = slice(26, 27)
 """1 once the tool is grasped, else 0 (after the scene state's 26 values)."""
 FLAT_SIZE = 27
@@ -145,18 +148,43 @@ def flat_observations(states: np.ndarray, grasped: np.ndarray) -> np.ndarray:
 
 
 def add_sensor_noise(
-    values: np.ndarray, rng: np.random.Generator, vision_noise_std: float, proprio_noise_std: float
+    values: np.ndarray,
+    rng: np.random.Generator,
+    vision_noise_std: float,
+    proprio_noise_std: float,
+    noisy_velocities: bool = False,
 ) -> None:
     """Add Gaussian noise in place to one flat float64 observation ``(27,)``.
 
     Joint angles get ``proprio_noise_std`` (rad); link ends, tool and ball ``vision_noise_std``
-    (px), drawn in this order from ``rng``. Velocities and touch stay exact.
+    (px), drawn in this order from ``rng``. Touch stays exact, and so do the velocities
+    unless ``noisy_velocities`` (the env's ``velocity_noise="finite_difference"``): then,
+    after those draws (one generator: later steps' position noise differs from the draws
+    without it, while the world and each draw's distribution stay the same), the joint
+    velocities get ``sqrt(2) proprio_noise_std`` (rad/step) and the tool's and the ball's
+    velocities ``sqrt(2) vision_noise_std`` (px/step), in this order: the std of a one-step
+    difference of two readings with independent noise, the estimate an agent could make
+    from the noised angles and positions alone.
     """
     if proprio_noise_std > 0.0:
         values[ANGLES] += rng.normal(0.0, proprio_noise_std, size=4)
     if vision_noise_std > 0.0:
         values[_SEEN_ARM_AND_TOOL] += rng.normal(0.0, vision_noise_std, size=12)
         values[BALL] += rng.normal(0.0, vision_noise_std, size=2)
+    if noisy_velocities:
+        _add_velocity_noise(values, rng, vision_noise_std, proprio_noise_std)
+
+
+def _add_velocity_noise(
+    values: np.ndarray, rng: np.random.Generator, vision_noise_std: float, proprio_noise_std: float
+) -> None:
+    """The velocities' part of :func:`add_sensor_noise`."""
+    if proprio_noise_std > 0.0:
+        values[SPINS] += rng.normal(0.0, DIFFERENCE_NOISE_FACTOR * proprio_noise_std, size=4)
+    if vision_noise_std > 0.0:
+        std = DIFFERENCE_NOISE_FACTOR * vision_noise_std
+        values[TOOL_VELOCITY] += rng.normal(0.0, std, size=2)
+        values[BALL_VELOCITY] += rng.normal(0.0, std, size=2)
 
 
 def observation_dict(flat: np.ndarray) -> dict[str, np.ndarray]:
@@ -360,6 +388,11 @@ def observation_space(config: EnvConfig) -> spaces.Space[Any]:
     lim = config.half_width + 10.0 * max(config.vision_noise_std, 1.0) + config.tool_length
     vmax = 2.0 * MAX_SPEED + 8.0 * config.max_joint_speed * (np.sum(config.link_lengths) + config.tool_length)
     wmax = max(1.0, 10.0 * config.max_joint_speed)
+    ball_vmax = 2 * MAX_SPEED
+    if config.velocity_noise == "finite_difference":  # room for the velocities' noise too
+        vmax += 10.0 * DIFFERENCE_NOISE_FACTOR * config.vision_noise_std
+        ball_vmax += 10.0 * DIFFERENCE_NOISE_FACTOR * config.vision_noise_std
+        wmax += 10.0 * DIFFERENCE_NOISE_FACTOR * config.proprio_noise_std
     angle = math.pi + 10 * max(config.proprio_noise_std, 0.1)
 
     def box(high: float, shape: tuple[int, ...], low: float | None = None) -> spaces.Box:
@@ -373,7 +406,7 @@ def observation_space(config: EnvConfig) -> spaces.Space[Any]:
             "tool": box(lim, (2, 2)),
             "tool_velocity": box(vmax, (2,)),
             "ball": box(lim, (2,)),
-            "ball_velocity": box(2 * MAX_SPEED, (2,)),
+            "ball_velocity": box(ball_vmax, (2,)),
             "touch": box(1.0, (1,), low=0.0),
         }
     )

@@ -608,9 +608,10 @@ class ToolReachVectorEnv(VectorEnv):
         flat = flat_observations(self._scenes.state, self._scenes.grasped)
         cfg = self._config
         if cfg.noisy:
+            noisy_velocities = cfg.velocity_noise == "finite_difference"
             for i in range(self.num_envs):
                 rng = self._templates[i][self._active[i]].np_random
-                add_sensor_noise(flat[i], rng, cfg.vision_noise_std, cfg.proprio_noise_std)
+                add_sensor_noise(flat[i], rng, cfg.vision_noise_std, cfg.proprio_noise_std, noisy_velocities)
         buf = flat.astype(np.float32)
         if cfg.obs_mode == "vector":
             obs: Any = vector_from_flat(buf, cfg.half_width, cfg.max_joint_speed)
