@@ -14,7 +14,8 @@ where the task is possible: tool origin within ``0.9 x`` arm length of the base 
 100 px from it; ball within ``0.9 x (arm + tool)`` of the base. A moving object starts
 uniformly in the arena, at least its size from the walls. Every object starts over 60 px
 from the hand at the start angles, the tool fully inside the arena, the tool angle uniform.
-The world's :func:`~toolreach_env.layout.sample_start` draws the layout, so env and
+With the env argument ``start_layout="arena"`` every object starts uniformly in the arena,
+as a moving one does. The world's :func:`~toolreach_env.layout.sample_start` draws the layout, so env and
 benchmark agree.
 """
 
@@ -262,6 +263,7 @@ def make_trial(config: ProtocolConfig, condition: str, index: int) -> TrialSpec:
         arena_size=float(geometry["arena_size"]),
         tool_speed=speed if tool_moves else None,
         ball_speed=speed if ball_moves else None,
+        layout=config.env_kwargs_dict.get("start_layout", "reachable"),
     )
     return TrialSpec(
         condition=condition,
