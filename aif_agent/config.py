@@ -22,6 +22,8 @@ EXT_SOLVERS: tuple[str, ...] = ("gauss_newton", "jacobi")
 """The values of :attr:`AgentConfig.ext_solver`; :data:`aif_agent.solvers.SOLVERS` implements each."""
 UNIT_SCHEDULES: tuple[str, ...] = ("simultaneous", "base_to_tip")
 """The values of :attr:`AgentConfig.unit_schedule`."""
+TRANSITIONS: tuple[str, ...] = ("grasp_on_reach", "position_only")
+"""The values of :attr:`AgentConfig.transitions`; :func:`aif_agent.discrete.build_model` builds each."""
 INTENTION_TARGETS: tuple[str, ...] = ("paper", "grip", "keep_tool_angle")
 """The values of :attr:`AgentConfig.intention_targets`; :data:`aif_agent.intentions.INTRINSIC_TARGETS`
 implements each."""
@@ -198,6 +200,14 @@ class AgentConfig:
     (``priorelli/dynamic-planning``, ``4.3_flexible_hierarchies/environment/window.py``)
     observes the velocities of the arm's link ends, the tool and the ball at the positions'
     precision (1 for objects: the paper preset's value). 4: see the ablation."""
+    observe_arm_velocity: bool = False
+    """Observe the velocities of the arm's link ends too, on the first temporal order of the
+    arm's extrinsic units, at ``pi_vel_obs x pi_vis_arm / pi_vis_obj`` (the ratio of the arm's
+    own vision to the objects'). The env reports joint velocities, not link-end velocities:
+    they are computed from the observed joint angles and velocities and the body's link
+    lengths. The authors' code of the paper observes them (``environment/window.py``: the
+    velocity of every link end, at the arm's visual precision 0.1) and the paper preset
+    does; the default does not (False)."""
     pi_ext1: float = 2.0
     """Precision of the first-order (generalised) extrinsic likelihood
     ``x' = dT/dx_i x_i' + dT/dx_e x_e'``: velocities of every link follow the chain, so an
@@ -362,7 +372,17 @@ class AgentConfig:
     b_success: float = 0.9
     """Probability that a discrete action reaches its next state in one discrete step (B);
     the rest stays. The paper gives no value; 0.9 keeps the plan's prediction D committed
-    to the next state while leaving the previous one 10 % for evidence to fall back on."""
+    to the next state while leaving the previous one 10 % for evidence to fall back on.
+    The authors' code of the paper (``4.3_flexible_hierarchies/simulation/discrete.py``):
+    deterministic B (1, the paper preset's)."""
+    transitions: str = "grasp_on_reach"
+    """What the discrete actions change (B; :data:`TRANSITIONS`). ``"grasp_on_reach"``
+    (default): to-tool goes to the tool, and from the tool with a free tool it grasps the
+    tool; to-ball goes to the ball from any state with the tool grasped. ``"position_only"``
+    (the authors' code of the paper, ``simulation/discrete.py``, and the paper preset): the
+    actions move the position only, to-tool to the tool and to-ball to the ball from "at
+    tool / grasped" alone; the tool's status changes only through touch. The paper: "the
+    ball can be reached only when the tool has been grasped", both satisfy it."""
     pref_ball: float = 4.0
     """Preference (log C before normalisation) for 'at ball / grasped', the goal."""
     pref_tool: float = 1.0
@@ -371,7 +391,8 @@ class AgentConfig:
     makes grasping the tool worth more than staying when the ball is beyond the horizon."""
     d0_other: float = 1e-3
     """Initial prior D0: weight of every state but 'start / free' (before normalising; the
-    trial starts at the start with a free tool). Nonzero so that no state is impossible."""
+    trial starts at the start with a free tool). Nonzero so that no state is impossible.
+    The authors' code of the paper: one-hot on the start (0, the paper preset's)."""
     grasp_axis_reach: float = 0.95
     """Fraction of the first three links' reach the wrist may use in the planned grasp
     (``pi_grasp_axis`` and the pre-grasp's grip): a margin from the stretched arm, whose
@@ -384,7 +405,10 @@ class AgentConfig:
     # --- action --------------------------------------------------------------------------
     action_gain: float = 1.0
     """Step of the action update a_dot = -dg_p/da^T Pi_p eps_p per env step (joint angle
-    command, units 180 deg, then converted to rad/step / max_joint_speed). ref: dt 0.3."""
+    command, units 180 deg, then converted to rad/step / max_joint_speed). Algorithm 3:
+    ``dt`` 0.3 times the inverse dynamics ``dg_p/da``, whose scale the paper leaves open; the
+    authors' code's command in the env's units: about 0.86
+    (:data:`aif_agent.presets.AUTHORS_ACTION_GAIN`, the paper preset's)."""
     action_ff: float = 1.0
     """Feed-forward of the arm belief's first-order (velocity) prediction to the motor
     command (generalised proprioceptive prediction): the motor reflex fulfils the
@@ -404,7 +428,11 @@ class AgentConfig:
                 f"horizon={self.horizon} is invalid: expected an integer in [1, {MAX_HORIZON}]"
                 f" (the plan compares all 3^horizon action sequences every discrete step)"
             )
-        for name, accepted in (("intention_targets", INTENTION_TARGETS), ("unit_schedule", UNIT_SCHEDULES)):
+        for name, accepted in (
+            ("intention_targets", INTENTION_TARGETS),
+            ("unit_schedule", UNIT_SCHEDULES),
+            ("transitions", TRANSITIONS),
+        ):
             if getattr(self, name) not in accepted:
                 expected = ", ".join(map(repr, accepted))
                 raise ValueError(f"{name}={getattr(self, name)!r}: expected one of {expected}")
