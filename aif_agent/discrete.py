@@ -66,12 +66,14 @@ def build_model(
     c_tool: float = 1.0,
     horizon: int = 3,
     d0_other: float = 1e-3,
+    position_only: bool = False,
 ) -> DiscreteModel:
     """Construct A, B, C, D and the policies (all sequences of length ``horizon``).
 
     The constants are :class:`aif_agent.config.AgentConfig` fields (``a_precision``,
     ``touch_precision``, ``b_success``, ``pref_ball``, ``pref_tool``, ``horizon``,
-    ``d0_other``), where their reasons are given.
+    ``d0_other``; ``position_only`` is ``transitions="position_only"``), where their reasons
+    are given.
     """
     A4 = np.zeros((3, N_STATES))
     A5 = np.zeros((2, N_STATES))
@@ -96,10 +98,15 @@ def build_model(
 
     states = [(p, g) for p in range(3) for g in range(2)]
     b_stay = np.eye(N_STATES)
-    # to-tool: go to the tool; being at the free tool grasps it.
-    b_tool = det({(p, g): ((1, 1) if (p == 1 or g == 1) else (1, 0)) for p, g in states})
-    # to-ball: possible only with the tool grasped; otherwise nothing changes.
-    b_ball = det({(p, g): ((2, 1) if g == 1 else (p, g)) for p, g in states})
+    if position_only:
+        # the status changes through touch alone; to-ball only from the tool with the tool held
+        b_tool = det({(p, g): (1, g) for p, g in states})
+        b_ball = det({(p, g): ((2, 1) if (p, g) == (1, 1) else (p, g)) for p, g in states})
+    else:
+        # to-tool: go to the tool; being at the free tool grasps it.
+        b_tool = det({(p, g): ((1, 1) if (p == 1 or g == 1) else (1, 0)) for p, g in states})
+        # to-ball: possible only with the tool grasped; otherwise nothing changes.
+        b_ball = det({(p, g): ((2, 1) if g == 1 else (p, g)) for p, g in states})
     B = np.stack((b_stay, b_tool, b_ball))
     C = softmax(np.array([0.0, 0.0, 0.0, c_tool, c_tool, c_ball]))
     D0 = np.full(N_STATES, d0_other)

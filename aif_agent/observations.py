@@ -19,7 +19,7 @@ import numpy as np
 from .config import AgentConfig
 from .state import ARM, BALL, HAND_LEVEL, N_ENTITY, N_JOINT, N_LEVEL, TOOL, VIRTUAL_LEVEL
 
-__all__ = ["OBS_SHAPES", "Inputs", "observation_to_inputs"]
+__all__ = ["OBS_SHAPES", "Inputs", "link_end_velocities", "observation_to_inputs"]
 
 OBS_SHAPES: dict[str, tuple[int, ...]] = {
     "joint_angles": (4,),
@@ -39,8 +39,10 @@ class Inputs(NamedTuple):
 
     y_prop ``(B, 4)`` joint angles; y_prop1 ``(B, 4)`` joint velocities per env step; y_vis
     ``(B, L, E, 2)`` observed positions placed at their level/entity; y_vis1 same for
-    velocities per env step; vis1_mask ``(B, L, E)`` which velocities are observed; touch
-    ``(B,)`` 1 while the tool is held.
+    velocities per env step; vis1_mask ``(B, L, E)`` which velocities are observed, as a
+    weight on ``pi_vel_obs`` (1 for the objects, ``pi_vis_arm / pi_vis_obj`` for the arm's
+    link ends with ``observe_arm_velocity``, 0 where none is observed); touch ``(B,)`` 1
+    while the tool is held.
     """
 
     y_prop: np.ndarray
@@ -78,8 +80,8 @@ def observation_to_inputs(obs: Mapping[str, Any], cfg: AgentConfig, batch_size: 
     shape or a non-finite value.
     """
     scale = cfg.arm_length
-    q = _get(obs, "joint_angles", batch_size) / np.pi
-    dq = _get(obs, "joint_velocities", batch_size) / np.pi
+    angles, spins = _get(obs, "joint_angles", batch_size), _get(obs, "joint_velocities", batch_size)
+    q, dq = angles / np.pi, spins / np.pi
     links = _get(obs, "link_positions", batch_size) / scale
     tool = _get(obs, "tool", batch_size) / scale
     tool_v = _get(obs, "tool_velocity", batch_size) / scale
@@ -101,4 +103,19 @@ def observation_to_inputs(obs: Mapping[str, Any], cfg: AgentConfig, batch_size: 
     y_vis1[:, VIRTUAL_LEVEL, TOOL] = tool_v
     vis1_mask[:, HAND_LEVEL, TOOL] = free
     vis1_mask[:, VIRTUAL_LEVEL, TOOL] = free
+    if cfg.observe_arm_velocity and cfg.pi_vis_obj > 0:
+        y_vis1[:, :N_JOINT, ARM] = link_end_velocities(angles, spins, cfg.link_lengths) / scale
+        vis1_mask[:, :N_JOINT, ARM] = cfg.pi_vis_arm / cfg.pi_vis_obj
     return Inputs(q, dq, y_vis, y_vis1, vis1_mask, (touch > 0.5).astype(float))
+
+
+def link_end_velocities(
+    joint_angles: np.ndarray, joint_velocities: np.ndarray, link_lengths: tuple[float, ...]
+) -> np.ndarray:
+    """Velocities ``(B, 4, 2)`` of the link ends (px/step) from relative joint angles ``(B, 4)``
+    (rad) and relative joint velocities ``(B, 4)`` (rad/step): link ``k`` at absolute angle
+    ``phi_k`` turning at ``w_k`` moves every end beyond it by ``l_k w_k (-sin phi_k, cos phi_k)``."""
+    phi = np.cumsum(joint_angles, axis=-1)
+    w = np.cumsum(joint_velocities, axis=-1)
+    lw = np.asarray(link_lengths) * w
+    return np.cumsum(np.stack((-lw * np.sin(phi), lw * np.cos(phi)), axis=-1), axis=-2)

@@ -250,6 +250,7 @@ def _discrete_model(cfg: AgentConfig) -> discrete.DiscreteModel:
         c_tool=cfg.pref_tool,
         horizon=cfg.horizon,
         d0_other=cfg.d0_other,
+        position_only=cfg.transitions == "position_only",
     )
 
 
