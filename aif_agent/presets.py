@@ -17,11 +17,12 @@ vision 0.1, objects 1, extrinsic 0.5 / 1, dynamics 1, BMR posterior 2), the gain
 model comparison's precision 2; none of this package's additions (no first-order chain
 likelihood, no feed-forward of targets or actions, no static priors, no pre-grasp).
 
-Still this package's choice (the item-by-item table in ``docs/agent.md`` says why): the
-transitions B (``b_success`` 0.9, reaching the free tool grasps it), ``d0_other``, the
-action's gain in the env's units, and object velocities only (not the arm's links'; a
-held tool's velocity is not observed, which is what the authors' agent sees too: their env
-zeroes it every step before observing it).
+Also from the authors' code: deterministic transitions B that move the position only (the
+tool's status changes through touch), a one-hot initial prior D0, the action's gain (their
+command in the env's units, :data:`AUTHORS_ACTION_GAIN`), and the velocities of the arm's
+link ends besides the objects' (a held tool's velocity is not observed, which is what the
+authors' agent sees too: their env zeroes it every step before observing it). The
+item-by-item table in ``docs/agent.md`` gives every point and its source.
 """
 
 from __future__ import annotations
@@ -31,11 +32,20 @@ from typing import Any
 
 from .config import AgentConfig
 
-__all__ = ["ONE_HOT_PREFERENCE", "PAPER", "PAPER_OVERRIDES"]
+__all__ = ["AUTHORS_ACTION_GAIN", "ONE_HOT_PREFERENCE", "PAPER", "PAPER_OVERRIDES"]
 
 ONE_HOT_PREFERENCE = 16.0 * math.log(10.0)
 """``pref_ball`` that makes C one-hot on "at ball / grasped" as the authors' code does: the
 other states get ``1e-16`` of it, the floor under which that code's logarithm does not go."""
+
+AUTHORS_ACTION_GAIN = 0.3**2 * 180.0 / 6.0 / math.pi
+"""``action_gain`` of the authors' motor command in the env's units (about 0.86). Their code
+(``simulation/unit.py``) adds ``dt (-dt eps_p)`` (``dt`` 0.3) to the action each step, in
+angles over 180 deg; ``simulation/brain.py`` scales the action by 180 and
+``environment/body.py`` sets it as each joint motor's rate, which pymunk reads as rad/s;
+each agent step is 1/6 s of physics (``simulation/inference.py``). So a unit of accumulated
+error turns a joint by ``0.3**2 x 180 / 6`` rad per step, and this agent's command turns it
+by ``action_gain x pi`` (its angles are in units of pi rad)."""
 
 PAPER_OVERRIDES: dict[str, Any] = {
     "ext_solver": "jacobi",
@@ -73,8 +83,12 @@ PAPER_OVERRIDES: dict[str, Any] = {
     "pre_grasp_distance": 0.0,
     "pull_target": True,
     "unit_schedule": "base_to_tip",
+    "observe_arm_velocity": True,
     "a_precision": 1.0,
     "touch_precision": 0.0,
+    "b_success": 1.0,
+    "transitions": "position_only",
+    "d0_other": 0.0,
     "gain_prior": 0.5,
     "gain_evidence": 15.0,
     "w_bmc": 1.0,
@@ -82,7 +96,7 @@ PAPER_OVERRIDES: dict[str, Any] = {
     "pref_tool": 0.0,
     "pref_ball": ONE_HOT_PREFERENCE,
     "gamma_policy": 1.0,
-    "action_gain": 0.3,
+    "action_gain": AUTHORS_ACTION_GAIN,
     "action_ff": 0.0,
     "action_integrate": True,
 }

@@ -1,8 +1,11 @@
 """The options that express the authors' code of the paper where the paper is silent: the
 Jacobi solver's base-to-tip schedule, the 'keep tool angle' intrinsic map, the model
-comparison's precision; and the paper preset built from them."""
+comparison's precision, the transitions that move the position only, the arm's link
+velocities; the paper preset built from them; and the default agent, unchanged by them."""
 
 from __future__ import annotations
+
+import hashlib
 
 import numpy as np
 import pytest
@@ -11,8 +14,10 @@ toolreach_env = pytest.importorskip("toolreach_env")
 
 from aif_agent import AgentConfig  # noqa: E402
 from aif_agent.agent import discrete_step, init_state  # noqa: E402
+from aif_agent.discrete import build_model, state_index  # noqa: E402
 from aif_agent.dynamics import level_dynamics  # noqa: E402
-from aif_agent.observations import observation_to_inputs  # noqa: E402
+from aif_agent.observations import link_end_velocities, observation_to_inputs  # noqa: E402
+from aif_agent.policy import make_policy  # noqa: E402
 from aif_agent.presets import PAPER  # noqa: E402
 from aif_agent.solvers.jacobi import euler_iteration  # noqa: E402
 from aif_agent.state import ARM, BALL, N_JOINT, TOOL, VIRTUAL_LEVEL, make_params  # noqa: E402
@@ -110,3 +115,90 @@ def test_the_paper_preset_takes_the_authors_choices_where_the_paper_is_silent():
     assert set(np.unique(model.A_touch)) == {0.0, 1.0}
     assert model.C.argmax() == 5 and model.C[:5].max() < 1e-15
     assert PAPER.pi_vel_obs == PAPER.pi_vis_obj == 1.0
+
+
+def test_the_paper_preset_takes_the_authors_transitions_prior_gain_and_arm_velocities():
+    model = make_params(PAPER).model
+    assert PAPER.transitions == "position_only" and PAPER.b_success == 1.0
+    assert set(np.unique(model.B)) == {0.0, 1.0}
+    np.testing.assert_array_equal(model.D0, np.eye(6)[0])  # one-hot on 'start / free'
+    # the authors' command: dt (-dt eps) in angles / 180 deg, x 180 as a motor rate in rad/s,
+    # 1/6 s of physics per step: 0.3**2 x 30 rad per step per unit of error, over pi
+    assert PAPER.action_gain == pytest.approx(0.3**2 * 30.0 / np.pi) == pytest.approx(0.8594, abs=1e-4)
+    assert PAPER.observe_arm_velocity and PAPER.pi_vis_arm == 0.1
+
+
+def test_position_only_transitions_leave_the_tools_status_to_touch():
+    model = build_model(b_success=1.0, position_only=True)
+    stay, to_tool, to_ball = model.B
+    np.testing.assert_array_equal(stay, np.eye(6))
+    for pos in range(3):
+        for grasped in range(2):
+            src = state_index(pos, grasped)
+            assert to_tool[:, src].argmax() == state_index(1, grasped)  # no grasp by B
+            reaches_ball = (pos, grasped) == (1, 1)
+            assert to_ball[:, src].argmax() == (state_index(2, 1) if reaches_ball else src)
+    default = build_model()
+    assert default.B[1][state_index(1, 1), state_index(1, 0)] == 0.9  # default: reaching the tool grasps it
+
+
+def test_unknown_transitions_is_one_clear_error():
+    with pytest.raises(ValueError, match="transitions='touch'.*'grasp_on_reach', 'position_only'"):
+        AgentConfig(transitions="touch")
+
+
+def test_arm_link_velocities_are_the_link_ends_motion_and_observed_only_when_asked():
+    env = toolreach_env.ToolReachEnv(condition="static")
+    obs, _ = env.reset(seed=2)
+    action = np.array([0.6, -0.4, 0.8, 0.3])
+    for _ in range(10):  # the motors reach the commanded rates
+        obs, *_ = env.step(action)
+    before = obs["link_positions"].astype(float)
+    velocity = link_end_velocities(
+        obs["joint_angles"][None], obs["joint_velocities"][None], (100, 140, 180, 80)
+    )
+    obs, *_ = env.step(action)
+    moved = obs["link_positions"].astype(float) - before
+    # one step's chord of the arc against its tangent: within 1 px at 0.05 rad/step
+    np.testing.assert_allclose(velocity[0], moved, atol=1.0)
+    assert np.abs(moved).max() > 5.0
+    env.close()
+    off = observation_to_inputs(obs, AgentConfig(), 1)
+    on = observation_to_inputs(obs, AgentConfig(observe_arm_velocity=True, pi_vis_arm=0.1, pi_vis_obj=1.0), 1)
+    np.testing.assert_array_equal(off.vis1_mask[0, :N_JOINT, ARM], 0.0)
+    np.testing.assert_array_equal(off.y_vis1[0, :N_JOINT, ARM], 0.0)
+    np.testing.assert_allclose(on.vis1_mask[0, :N_JOINT, ARM], 0.1)
+    assert np.abs(on.y_vis1[0, :N_JOINT, ARM]).max() > 0.0
+    np.testing.assert_array_equal(on.y_vis1[:, :, TOOL:], off.y_vis1[:, :, TOOL:])
+
+
+def _default_actions_digest(condition: str, seed: int, n_steps: int = 80, **env_kwargs) -> str:
+    env = toolreach_env.ToolReachEnv(condition=condition, **env_kwargs)
+    obs, _ = env.reset(seed=seed)
+    policy = make_policy(1, {"condition": condition, **env_kwargs})
+    policy.reset({k: v[None] for k, v in obs.items()})
+    digest = hashlib.sha256()
+    for _ in range(n_steps):
+        action = np.asarray(policy.act({k: v[None] for k, v in obs.items()}))
+        digest.update(action.tobytes())
+        obs, *_ = env.step(action[0])
+    env.close()
+    return digest.hexdigest()[:16]
+
+
+# The default agent's actions, recorded before the paper preset's transitions, prior, gain
+# and arm velocities were options (the default's arithmetic does not change with them).
+DEFAULT_ACTIONS = {
+    ("static", 3, 0.0): "8c1e9dd659b0cf36",
+    ("moving_ball", 4, 0.0): "f4a15483b438ae51",
+    ("moving_both", 5, 0.0): "22596dd8ecd51b29",
+    ("moving_both", 5, 2.0): "d6c5f7ed230d49de",
+}
+
+
+@pytest.mark.parametrize(("condition", "seed", "noise"), sorted(DEFAULT_ACTIONS))
+def test_the_default_agent_acts_as_recorded_before_the_options(condition, seed, noise):
+    assert (
+        _default_actions_digest(condition, seed, vision_noise_std=noise)
+        == DEFAULT_ACTIONS[condition, seed, noise]
+    )
