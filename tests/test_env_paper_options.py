@@ -218,17 +218,21 @@ def test_speed_scale_moves_the_ball_that_many_px_per_step() -> None:
     assert np.linalg.norm(obs["ball_velocity"]) == pytest.approx(1.0, rel=1e-6)
 
 
+SCENE = {
+    "start_angles": np.zeros(4),
+    "link_lengths": np.array([100.0, 140.0, 180.0, 80.0]),
+    "tool_length": 150.0,
+    "ball_radius": 24.0,
+    "arena_size": 1300.0,
+}
+"""sample_start's geometry arguments: the default scene."""
+
+
 def test_sample_start_with_scale_one_is_the_unscaled_draw() -> None:
-    kwargs = dict(
-        condition="moving_both",
-        start_angles=np.zeros(4),
-        link_lengths=np.array([100.0, 140.0, 180.0, 80.0]),
-        tool_length=150.0,
-        ball_radius=24.0,
-        arena_size=1300.0,
+    a = sample_start(np.random.default_rng(1), condition="moving_both", **SCENE)
+    b = sample_start(
+        np.random.default_rng(1), condition="moving_both", speed_scale=1.0, layout="reachable", **SCENE
     )
-    a = sample_start(np.random.default_rng(1), **kwargs)
-    b = sample_start(np.random.default_rng(1), speed_scale=1.0, layout="reachable", **kwargs)
     assert repr(a) == repr(b)
 
 
@@ -257,13 +261,4 @@ def test_bad_option_values_name_the_argument_and_the_accepted_values(
 
 def test_sample_start_refuses_an_unknown_layout() -> None:
     with pytest.raises(ValueError, match=r"layout='paper' is invalid: expected one of reachable, arena"):
-        sample_start(
-            np.random.default_rng(0),
-            condition="static",
-            start_angles=np.zeros(4),
-            link_lengths=np.array([100.0, 140.0, 180.0, 80.0]),
-            tool_length=150.0,
-            ball_radius=24.0,
-            arena_size=1300.0,
-            layout="paper",
-        )
+        sample_start(np.random.default_rng(0), condition="static", layout="paper", **SCENE)
