@@ -187,8 +187,9 @@ class EnvConfig(Geometry):
 
     Attributes (besides :class:`~toolreach_env.conditions.Geometry`'s):
         condition: ``static``, ``moving_tool``, ``moving_ball`` or ``moving_both``.
-        tool_speed, ball_speed: px/step in [0, 20], or None for a uniform draw in [0, 8]
-            at each reset; 0 or None for an object the condition keeps static.
+        tool_speed, ball_speed: px/step in [0, 20] (times ``speed_scale``), or None for a
+            uniform draw in [0, 8] at each reset; 0 or None for an object the condition
+            keeps static.
         frame_skip: pymunk substeps per env step, in [1, 100].
         vision_noise_std: px, on the observed positions.
         proprio_noise_std: rad, on the observed joint angles.
