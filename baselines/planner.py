@@ -1,0 +1,311 @@
+"""The ``planner`` agent: a privileged planner meant as the benchmark's ceiling.
+
+It reads the true state (the dict observation of an env without sensor noise) and knows the
+world's rules: the free tool and ball move at constant speed and bounce elastically off the
+walls, the tool sticks to the hand at the pose of contact, and every joint turns at most
+``max_joint_speed`` rad per step. Each step it picks a target *configuration* of the arm
+(all four joint angles) and moves every joint straight toward it, as fast as the limit
+allows (:func:`~toolreach_env.benchmark.policy.scale_to_action`, shared with the oracle):
+
+1. Before the grasp (:mod:`baselines.grasp_plan`): the earliest meeting of hand and tool
+   origin, predicted with the tool's bounces, in a configuration whose last link points
+   along the tool (or within a few grip offsets of it): the grip is never reversed, so the
+   tool extends the arm. The meeting is re-planned every few steps from the true state.
+2. Once the tool is held: the configuration that puts the tool tip on the ball's position
+   one step ahead (its velocity and bounces known), nearest in time to the present one;
+   beyond the arm's reach, the arm stretched toward the ball (the nearest the tip can get).
+
+Configurations come from closed-form inverse kinematics over samples of the arm's two
+redundant angles (:mod:`baselines.arm_ik`), so there is no Jacobian to get stuck at a
+singularity, and there is no patience limit: the planner waits for a moving tool as long as
+it takes. Unlike ``oracle`` (:mod:`baselines.oracle`), which stays as it is so that its
+committed results reproduce.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from baselines.arm_ik import joint_changes, solve_configurations, stretched_toward
+from baselines.grasp_plan import GraspProblem, plan_grasps, subset
+from baselines.prediction import fold, predict_positions, tool_bounds
+from toolreach_env.benchmark.agents import describe
+from toolreach_env.benchmark.policy import scale_to_action
+from toolreach_env.conditions import DEFAULT_GEOMETRY, MAX_EPISODE_STEPS
+from toolreach_env.config import check_int, check_non_negative, check_positive
+from toolreach_env.planar import wrap_angle
+
+__all__ = ["PlannerConfig", "PlannerPolicy", "make_policy"]
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of the planner.
+
+    Attributes:
+        gain: fraction of the configuration error asked for per step (1: dead-beat).
+        max_grip: largest grip angle planned, degrees (< 90: not reversed). Only when no
+            such grip can be reached (a tool pointing at the base from the edge of the arm's
+            reach) are larger ones planned, up to 180.
+        grip_step: spacing of the planned grip angles, degrees (0, +-step, ... up to max_grip).
+        grip_weight: steps of a later meeting worth one radian less grip angle.
+        speed_margin: fraction of the joint speed the meeting plan counts on, in (0, 1].
+        replan_every: steps between re-plans of the meeting (more while it is far off).
+        third_samples: sampled directions of link 3 per planned configuration.
+        horizon: latest meeting searched, steps ahead.
+
+    Raises:
+        ValueError: a value out of its range, naming it and the accepted values.
+    """
+
+    gain: float = 1.0
+    max_grip: float = 80.0
+    grip_step: float = 10.0
+    grip_weight: float = 8.0
+    speed_margin: float = 0.9
+    replan_every: int = 5
+    third_samples: int = 18
+    horizon: int = MAX_EPISODE_STEPS
+
+    def __post_init__(self) -> None:
+        check_positive("gain", self.gain)
+        if not 0.0 <= check_non_negative("max_grip", self.max_grip) < 90.0:
+            raise ValueError(f"max_grip={self.max_grip!r} is invalid: expected a float in [0, 90) degrees")
+        check_positive("grip_step", self.grip_step)
+        check_non_negative("grip_weight", self.grip_weight)
+        if not 0.0 < check_positive("speed_margin", self.speed_margin) <= 1.0:
+            raise ValueError(f"speed_margin={self.speed_margin!r} is invalid: expected a float in (0, 1]")
+        check_int("replan_every", self.replan_every, 1, 10_000)
+        check_int("third_samples", self.third_samples, 4, 360)
+        check_int("horizon", self.horizon, 1, 100_000)
+
+    def grip_angles(self) -> np.ndarray:
+        """``(G,)`` planned grip angles, rad: 0 first, then +-grip_step, ... up to max_grip."""
+        return _symmetric(0.0, self.max_grip, self.grip_step)
+
+    def reversed_grip_angles(self) -> np.ndarray:
+        """``(G,)`` the grip angles beyond ``max_grip``, rad: the last resort, up to 180 degrees."""
+        return _symmetric(self.max_grip, 180.0, self.grip_step)
+
+
+def _symmetric(low: float, high: float, step: float) -> np.ndarray:
+    """Angles in (low, high] degrees at ``step`` from 0, both signs (0 itself when ``low`` is 0), rad."""
+    steps = np.arange(0.0, high + 1e-9, step)
+    steps = steps[(steps > low + 1e-9) & (steps < 180.0 - 1e-9)]
+    both = [[0.0]] if low == 0.0 else []
+    both.append(np.ravel(np.stack([steps, -steps], 1)))
+    if high >= 180.0:
+        both.append([180.0])
+    return np.deg2rad(np.concatenate(both))
+
+
+@dataclass(frozen=True)
+class _Observed:
+    """The parts of the dict observation the planner reads, in float64 (``B`` envs)."""
+
+    joints: np.ndarray  # (B, 4) relative joint angles, rad
+    links: np.ndarray  # (B, 4, 2) link ends, px
+    tool: np.ndarray  # (B, 2, 2) origin and tip, px
+    tool_velocity: np.ndarray  # (B, 2) px/step
+    ball: np.ndarray  # (B, 2) px
+    ball_velocity: np.ndarray  # (B, 2) px/step
+    held: np.ndarray  # (B,) bool
+
+    @classmethod
+    def of(cls, obs: Mapping[str, np.ndarray]) -> _Observed:
+        def f64(key: str) -> np.ndarray:
+            return np.asarray(obs[key], dtype=np.float64)
+
+        held = np.asarray(obs["touch"])[:, 0] > 0.5
+        return cls(
+            f64("joint_angles"), f64("link_positions"), f64("tool"), f64("tool_velocity"),
+            f64("ball"), f64("ball_velocity"), held,
+        )  # fmt: skip
+
+    def rows(self, mask: np.ndarray) -> _Observed:
+        """The envs of ``mask`` only."""
+        return _Observed(*(getattr(self, name)[mask] for name in self.__dataclass_fields__))
+
+
+def _nearest(current: np.ndarray, configs: np.ndarray, valid: np.ndarray, speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """The valid configuration of least time from ``current`` (ties: least total motion) and whether one exists."""
+    change = joint_changes(current, configs)
+    cost = np.where(valid, change.max(axis=-1) + 0.1 * change.sum(axis=-1), np.inf) / speed
+    best = np.argmin(cost, axis=1)
+    rows = np.arange(current.shape[0])
+    return configs[rows, best], np.isfinite(cost[rows, best])
+
+
+def _grid(centre_a: np.ndarray, centre_b: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(B, n^2)`` pairs of directions around ``(centre_a, centre_b)`` ``(B,)`` at ``offsets`` ``(n,)``."""
+    da, db = np.meshgrid(offsets, offsets, indexing="ij")
+    return centre_a[:, None] + da.ravel()[None], centre_b[:, None] + db.ravel()[None]
+
+
+_LOCAL = np.linspace(-0.3, 0.3, 7)  # rad: the sampled directions near the present ones
+_ANCHOR = np.array([-0.1, -0.03, 0.0, 0.03, 0.1])  # rad: near the straight line to the target
+_GLOBAL = np.linspace(-math.pi, math.pi, 8, endpoint=False)
+
+
+class PlannerPolicy:
+    """The privileged planner for a batch of ToolReach envs (``obs_mode="dict"``).
+
+    Args:
+        batch_size: number of envs acted for at once.
+        lengths: ``(4,)`` link lengths, px.
+        half_width: the arena's half side, px.
+        ball_radius: px.
+        max_joint_speed: rad per step at action 1.
+        config: the planner's settings.
+    """
+
+    obs_mode = "dict"
+
+    def __init__(
+        self,
+        batch_size: int,
+        lengths: np.ndarray,
+        half_width: float,
+        ball_radius: float,
+        max_joint_speed: float,
+        config: PlannerConfig | None = None,
+    ) -> None:
+        self.batch_size = check_int("batch_size", batch_size, 1, 10**6)
+        self.lengths = np.asarray(lengths, dtype=np.float64)
+        self.half_width = float(half_width)
+        self.ball_radius = float(ball_radius)
+        self.max_joint_speed = float(max_joint_speed)
+        self.config = config or PlannerConfig()
+        self._grips = self.config.grip_angles()
+        self._reversed_grips = self.config.reversed_grip_angles()
+        self._thirds = np.linspace(-math.pi, math.pi, self.config.third_samples, endpoint=False)
+        self._start(batch_size)
+
+    def _start(self, batch: int) -> None:
+        self._t = 0
+        self._meet = np.full(batch, np.inf)  # step of the planned meeting with the tool origin
+        self._planned_at = np.full(batch, -np.inf)
+        self._last_direction = np.zeros(batch)  # the last link's direction at the meeting, rad
+
+    def reset(self, obs: Mapping[str, np.ndarray]) -> None:
+        """Start a new batch of trials (forget every plan)."""
+        self._start(len(obs["touch"]))
+
+    def act(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
+        """``(B, 4)`` actions from the batched dict observation."""
+        seen = _Observed.of(obs)
+        target = seen.joints.copy()
+        free = ~seen.held
+        if free.any():
+            target[free] = self._grasp_targets(seen.rows(free), free)
+        if seen.held.any():
+            target[seen.held] = self._track_targets(seen.rows(seen.held))
+        self._t += 1
+        dtheta = self.config.gain * wrap_angle(target - seen.joints)
+        return scale_to_action(dtheta, self.max_joint_speed)
+
+    def _grasp_targets(self, seen: _Observed, mask: np.ndarray) -> np.ndarray:
+        """``(R, 4)`` target configurations of the envs ``mask`` whose tool is not held yet."""
+        rows = np.flatnonzero(mask)
+        origin, axis = seen.tool[:, 0], seen.tool[:, 1] - seen.tool[:, 0]
+        low, high = tool_bounds(axis, self.half_width)
+        direction = np.arctan2(axis[:, 1], axis[:, 0])
+        # re-plan every few steps, less often while the meeting is far off
+        interval = np.clip((self._meet[rows] - self._t) / 4.0, self.config.replan_every, 50.0)
+        due = (self._t - self._planned_at[rows]) >= interval
+        if due.any():
+            self._plan(rows[due], GraspProblem(
+                seen.joints[due], origin[due], seen.tool_velocity[due], low[due], high[due],
+                direction[due], self.lengths, self.max_joint_speed,
+            ))  # fmt: skip
+        remaining = np.maximum(self._meet[rows] - self._t, 1.0)
+        remaining = np.where(np.isfinite(remaining), remaining, 1.0)
+        point = predict_positions(origin, seen.tool_velocity, remaining[:, None], low, high)[:, 0]
+        third = np.cumsum(seen.joints, axis=1)[:, 2]
+        thirds = np.concatenate(
+            [np.broadcast_to(self._thirds, (rows.size, self._thirds.size)), third[:, None] + _LOCAL[None]], 1
+        )
+        last = np.broadcast_to(self._last_direction[rows][:, None], thirds.shape)
+        configs, valid = solve_configurations(
+            point, last, thirds, self.lengths, np.full(rows.size, self.lengths[3]), np.zeros(rows.size)
+        )
+        best, found = _nearest(seen.joints, configs, valid, self.max_joint_speed)
+        fallback = stretched_toward(point, np.zeros(rows.size))
+        chosen: np.ndarray = np.where(found[:, None], best, fallback)
+        return chosen
+
+    def _plan(self, rows: np.ndarray, problem: GraspProblem) -> None:
+        """Plan the meeting of the envs ``rows`` anew (:func:`~baselines.grasp_plan.plan_grasps`)."""
+        cfg = self.config
+        for grips in (self._grips, self._reversed_grips):
+            plan = plan_grasps(
+                problem,
+                grips=grips,
+                thirds=self._thirds,
+                grip_weight=cfg.grip_weight,
+                speed_margin=cfg.speed_margin,
+                horizon=cfg.horizon,
+            )
+            self._meet[rows] = self._t + plan.tau
+            self._last_direction[rows] = plan.last_direction
+            self._planned_at[rows] = self._t
+            missing = ~np.isfinite(plan.tau)  # no meeting with a grip that is not reversed
+            if not missing.any() or grips.size == 0:
+                break
+            rows, problem = rows[missing], subset(problem, missing)
+
+    def _track_targets(self, seen: _Observed) -> np.ndarray:
+        """``(R, 4)`` target configurations of envs holding the tool: its tip on the ball one step ahead."""
+        wrist, hand, tip = seen.links[:, 2], seen.links[:, 3], seen.tool[:, 1]
+        last = np.arctan2(hand[:, 1] - wrist[:, 1], hand[:, 0] - wrist[:, 0])
+        segment = tip - wrist  # the rigid end segment: last link and tool together
+        end_length = np.hypot(segment[:, 0], segment[:, 1])
+        end_direction = np.arctan2(segment[:, 1], segment[:, 0])
+        end_offset = wrap_angle(end_direction - last)
+        edge = self.half_width - self.ball_radius
+        ball = fold(seen.ball + seen.ball_velocity, -edge, edge)
+        toward = np.arctan2(ball[:, 1], ball[:, 0])
+        third = np.cumsum(seen.joints, axis=1)[:, 2]
+        pairs = [
+            _grid(end_direction, third, _LOCAL),
+            _grid(toward, toward, _ANCHOR),
+            _grid(np.zeros_like(toward), np.zeros_like(toward), _GLOBAL),
+        ]
+        ends = np.concatenate([p[0] for p in pairs], 1)
+        thirds = np.concatenate([p[1] for p in pairs], 1)
+        configs, valid = solve_configurations(ball, ends, thirds, self.lengths, end_length, end_offset)
+        best, found = _nearest(seen.joints, configs, valid, self.max_joint_speed)
+        reach = self.lengths[:3].sum() + end_length
+        inside = found & (np.hypot(ball[:, 0], ball[:, 1]) < reach - 1.0)
+        chosen: np.ndarray = np.where(inside[:, None], best, stretched_toward(ball, end_offset))
+        return chosen
+
+
+@describe(options=PlannerConfig)
+def make_policy(batch_size: int, env_kwargs: Mapping[str, Any], **options: Any) -> PlannerPolicy:
+    """Registry factory of the ``planner`` agent; ``options`` override :class:`PlannerConfig`.
+
+    Raises:
+        ValueError: a bad option (naming it), or ``joint_limits`` in ``env_kwargs`` (the
+            planner turns every joint freely).
+    """
+    config = PlannerConfig(**options)
+    if env_kwargs.get("joint_limits") is not None:
+        raise ValueError(
+            f"joint_limits={env_kwargs['joint_limits']!r} is not supported by the planner: expected None"
+            " (it turns every joint freely)"
+        )
+    geometry = DEFAULT_GEOMETRY
+    return PlannerPolicy(
+        batch_size,
+        np.asarray(env_kwargs.get("link_lengths", geometry.link_lengths), dtype=np.float64),
+        float(env_kwargs.get("arena_size", geometry.arena_size)) / 2.0,
+        float(env_kwargs.get("ball_radius", geometry.ball_radius)),
+        float(env_kwargs.get("max_joint_speed", geometry.max_joint_speed)),
+        config,
+    )
