@@ -147,9 +147,25 @@ def _grid(centre_a: np.ndarray, centre_b: np.ndarray, offsets: np.ndarray) -> tu
     return centre_a[:, None] + da.ravel()[None], centre_b[:, None] + db.ravel()[None]
 
 
-_LOCAL = np.linspace(-0.3, 0.3, 7)  # rad: the sampled directions near the present ones
-_ANCHOR = np.array([-0.1, -0.03, 0.0, 0.03, 0.1])  # rad: near the straight line to the target
-_GLOBAL = np.linspace(-math.pi, math.pi, 8, endpoint=False)
+_LOCAL = np.linspace(-0.2, 0.2, 5)  # rad: the sampled directions near the present ones
+_ANCHOR = np.array([-0.05, 0.0, 0.05])  # rad: near the straight line to the target
+_GLOBAL = np.linspace(-math.pi, math.pi, 8, endpoint=False)  # rad: all round
+_GLOBAL_EVERY = 8  # steps between searches all round while a nearby solution exists
+_NEAR = 50.0  # px: a tip this near the ball follows it through the nearby solutions
+
+
+def _pairs(spec: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """The direction pairs of several :func:`_grid` s side by side, ``(B, K)`` each."""
+    grids = [_grid(a, b, offsets) for a, b, offsets in spec]
+    return np.concatenate([g[0] for g in grids], 1), np.concatenate([g[1] for g in grids], 1)
+
+
+def _faster(current: np.ndarray, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """``(B,)`` whether configuration ``first`` is reached sooner than ``second`` from ``current``."""
+    a = joint_changes(current, first[:, None, :])[:, 0]
+    b = joint_changes(current, second[:, None, :])[:, 0]
+    faster: np.ndarray = a.max(axis=-1) + 0.1 * a.sum(axis=-1) < b.max(axis=-1) + 0.1 * b.sum(axis=-1)
+    return faster
 
 
 class PlannerPolicy:
@@ -217,7 +233,8 @@ class PlannerPolicy:
         direction = np.arctan2(axis[:, 1], axis[:, 0])
         # re-plan every few steps, less often while the meeting is far off
         interval = np.clip((self._meet[rows] - self._t) / 4.0, self.config.replan_every, 50.0)
-        due = (self._t - self._planned_at[rows]) >= interval
+        at_rest = ~np.any(seen.tool_velocity, axis=1) & np.isfinite(self._meet[rows])
+        due = ((self._t - self._planned_at[rows]) >= interval) & ~at_rest  # a tool at rest: one plan
         if due.any():
             self._plan(rows[due], GraspProblem(
                 seen.joints[due], origin[due], seen.tool_velocity[due], low[due], high[due],
@@ -271,15 +288,22 @@ class PlannerPolicy:
         ball = fold(seen.ball + seen.ball_velocity, -edge, edge)
         toward = np.arctan2(ball[:, 1], ball[:, 0])
         third = np.cumsum(seen.joints, axis=1)[:, 2]
-        pairs = [
-            _grid(end_direction, third, _LOCAL),
-            _grid(toward, toward, _ANCHOR),
-            _grid(np.zeros_like(toward), np.zeros_like(toward), _GLOBAL),
-        ]
-        ends = np.concatenate([p[0] for p in pairs], 1)
-        thirds = np.concatenate([p[1] for p in pairs], 1)
+        ends, thirds = _pairs([(end_direction, third, _LOCAL), (toward, toward, _ANCHOR)])
         configs, valid = solve_configurations(ball, ends, thirds, self.lengths, end_length, end_offset)
         best, found = _nearest(seen.joints, configs, valid, self.max_joint_speed)
+        # all round too: now and then, while the tip is still far off, and wherever no nearby solution exists
+        far = np.hypot(*(tip - ball).T) > _NEAR
+        wide = ~found | far if self._t % _GLOBAL_EVERY else np.ones_like(found)
+        if wide.any():
+            zero = np.zeros(int(wide.sum()))
+            ends, thirds = _pairs([(zero, zero, _GLOBAL)])
+            configs, valid = solve_configurations(
+                ball[wide], ends, thirds, self.lengths, end_length[wide], end_offset[wide]
+            )
+            others, found_wide = _nearest(seen.joints[wide], configs, valid, self.max_joint_speed)
+            pick = found_wide & (~found[wide] | _faster(seen.joints[wide], others, best[wide]))
+            best[np.flatnonzero(wide)[pick]] = others[pick]
+            found[wide] |= found_wide
         reach = self.lengths[:3].sum() + end_length
         inside = found & (np.hypot(ball[:, 0], ball[:, 1]) < reach - 1.0)
         chosen: np.ndarray = np.where(inside[:, None], best, stretched_toward(ball, end_offset))
