@@ -147,7 +147,9 @@ def _grid(centre_a: np.ndarray, centre_b: np.ndarray, offsets: np.ndarray) -> tu
     return centre_a[:, None] + da.ravel()[None], centre_b[:, None] + db.ravel()[None]
 
 
-_LOCAL = np.linspace(-0.2, 0.2, 5)  # rad: the sampled directions near the present ones
+# rad: the sampled directions near the present ones, fine near zero (small corrections
+# near the edge of links 1 and 2's reach, where a coarse step makes the arm chatter)
+_LOCAL = np.array([-0.3, -0.1, -0.03, -0.01, 0.0, 0.01, 0.03, 0.1, 0.3])
 _ANCHOR = np.array([-0.05, 0.0, 0.05])  # rad: near the straight line to the target
 _GLOBAL = np.linspace(-math.pi, math.pi, 8, endpoint=False)  # rad: all round
 _GLOBAL_EVERY = 8  # steps between searches all round while a nearby solution exists
