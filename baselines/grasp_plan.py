@@ -101,7 +101,7 @@ def plan_grasps(
     *,
     grips: np.ndarray,
     thirds: np.ndarray,
-    grip_weight: float,
+    grip_weight: np.ndarray,
     speed_margin: float,
     horizon: int,
     chunk: int = 16,
@@ -111,7 +111,8 @@ def plan_grasps(
     Each env's meeting times with its origin in reach are searched chunk by chunk, earliest
     first; once an env has a feasible one, one more chunk is searched (a better grip a little
     later may win) and the env is done. ``grips`` ``(G,)`` are the grip angles tried (rad),
-    ``thirds`` ``(S,)`` the sampled directions of link 3.
+    ``thirds`` ``(S,)`` the sampled directions of link 3, ``grip_weight`` ``(B,)`` the steps
+    each env trades for a radian of grip angle.
     """
     b = problem.joints.shape[0]
     best, tau = np.full(b, np.inf), np.full(b, np.inf)
@@ -127,7 +128,7 @@ def plan_grasps(
         steps, valid = _candidates(subset(problem, rows), block, grips, thirds)
         in_reach = (start + np.arange(block.shape[1]))[None, :] < counts[rows, None]
         feasible = valid & (steps <= speed_margin * block[:, :, None, None]) & in_reach[:, :, None, None]
-        score = block[:, :, None, None] + grip_weight * np.abs(grips)[None, None, :, None]
+        score = block[:, :, None, None] + grip_weight[rows, None, None, None] * np.abs(grips)[None, None, :, None]
         score = np.where(feasible, score, np.inf).reshape(rows.size, -1)
         flat = np.argmin(score, axis=1)
         found = score[np.arange(rows.size), flat]

@@ -53,7 +53,9 @@ class PlannerConfig:
             such grip can be reached (a tool pointing at the base from the edge of the arm's
             reach) are larger ones planned, up to 180.
         grip_step: spacing of the planned grip angles, degrees (0, +-step, ... up to max_grip).
-        grip_weight: steps of a later meeting worth one radian less grip angle.
+        grip_weight: steps of a later meeting worth one radian less grip angle, when the ball
+            moves (the tool in line with the arm reaches farthest).
+        grip_weight_static_ball: the same when the ball is at rest (within reach anyway).
         speed_margin: fraction of the joint speed the meeting plan counts on, in (0, 1].
         replan_every: steps between re-plans of the meeting (more while it is far off).
         third_samples: sampled directions of link 3 per planned configuration.
@@ -66,7 +68,8 @@ class PlannerConfig:
     gain: float = 1.0
     max_grip: float = 80.0
     grip_step: float = 10.0
-    grip_weight: float = 8.0
+    grip_weight: float = 30.0
+    grip_weight_static_ball: float = 8.0
     speed_margin: float = 0.9
     replan_every: int = 5
     third_samples: int = 18
@@ -78,6 +81,7 @@ class PlannerConfig:
             raise ValueError(f"max_grip={self.max_grip!r} is invalid: expected a float in [0, 90) degrees")
         check_positive("grip_step", self.grip_step)
         check_non_negative("grip_weight", self.grip_weight)
+        check_non_negative("grip_weight_static_ball", self.grip_weight_static_ball)
         if not 0.0 < check_positive("speed_margin", self.speed_margin) <= 1.0:
             raise ValueError(f"speed_margin={self.speed_margin!r} is invalid: expected a float in (0, 1]")
         check_int("replan_every", self.replan_every, 1, 10_000)
@@ -154,6 +158,9 @@ _ANCHOR = np.array([-0.05, 0.0, 0.05])  # rad: near the straight line to the tar
 _GLOBAL = np.linspace(-math.pi, math.pi, 8, endpoint=False)  # rad: all round
 _GLOBAL_EVERY = 8  # steps between searches all round while a nearby solution exists
 _NEAR = 50.0  # px: a tip this near the ball follows it through the nearby solutions
+_STANDOFF = 40.0  # px behind the tool origin, on the last link's line, the hand waits at
+_APPROACH_STEP = 12.0  # px per step the hand then closes in
+_ON_LINE = 8.0  # px: a hand this near its aim point is on the line of approach
 
 
 def _pairs(spec: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
@@ -209,6 +216,7 @@ class PlannerPolicy:
         self._meet = np.full(batch, np.inf)  # step of the planned meeting with the tool origin
         self._planned_at = np.full(batch, -np.inf)
         self._last_direction = np.zeros(batch)  # the last link's direction at the meeting, rad
+        self._gap = np.full(batch, _STANDOFF)  # px: how far behind the origin the hand aims
 
     def reset(self, obs: Mapping[str, np.ndarray]) -> None:
         """Start a new batch of trials (forget every plan)."""
@@ -236,15 +244,51 @@ class PlannerPolicy:
         # re-plan every few steps, less often while the meeting is far off
         interval = np.clip((self._meet[rows] - self._t) / 4.0, self.config.replan_every, 50.0)
         at_rest = ~np.any(seen.tool_velocity, axis=1) & np.isfinite(self._meet[rows])
-        due = ((self._t - self._planned_at[rows]) >= interval) & ~at_rest  # a tool at rest: one plan
+        # a tool at rest: one plan; none while the hand closes in
+        due = ((self._t - self._planned_at[rows]) >= interval) & ~at_rest & (self._gap[rows] >= _STANDOFF)
         if due.any():
-            self._plan(rows[due], GraspProblem(
+            cfg = self.config
+            weight = np.where(np.any(seen.ball_velocity[due], axis=1), cfg.grip_weight, cfg.grip_weight_static_ball)
+            self._plan(rows[due], weight, GraspProblem(
                 seen.joints[due], origin[due], seen.tool_velocity[due], low[due], high[due],
                 direction[due], self.lengths, self.max_joint_speed,
             ))  # fmt: skip
         remaining = np.maximum(self._meet[rows] - self._t, 1.0)
         remaining = np.where(np.isfinite(remaining), remaining, 1.0)
-        point = predict_positions(origin, seen.tool_velocity, remaining[:, None], low, high)[:, 0]
+        meeting = predict_positions(origin, seen.tool_velocity, remaining[:, None], low, high)[:, 0]
+        soon = predict_positions(origin, seen.tool_velocity, np.ones((rows.size, 1)), low, high)[:, 0]
+        point = self._approach_point(seen, rows, meeting, soon)
+        best, found = self._hand_configurations(seen, rows, point)
+        if not found.all():  # no room behind the origin: straight to it
+            direct, found_direct = self._hand_configurations(seen, rows, meeting)
+            best = np.where(found[:, None], best, direct)
+            found |= found_direct
+        fallback = stretched_toward(point, np.zeros(rows.size))
+        chosen: np.ndarray = np.where(found[:, None], best, fallback)
+        return chosen
+
+    def _approach_point(self, seen: _Observed, rows: np.ndarray, meeting: np.ndarray, soon: np.ndarray) -> np.ndarray:
+        """``(R, 2)`` where the hand goes: behind the tool origin on the last link's line, then along it.
+
+        The hand waits :data:`_STANDOFF` px behind the origin's meeting point, the last link
+        pointing at it; once there (the origin arriving), it closes in along that line
+        :data:`_APPROACH_STEP` px per step, so that the origin meets the hand ahead of it: the
+        held tool then lengthens the arm by nearly the grasp radius.
+        """
+        direction = self._last_direction[rows]
+        unit = np.stack([np.cos(direction), np.sin(direction)], 1)
+        gap = self._gap[rows]
+        off = np.hypot(*(seen.links[:, 3] - seen.tool[:, 0] + gap[:, None] * unit).T)
+        turned = np.abs(wrap_angle(np.cumsum(seen.joints, axis=1)[:, 3] - direction))
+        on_line = (off < _ON_LINE) & (turned < 0.1)
+        gap = np.where(on_line, np.maximum(gap - _APPROACH_STEP, -5.0), np.where(off > 3 * _ON_LINE, _STANDOFF, gap))
+        self._gap[rows] = gap
+        approaching = gap < _STANDOFF
+        behind: np.ndarray = np.where(approaching[:, None], soon, meeting) - gap[:, None] * unit
+        return behind
+
+    def _hand_configurations(self, seen: _Observed, rows: np.ndarray, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The nearest configurations with the hand on ``point`` ``(R, 2)`` and the last link at the planned direction."""
         third = np.cumsum(seen.joints, axis=1)[:, 2]
         thirds = np.concatenate(
             [np.broadcast_to(self._thirds, (rows.size, self._thirds.size)), third[:, None] + _LOCAL[None]], 1
@@ -253,12 +297,9 @@ class PlannerPolicy:
         configs, valid = solve_configurations(
             point, last, thirds, self.lengths, np.full(rows.size, self.lengths[3]), np.zeros(rows.size)
         )
-        best, found = _nearest(seen.joints, configs, valid, self.max_joint_speed)
-        fallback = stretched_toward(point, np.zeros(rows.size))
-        chosen: np.ndarray = np.where(found[:, None], best, fallback)
-        return chosen
+        return _nearest(seen.joints, configs, valid, self.max_joint_speed)
 
-    def _plan(self, rows: np.ndarray, problem: GraspProblem) -> None:
+    def _plan(self, rows: np.ndarray, weight: np.ndarray, problem: GraspProblem) -> None:
         """Plan the meeting of the envs ``rows`` anew (:func:`~baselines.grasp_plan.plan_grasps`)."""
         cfg = self.config
         for grips in (self._grips, self._reversed_grips):
@@ -266,7 +307,7 @@ class PlannerPolicy:
                 problem,
                 grips=grips,
                 thirds=self._thirds,
-                grip_weight=cfg.grip_weight,
+                grip_weight=weight,
                 speed_margin=cfg.speed_margin,
                 horizon=cfg.horizon,
             )
@@ -276,7 +317,7 @@ class PlannerPolicy:
             missing = ~np.isfinite(plan.tau)  # no meeting with a grip that is not reversed
             if not missing.any() or grips.size == 0:
                 break
-            rows, problem = rows[missing], subset(problem, missing)
+            rows, weight, problem = rows[missing], weight[missing], subset(problem, missing)
 
     def _track_targets(self, seen: _Observed) -> np.ndarray:
         """``(R, 4)`` target configurations of envs holding the tool: its tip on the ball one step ahead."""
