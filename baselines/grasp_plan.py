@@ -26,7 +26,12 @@ __all__ = ["GraspPlan", "GraspProblem", "meeting_times", "plan_grasps", "subset"
 
 def meeting_times(horizon: int) -> np.ndarray:
     """Candidate meeting times, steps: every step at first, sparser later (up to ``horizon``)."""
-    parts = [np.arange(1, 41), np.arange(42, 121, 2), np.arange(124, 301, 4), np.arange(310, horizon + 10, 10)]
+    parts = [
+        np.arange(1, 41),
+        np.arange(42, 121, 2),
+        np.arange(124, 301, 4),
+        np.arange(310, horizon + 10, 10),
+    ]
     times: np.ndarray = np.concatenate(parts).astype(np.float64)
     return times[times <= max(horizon, 1)]
 
@@ -74,9 +79,7 @@ def _candidates(
     last = np.broadcast_to(last, (b, c, g, s)).reshape(b, -1)
     third = np.broadcast_to(thirds[None, None, None, :], (b, c, g, s)).reshape(b, -1)
     lengths = problem.lengths
-    configs, valid = solve_configurations(
-        target, last, third, lengths, np.full(b, lengths[3]), np.zeros(b)
-    )
+    configs, valid = solve_configurations(target, last, third, lengths, np.full(b, lengths[3]), np.zeros(b))
     steps = chebyshev_steps(problem.joints, configs, problem.max_joint_speed)
     shape = (b, 2, c, g, s)  # the solver puts the two elbow branches first
     steps = np.moveaxis(steps.reshape(shape), 1, -2).reshape(b, c, g, 2 * s)
@@ -128,7 +131,9 @@ def plan_grasps(
         steps, valid = _candidates(subset(problem, rows), block, grips, thirds)
         in_reach = (start + np.arange(block.shape[1]))[None, :] < counts[rows, None]
         feasible = valid & (steps <= speed_margin * block[:, :, None, None]) & in_reach[:, :, None, None]
-        score = block[:, :, None, None] + grip_weight[rows, None, None, None] * np.abs(grips)[None, None, :, None]
+        score = (
+            block[:, :, None, None] + grip_weight[rows, None, None, None] * np.abs(grips)[None, None, :, None]
+        )
         score = np.where(feasible, score, np.inf).reshape(rows.size, -1)
         flat = np.argmin(score, axis=1)
         found = score[np.arange(rows.size), flat]

@@ -136,7 +136,9 @@ class _Observed:
         return _Observed(*(getattr(self, name)[mask] for name in self.__dataclass_fields__))
 
 
-def _nearest(current: np.ndarray, configs: np.ndarray, valid: np.ndarray, speed: float) -> tuple[np.ndarray, np.ndarray]:
+def _nearest(
+    current: np.ndarray, configs: np.ndarray, valid: np.ndarray, speed: float
+) -> tuple[np.ndarray, np.ndarray]:
     """The valid configuration of least time from ``current`` (ties: least total motion) and whether one exists."""
     change = joint_changes(current, configs)
     cost = np.where(valid, change.max(axis=-1) + 0.1 * change.sum(axis=-1), np.inf) / speed
@@ -248,7 +250,9 @@ class PlannerPolicy:
         due = ((self._t - self._planned_at[rows]) >= interval) & ~at_rest & (self._gap[rows] >= _STANDOFF)
         if due.any():
             cfg = self.config
-            weight = np.where(np.any(seen.ball_velocity[due], axis=1), cfg.grip_weight, cfg.grip_weight_static_ball)
+            weight = np.where(
+                np.any(seen.ball_velocity[due], axis=1), cfg.grip_weight, cfg.grip_weight_static_ball
+            )
             self._plan(rows[due], weight, GraspProblem(
                 seen.joints[due], origin[due], seen.tool_velocity[due], low[due], high[due],
                 direction[due], self.lengths, self.max_joint_speed,
@@ -267,7 +271,9 @@ class PlannerPolicy:
         chosen: np.ndarray = np.where(found[:, None], best, fallback)
         return chosen
 
-    def _approach_point(self, seen: _Observed, rows: np.ndarray, meeting: np.ndarray, soon: np.ndarray) -> np.ndarray:
+    def _approach_point(
+        self, seen: _Observed, rows: np.ndarray, meeting: np.ndarray, soon: np.ndarray
+    ) -> np.ndarray:
         """``(R, 2)`` where the hand goes: behind the tool origin on the last link's line, then along it.
 
         The hand waits :data:`_STANDOFF` px behind the origin's meeting point, the last link
@@ -281,13 +287,17 @@ class PlannerPolicy:
         off = np.hypot(*(seen.links[:, 3] - seen.tool[:, 0] + gap[:, None] * unit).T)
         turned = np.abs(wrap_angle(np.cumsum(seen.joints, axis=1)[:, 3] - direction))
         on_line = (off < _ON_LINE) & (turned < 0.1)
-        gap = np.where(on_line, np.maximum(gap - _APPROACH_STEP, -5.0), np.where(off > 3 * _ON_LINE, _STANDOFF, gap))
+        gap = np.where(
+            on_line, np.maximum(gap - _APPROACH_STEP, -5.0), np.where(off > 3 * _ON_LINE, _STANDOFF, gap)
+        )
         self._gap[rows] = gap
         approaching = gap < _STANDOFF
         behind: np.ndarray = np.where(approaching[:, None], soon, meeting) - gap[:, None] * unit
         return behind
 
-    def _hand_configurations(self, seen: _Observed, rows: np.ndarray, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _hand_configurations(
+        self, seen: _Observed, rows: np.ndarray, point: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The nearest configurations with the hand on ``point`` ``(R, 2)`` and the last link at the planned direction."""
         third = np.cumsum(seen.joints, axis=1)[:, 2]
         thirds = np.concatenate(

@@ -38,7 +38,9 @@ def predict_positions(
     return fold(straight, low[:, None, :], high[:, None, :])
 
 
-def tool_bounds(tool_axis: np.ndarray, half_width: float, radius: float = 2.0) -> tuple[np.ndarray, np.ndarray]:
+def tool_bounds(
+    tool_axis: np.ndarray, half_width: float, radius: float = 2.0
+) -> tuple[np.ndarray, np.ndarray]:
     """``(B, 2)`` low and high bounds of a free tool's origin on each axis.
 
     ``tool_axis`` ``(B, 2)`` is tip minus origin (fixed: the tool never spins); the segment,

@@ -67,12 +67,20 @@ def test_it_grasps_and_reaches_in_short_static_and_moving_trials():
     protocol = ProtocolConfig(conditions=("static", "moving_tool", "moving_ball"), n_trials=4, n_steps=500)
     records = _run(PLANNER, protocol)
     assert all(r["picked"] for r in records)
-    assert all(r["success"] for r in records), [(r["condition"], r["trial"]) for r in records if not r["success"]]
+    assert all(r["success"] for r in records), [
+        (r["condition"], r["trial"]) for r in records if not r["success"]
+    ]
 
 
 # Trials of tuning seed 100 in which the oracle grasps the tool reversed (|grip angle| > 90
 # degrees, the tip pointing back past the hand) within the first 150 steps.
-_ORACLE_REVERSED = (("static", 12), ("static", 44), ("moving_tool", 13), ("moving_tool", 39), ("moving_ball", 11))
+_ORACLE_REVERSED = (
+    ("static", 12),
+    ("static", 44),
+    ("moving_tool", 13),
+    ("moving_tool", 39),
+    ("moving_ball", 11),
+)
 
 
 def test_its_grips_are_not_reversed_where_the_oracles_are():
@@ -82,7 +90,9 @@ def test_its_grips_are_not_reversed_where_the_oracles_are():
     oracle = _run("oracle", protocol, specs)
     planner = _run(PLANNER, protocol, specs)
     assert all(abs(r["grip_angle"]) > 90.0 for r in oracle)
-    assert all(r["picked"] and abs(r["grip_angle"]) < 90.0 for r in planner), [r["grip_angle"] for r in planner]
+    assert all(r["picked"] and abs(r["grip_angle"]) < 90.0 for r in planner), [
+        r["grip_angle"] for r in planner
+    ]
 
 
 def test_it_is_deterministic_and_a_trial_does_not_depend_on_its_batch():
@@ -97,10 +107,14 @@ def test_it_is_deterministic_and_a_trial_does_not_depend_on_its_batch():
 
 def test_the_prediction_follows_a_ball_bouncing_off_the_walls():
     env = ToolReachVectorEnv(1, "moving_ball", max_episode_steps=None)
-    obs, _ = env.reset(seed=3, options={"ball_pos": np.array([560.0, 500.0]), "ball_speed": 8.0, "ball_direction": 0.7})
+    obs, _ = env.reset(
+        seed=3, options={"ball_pos": np.array([560.0, 500.0]), "ball_speed": 8.0, "ball_direction": 0.7}
+    )
     edge = env.config.arena_size / 2.0 - env.config.ball_radius
     start, velocity = obs["ball"].astype(np.float64), obs["ball_velocity"].astype(np.float64)
-    predicted = predict_positions(start, velocity, np.array([60.0]), np.full((1, 2), -edge), np.full((1, 2), edge))
+    predicted = predict_positions(
+        start, velocity, np.array([60.0]), np.full((1, 2), -edge), np.full((1, 2), edge)
+    )
     for _ in range(60):  # long enough for bounces off two walls
         obs, *_ = env.step(np.zeros((1, 4)))
     np.testing.assert_allclose(predicted[0, 0], obs["ball"][0], atol=2.0)
