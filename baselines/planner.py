@@ -101,11 +101,12 @@ def _symmetric(low: float, high: float, step: float) -> np.ndarray:
     """Angles in (low, high] degrees at ``step`` from 0, both signs (0 itself when ``low`` is 0), rad."""
     steps = np.arange(0.0, high + 1e-9, step)
     steps = steps[(steps > low + 1e-9) & (steps < 180.0 - 1e-9)]
-    both = [[0.0]] if low == 0.0 else []
+    both: list[np.ndarray] = [np.zeros(1)] if low == 0.0 else []
     both.append(np.ravel(np.stack([steps, -steps], 1)))
     if high >= 180.0:
-        both.append([180.0])
-    return np.deg2rad(np.concatenate(both))
+        both.append(np.full(1, 180.0))
+    angles: np.ndarray = np.deg2rad(np.concatenate(both))
+    return angles
 
 
 @dataclass(frozen=True)

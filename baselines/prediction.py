@@ -14,7 +14,7 @@ import numpy as np
 __all__ = ["fold", "predict_positions", "tool_bounds"]
 
 
-def fold(x: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+def fold(x: np.ndarray, low: np.ndarray | float, high: np.ndarray | float) -> np.ndarray:
     """``x`` reflected into ``[low, high]`` as a point bouncing between the two walls would be.
 
     All arrays broadcast together; an interval of zero width maps everything to ``low``.
