@@ -61,10 +61,14 @@ class GraspProblem:
 
 @dataclass(frozen=True)
 class GraspPlan:
-    """The chosen meeting per env: ``tau`` steps from now (inf: none found), the last link's direction ``(B,)`` rad."""
+    """The chosen meeting per env: ``tau`` steps from now (inf: none found), the last link's direction ``(B,)`` rad.
+
+    ``score`` is ``tau + grip_weight x |grip angle|`` (steps), what the plan minimised.
+    """
 
     tau: np.ndarray
     last_direction: np.ndarray
+    score: np.ndarray
 
 
 def _candidates(
@@ -144,7 +148,7 @@ def plan_grasps(
         tau[chosen] = block[better, c_index[better]]
         direction[chosen] = problem.tool_direction[chosen] - grips[g_index[better]]
         extra[rows] += np.isfinite(best[rows]).astype(np.int64)
-    return GraspPlan(tau, direction)
+    return GraspPlan(tau, direction, best)
 
 
 def subset(problem: GraspProblem, rows: np.ndarray) -> GraspProblem:

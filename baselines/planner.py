@@ -164,6 +164,7 @@ _NEAR = 50.0  # px: a tip this near the ball follows it through the nearby solut
 _STANDOFF = 40.0  # px behind the tool origin, on the last link's line, the hand waits at
 _APPROACH_STEP = 12.0  # px per step the hand then closes in
 _ON_LINE = 8.0  # px: a hand this near its aim point is on the line of approach
+_SWITCH = 10.0  # steps a new meeting plan must gain over one still on schedule
 
 
 def _pairs(spec: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
@@ -220,6 +221,7 @@ class PlannerPolicy:
         self._planned_at = np.full(batch, -np.inf)
         self._last_direction = np.zeros(batch)  # the last link's direction at the meeting, rad
         self._gap = np.full(batch, _STANDOFF)  # px: how far behind the origin the hand aims
+        self._on_schedule = np.zeros(batch, dtype=bool)  # the hand can be at the meeting in time
 
     def reset(self, obs: Mapping[str, np.ndarray]) -> None:
         """Start a new batch of trials (forget every plan)."""
@@ -268,6 +270,8 @@ class PlannerPolicy:
             direct, found_direct = self._hand_configurations(seen, rows, meeting)
             best = np.where(found[:, None], best, direct)
             found |= found_direct
+        needed = joint_changes(seen.joints, best[:, None, :])[:, 0].max(axis=1) / self.max_joint_speed
+        self._on_schedule[rows] = found & (needed <= np.maximum(self._meet[rows] - self._t, 1.0) + 2.0)
         fallback = stretched_toward(point, np.zeros(rows.size))
         chosen: np.ndarray = np.where(found[:, None], best, fallback)
         return chosen
@@ -311,8 +315,14 @@ class PlannerPolicy:
         return _nearest(seen.joints, configs, valid, self.max_joint_speed)
 
     def _plan(self, rows: np.ndarray, weight: np.ndarray, problem: GraspProblem) -> None:
-        """Plan the meeting of the envs ``rows`` anew (:func:`~baselines.grasp_plan.plan_grasps`)."""
+        """Plan the meeting of the envs ``rows`` anew (:func:`~baselines.grasp_plan.plan_grasps`).
+
+        A plan still on schedule is kept unless the new one is better by :data:`_SWITCH`
+        steps: switching the grip while the hand waits for the tool would lose the meeting.
+        """
         cfg = self.config
+        grip = np.abs(wrap_angle(problem.tool_direction - self._last_direction[rows]))
+        incumbent = np.where(self._on_schedule[rows], self._meet[rows] - self._t + weight * grip, np.inf)
         for grips in (self._grips, self._reversed_grips):
             plan = plan_grasps(
                 problem,
@@ -322,13 +332,15 @@ class PlannerPolicy:
                 speed_margin=cfg.speed_margin,
                 horizon=cfg.horizon,
             )
-            self._meet[rows] = self._t + plan.tau
-            self._last_direction[rows] = plan.last_direction
+            better = plan.score + _SWITCH < incumbent
+            self._meet[rows[better]] = self._t + plan.tau[better]
+            self._last_direction[rows[better]] = plan.last_direction[better]
             self._planned_at[rows] = self._t
-            missing = ~np.isfinite(plan.tau)  # no meeting with a grip that is not reversed
+            missing = ~np.isfinite(plan.tau) & ~np.isfinite(incumbent)  # nothing unreversed, no plan kept
             if not missing.any() or grips.size == 0:
                 break
-            rows, weight, problem = rows[missing], weight[missing], subset(problem, missing)
+            rows, weight, incumbent = rows[missing], weight[missing], incumbent[missing]
+            problem = subset(problem, missing)
 
     def _track_targets(self, seen: _Observed) -> np.ndarray:
         """``(R, 4)`` target configurations of envs holding the tool: its tip on the ball one step ahead."""
