@@ -164,6 +164,8 @@ _NEAR = 50.0  # px: a tip this near the ball follows it through the nearby solut
 _STANDOFF = 40.0  # px behind the tool origin, on the last link's line, the hand waits at
 _APPROACH_STEP = 12.0  # px per step the hand then closes in
 _ON_LINE = 8.0  # px: a hand this near its aim point is on the line of approach
+_FORWARD = 2.0  # px/step along its own axis: a tool this fast forward is met head-on, not from behind
+_DODGE = 40.0  # px: a hand this near an origin it would grasp reversed backs off this far
 _SWITCH = 10.0  # steps a new meeting plan must gain over one still on schedule
 
 
@@ -264,51 +266,86 @@ class PlannerPolicy:
         remaining = np.where(np.isfinite(remaining), remaining, 1.0)
         meeting = predict_positions(origin, seen.tool_velocity, remaining[:, None], low, high)[:, 0]
         soon = predict_positions(origin, seen.tool_velocity, np.ones((rows.size, 1)), low, high)[:, 0]
-        point = self._approach_point(seen, rows, meeting, soon)
-        best, found = self._hand_configurations(seen, rows, point)
+        point = self._approach_point(seen, rows, meeting, soon, remaining <= 1.0)
+        best, found = self._hand_configurations(seen, rows, point, self._last_direction[rows])
+        dodge = self._dodge(seen, rows, soon, direction)
         if not found.all():  # no room behind the origin: straight to it
-            direct, found_direct = self._hand_configurations(seen, rows, meeting)
+            direct, found_direct = self._hand_configurations(seen, rows, meeting, self._last_direction[rows])
             best = np.where(found[:, None], best, direct)
             found |= found_direct
         needed = joint_changes(seen.joints, best[:, None, :])[:, 0].max(axis=1) / self.max_joint_speed
         self._on_schedule[rows] = found & (needed <= np.maximum(self._meet[rows] - self._t, 1.0) + 2.0)
         fallback = stretched_toward(point, np.zeros(rows.size))
         chosen: np.ndarray = np.where(found[:, None], best, fallback)
-        return chosen
+        return np.where(np.isnan(dodge), chosen, dodge)
+
+    def _dodge(
+        self,
+        seen: _Observed,
+        rows: np.ndarray,
+        soon: np.ndarray,
+        tool_direction: np.ndarray,
+    ) -> np.ndarray:
+        """``(R, 4)`` a configuration taking the hand away from an origin it would grasp reversed, else NaN.
+
+        The tool sticks wherever the hand touches its origin: a hand passing near the origin
+        with the last link turned away from the tool (by more than 90 degrees) backs off
+        along the line from the origin instead, keeping the last link's direction.
+        """
+        hand = seen.links[:, 3]
+        away = hand - soon
+        distance = np.hypot(away[:, 0], away[:, 1])
+        last = np.cumsum(seen.joints, axis=1)[:, 3]
+        danger = (distance < _DODGE) & (np.abs(wrap_angle(tool_direction - last)) > 0.5 * math.pi)
+        dodge = np.full((rows.size, 4), np.nan)
+        if danger.any():
+            step = away[danger] / np.maximum(distance[danger], 1e-9)[:, None]
+            point = hand[danger] + _DODGE * step
+            configs, ok = self._hand_configurations(seen.rows(danger), rows[danger], point, last[danger])
+            dodge[np.flatnonzero(danger)[ok]] = configs[ok]
+        return dodge
 
     def _approach_point(
-        self, seen: _Observed, rows: np.ndarray, meeting: np.ndarray, soon: np.ndarray
+        self, seen: _Observed, rows: np.ndarray, meeting: np.ndarray, soon: np.ndarray, late: np.ndarray
     ) -> np.ndarray:
         """``(R, 2)`` where the hand goes: behind the tool origin on the last link's line, then along it.
 
         The hand waits :data:`_STANDOFF` px behind the origin's meeting point, the last link
         pointing at it; once there (the origin arriving), it closes in along that line
         :data:`_APPROACH_STEP` px per step, so that the origin meets the hand ahead of it: the
-        held tool then lengthens the arm by nearly the grasp radius.
+        held tool then lengthens the arm by nearly the grasp radius. A tool moving forward
+        along its own axis would outrun a hand behind it: the hand waits on the meeting point
+        itself, and once the meeting is due, aims at the origin.
         """
         direction = self._last_direction[rows]
         unit = np.stack([np.cos(direction), np.sin(direction)], 1)
-        gap = self._gap[rows]
-        off = np.hypot(*(seen.links[:, 3] - seen.tool[:, 0] + gap[:, None] * unit).T)
+        relative = seen.links[:, 3] - seen.tool[:, 0]
+        behind = -(relative * unit).sum(axis=1)  # px behind the origin along the line
+        across = np.abs(relative[:, 0] * unit[:, 1] - relative[:, 1] * unit[:, 0])
         turned = np.abs(wrap_angle(np.cumsum(seen.joints, axis=1)[:, 3] - direction))
-        on_line = (off < _ON_LINE) & (turned < 0.1)
-        gap = np.where(
-            on_line, np.maximum(gap - _APPROACH_STEP, -5.0), np.where(off > 3 * _ON_LINE, _STANDOFF, gap)
+        speed = np.hypot(*seen.tool_velocity.T)
+        on_line = (
+            (across < _ON_LINE + speed) & (behind > -5.0) & (behind < _STANDOFF + _ON_LINE) & (turned < 0.15)
         )
+        gap = self._gap[rows]
+        closer = np.maximum(np.minimum(gap, behind) - _APPROACH_STEP, -5.0)
+        gap = np.where(on_line, closer, np.where(across > 3 * _ON_LINE, _STANDOFF, gap))
         self._gap[rows] = gap
-        approaching = gap < _STANDOFF
-        behind: np.ndarray = np.where(approaching[:, None], soon, meeting) - gap[:, None] * unit
-        return behind
+        forward = (seen.tool_velocity * unit).sum(axis=1) > _FORWARD
+        gap = np.where(forward, 0.0, gap)
+        approaching = np.where(forward, late, gap < _STANDOFF)
+        aim: np.ndarray = np.where(approaching[:, None], soon, meeting) - gap[:, None] * unit
+        return aim
 
     def _hand_configurations(
-        self, seen: _Observed, rows: np.ndarray, point: np.ndarray
+        self, seen: _Observed, rows: np.ndarray, point: np.ndarray, direction: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The nearest configurations with the hand on ``point`` ``(R, 2)`` and the last link at the planned direction."""
+        """The nearest configurations with the hand on ``point`` ``(R, 2)`` and the last link at ``direction`` ``(R,)``."""
         third = np.cumsum(seen.joints, axis=1)[:, 2]
         thirds = np.concatenate(
             [np.broadcast_to(self._thirds, (rows.size, self._thirds.size)), third[:, None] + _LOCAL[None]], 1
         )
-        last = np.broadcast_to(self._last_direction[rows][:, None], thirds.shape)
+        last = np.broadcast_to(direction[:, None], thirds.shape)
         configs, valid = solve_configurations(
             point, last, thirds, self.lengths, np.full(rows.size, self.lengths[3]), np.zeros(rows.size)
         )
