@@ -47,6 +47,8 @@ class GraspProblem:
         tool_direction: ``(B,)`` absolute direction origin to tip, rad.
         lengths: ``(4,)`` link lengths, px.
         max_joint_speed: rad per step.
+        standoff: ``(B,)`` px behind the origin, on the last link's line, where the hand is to
+            be at the meeting time (it closes in from there).
     """
 
     joints: np.ndarray
@@ -57,6 +59,7 @@ class GraspProblem:
     tool_direction: np.ndarray
     lengths: np.ndarray
     max_joint_speed: float
+    standoff: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -78,9 +81,12 @@ def _candidates(
     b, c = times.shape
     g, s = grips.size, thirds.size
     where = predict_positions(problem.origin, problem.velocity, times, problem.low, problem.high)
-    target = np.broadcast_to(where[:, :, None, None, :], (b, c, g, s, 2)).reshape(b, -1, 2)
-    last = problem.tool_direction[:, None, None, None] - grips[None, None, :, None]
-    last = np.broadcast_to(last, (b, c, g, s)).reshape(b, -1)
+    last = problem.tool_direction[:, None, None] - grips[None, None, :]  # (B, 1, G)
+    behind = problem.standoff[:, None, None, None] * np.stack([np.cos(last), np.sin(last)], -1)
+    target = np.broadcast_to((where[:, :, None, :] - behind)[:, :, :, None, :], (b, c, g, s, 2)).reshape(
+        b, -1, 2
+    )
+    last = np.broadcast_to(last[..., None], (b, c, g, s)).reshape(b, -1)
     third = np.broadcast_to(thirds[None, None, None, :], (b, c, g, s)).reshape(b, -1)
     lengths = problem.lengths
     configs, valid = solve_configurations(target, last, third, lengths, np.full(b, lengths[3]), np.zeros(b))
@@ -162,4 +168,5 @@ def subset(problem: GraspProblem, rows: np.ndarray) -> GraspProblem:
         problem.tool_direction[rows],
         problem.lengths,
         problem.max_joint_speed,
+        problem.standoff[rows],
     )

@@ -49,14 +49,16 @@ class PlannerConfig:
 
     Attributes:
         gain: fraction of the configuration error asked for per step (1: dead-beat).
-        max_grip: largest grip angle planned, degrees (< 90: not reversed). Only when no
-            such grip can be reached (a tool pointing at the base from the edge of the arm's
-            reach) are larger ones planned, up to 180.
+        max_grip: largest grip angle planned, degrees (< 90: not reversed). Larger ones, up
+            to 180, only as ``reversed_penalty`` says (e.g. a static tool pointing at the base
+            from the edge of the arm's reach, which no other grip reaches).
         grip_step: spacing of the planned grip angles, degrees (0, +-step, ... up to max_grip).
         grip_weight: steps of a later meeting worth one radian less grip angle, when the ball
             moves (the tool in line with the arm reaches farthest).
         grip_weight_static_ball: the same when the ball is at rest (within reach anyway).
         speed_margin: fraction of the joint speed the meeting plan counts on, in (0, 1].
+        reversed_penalty: steps sooner a reversed grip must meet the tool to be planned
+            instead of one that is not reversed.
         replan_every: steps between re-plans of the meeting (more while it is far off).
         third_samples: sampled directions of link 3 per planned configuration.
         horizon: latest meeting searched, steps ahead.
@@ -71,6 +73,7 @@ class PlannerConfig:
     grip_weight: float = 30.0
     grip_weight_static_ball: float = 8.0
     speed_margin: float = 0.9
+    reversed_penalty: int = 300
     replan_every: int = 5
     third_samples: int = 18
     horizon: int = MAX_EPISODE_STEPS
@@ -84,6 +87,7 @@ class PlannerConfig:
         check_non_negative("grip_weight_static_ball", self.grip_weight_static_ball)
         if not 0.0 < check_positive("speed_margin", self.speed_margin) <= 1.0:
             raise ValueError(f"speed_margin={self.speed_margin!r} is invalid: expected a float in (0, 1]")
+        check_int("reversed_penalty", self.reversed_penalty, 0, 100_000)
         check_int("replan_every", self.replan_every, 1, 10_000)
         check_int("third_samples", self.third_samples, 4, 360)
         check_int("horizon", self.horizon, 1, 100_000)
@@ -258,9 +262,10 @@ class PlannerPolicy:
             weight = np.where(
                 np.any(seen.ball_velocity[due], axis=1), cfg.grip_weight, cfg.grip_weight_static_ball
             )
+            forward = (seen.tool_velocity[due] * axis[due]).sum(axis=1) > _FORWARD * np.hypot(*axis[due].T)
             self._plan(rows[due], weight, GraspProblem(
                 seen.joints[due], origin[due], seen.tool_velocity[due], low[due], high[due],
-                direction[due], self.lengths, self.max_joint_speed,
+                direction[due], self.lengths, self.max_joint_speed, np.where(forward, 0.0, _STANDOFF),
             ))  # fmt: skip
         remaining = np.maximum(self._meet[rows] - self._t, 1.0)
         remaining = np.where(np.isfinite(remaining), remaining, 1.0)
@@ -289,14 +294,16 @@ class PlannerPolicy:
         """``(R, 4)`` a configuration taking the hand away from an origin it would grasp reversed, else NaN.
 
         The tool sticks wherever the hand touches its origin: a hand passing near the origin
-        with the last link turned away from the tool (by more than 90 degrees) backs off
-        along the line from the origin instead, keeping the last link's direction.
+        with the last link turned away from the tool (by more than 90 degrees), when the plan
+        is a grip that is not reversed, backs off along the line from the origin instead,
+        keeping the last link's direction.
         """
         hand = seen.links[:, 3]
         away = hand - soon
         distance = np.hypot(away[:, 0], away[:, 1])
         last = np.cumsum(seen.joints, axis=1)[:, 3]
-        danger = (distance < _DODGE) & (np.abs(wrap_angle(tool_direction - last)) > 0.5 * math.pi)
+        planned = np.abs(wrap_angle(tool_direction - self._last_direction[rows])) <= 0.5 * math.pi
+        danger = (distance < _DODGE) & (np.abs(wrap_angle(tool_direction - last)) > 0.5 * math.pi) & planned
         dodge = np.full((rows.size, 4), np.nan)
         if danger.any():
             step = away[danger] / np.maximum(distance[danger], 1e-9)[:, None]
@@ -354,30 +361,32 @@ class PlannerPolicy:
     def _plan(self, rows: np.ndarray, weight: np.ndarray, problem: GraspProblem) -> None:
         """Plan the meeting of the envs ``rows`` anew (:func:`~baselines.grasp_plan.plan_grasps`).
 
-        A plan still on schedule is kept unless the new one is better by :data:`_SWITCH`
-        steps: switching the grip while the hand waits for the tool would lose the meeting.
+        Grips that are not reversed come first; a reversed one only if it meets the tool
+        ``reversed_penalty`` steps sooner (or nothing else meets it). A plan still on
+        schedule is kept unless the new one is better by :data:`_SWITCH` steps: switching the
+        grip while the hand waits for the tool would lose the meeting.
         """
         cfg = self.config
+        penalty = float(cfg.reversed_penalty)
         grip = np.abs(wrap_angle(problem.tool_direction - self._last_direction[rows]))
-        incumbent = np.where(self._on_schedule[rows], self._meet[rows] - self._t + weight * grip, np.inf)
-        for grips in (self._grips, self._reversed_grips):
-            plan = plan_grasps(
-                problem,
-                grips=grips,
-                thirds=self._thirds,
-                grip_weight=weight,
-                speed_margin=cfg.speed_margin,
-                horizon=cfg.horizon,
+        kept = self._meet[rows] - self._t + weight * grip + penalty * (grip > 0.5 * math.pi)
+        incumbent = np.where(self._on_schedule[rows], kept, np.inf)
+        options = {"thirds": self._thirds, "speed_margin": cfg.speed_margin, "horizon": cfg.horizon}
+        plan = plan_grasps(problem, grips=self._grips, grip_weight=weight, **options)
+        tau, direction, score = plan.tau.copy(), plan.last_direction.copy(), plan.score.copy()
+        late = ~(tau <= penalty) & (self._reversed_grips.size > 0)
+        if late.any():
+            other = plan_grasps(
+                subset(problem, late), grips=self._reversed_grips, grip_weight=weight[late], **options
             )
-            better = plan.score + _SWITCH < incumbent
-            self._meet[rows[better]] = self._t + plan.tau[better]
-            self._last_direction[rows[better]] = plan.last_direction[better]
-            self._planned_at[rows] = self._t
-            missing = ~np.isfinite(plan.tau) & ~np.isfinite(incumbent)  # nothing unreversed, no plan kept
-            if not missing.any() or grips.size == 0:
-                break
-            rows, weight, incumbent = rows[missing], weight[missing], incumbent[missing]
-            problem = subset(problem, missing)
+            sooner = other.score + penalty < score[late]
+            where = np.flatnonzero(late)[sooner]
+            tau[where], direction[where] = other.tau[sooner], other.last_direction[sooner]
+            score[where] = other.score[sooner] + penalty
+        better = score + _SWITCH < incumbent
+        self._meet[rows[better]] = self._t + tau[better]
+        self._last_direction[rows[better]] = direction[better]
+        self._planned_at[rows] = self._t
 
     def _track_targets(self, seen: _Observed) -> np.ndarray:
         """``(R, 4)`` target configurations of envs holding the tool: its tip on the ball one step ahead."""
