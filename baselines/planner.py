@@ -8,22 +8,28 @@ walls, the tool sticks to the hand at the pose of contact, and every joint turns
 allows (:func:`~toolreach_env.benchmark.policy.scale_to_action`, shared with the oracle):
 
 1. Before the grasp (:mod:`baselines.grasp_plan`): the earliest meeting of hand and tool
-   origin, predicted with the tool's bounces, in a configuration whose last link points
-   along the tool (or within a few grip offsets of it): the grip is never reversed, so the
-   tool extends the arm. The meeting is re-planned every few steps from the true state.
+   origin, predicted from the tool's true velocity with its bounces, in a configuration
+   whose last link points along the tool (or within ``max_grip`` of it): the grip is not
+   reversed, so the tool extends the arm. The hand waits a little behind the meeting point
+   on that line and closes in along it, so that the origin meets it ahead of the hand (a
+   tool moving forward along its own axis is met head-on instead); a hand that would touch
+   the origin with the last link turned away backs off. The meeting is re-planned every few
+   steps, and a plan still on schedule is kept. A reversed grip is planned only when nothing
+   else meets the tool ``reversed_penalty`` steps as soon.
 2. Once the tool is held: the configuration that puts the tool tip on the ball's position
-   one step ahead (its velocity and bounces known), nearest in time to the present one;
+   one step ahead (its true velocity and bounces), nearest in time to the present one;
    beyond the arm's reach, the arm stretched toward the ball (the nearest the tip can get).
 
 Configurations come from closed-form inverse kinematics over samples of the arm's two
 redundant angles (:mod:`baselines.arm_ik`), so there is no Jacobian to get stuck at a
 singularity, and there is no patience limit: the planner waits for a moving tool as long as
-it takes. Unlike ``oracle`` (:mod:`baselines.oracle`), which stays as it is so that its
-committed results reproduce.
+it takes. The ``oracle`` (:mod:`baselines.oracle`) stays as it is, so that its committed
+results reproduce.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -371,14 +377,14 @@ class PlannerPolicy:
         grip = np.abs(wrap_angle(problem.tool_direction - self._last_direction[rows]))
         kept = self._meet[rows] - self._t + weight * grip + penalty * (grip > 0.5 * math.pi)
         incumbent = np.where(self._on_schedule[rows], kept, np.inf)
-        options = {"thirds": self._thirds, "speed_margin": cfg.speed_margin, "horizon": cfg.horizon}
-        plan = plan_grasps(problem, grips=self._grips, grip_weight=weight, **options)
+        search = functools.partial(
+            plan_grasps, thirds=self._thirds, speed_margin=cfg.speed_margin, horizon=cfg.horizon
+        )
+        plan = search(problem, grips=self._grips, grip_weight=weight)
         tau, direction, score = plan.tau.copy(), plan.last_direction.copy(), plan.score.copy()
         late = ~(tau <= penalty) & (self._reversed_grips.size > 0)
         if late.any():
-            other = plan_grasps(
-                subset(problem, late), grips=self._reversed_grips, grip_weight=weight[late], **options
-            )
+            other = search(subset(problem, late), grips=self._reversed_grips, grip_weight=weight[late])
             sooner = other.score + penalty < score[late]
             where = np.flatnonzero(late)[sooner]
             tau[where], direction[where] = other.tau[sooner], other.last_direction[sooner]

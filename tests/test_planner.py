@@ -34,6 +34,8 @@ def _run(agent, protocol, specs=None, **kwargs):
         ("grip_weight", -1.0),
         ("speed_margin", 1.5),
         ("replan_every", 0),
+        ("reversed_penalty", -1),
+        ("grip_weight_static_ball", float("inf")),
         ("third_samples", 2.5),
         ("horizon", True),
     ],
