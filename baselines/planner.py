@@ -384,7 +384,9 @@ class PlannerPolicy:
         tau, direction, score = plan.tau.copy(), plan.last_direction.copy(), plan.score.copy()
         late = ~(tau <= penalty) & (self._reversed_grips.size > 0)
         if late.any():
-            other = search(subset(problem, late), grips=self._reversed_grips, grip_weight=weight[late])
+            # a reversed grip shortens the arm the more the farther it turns: always weigh it fully
+            heavy = np.maximum(weight[late], cfg.grip_weight)
+            other = search(subset(problem, late), grips=self._reversed_grips, grip_weight=heavy)
             sooner = other.score + penalty < score[late]
             where = np.flatnonzero(late)[sooner]
             tau[where], direction[where] = other.tau[sooner], other.last_direction[sooner]
