@@ -430,7 +430,11 @@ class PlannerPolicy:
         return chosen
 
 
-@describe(options=PlannerConfig)
+@describe(
+    options=PlannerConfig,
+    # every module whose code the planner's actions depend on (hashed into each run's configuration)
+    sources=("baselines.planner", "baselines.grasp_plan", "baselines.arm_ik", "baselines.prediction"),
+)
 def make_policy(batch_size: int, env_kwargs: Mapping[str, Any], **options: Any) -> PlannerPolicy:
     """Registry factory of the ``planner`` agent; ``options`` override :class:`PlannerConfig`.
 
