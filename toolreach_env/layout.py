@@ -14,10 +14,12 @@ import numpy as np
 from toolreach_env.conditions import BENCHMARK_SPEED_RANGE, moving
 from toolreach_env.planar import forward_kinematics
 
-__all__ = ["MAX_DRAWS", "MIN_TOOL_START_RADIUS", "StartState", "sample_start"]
+__all__ = ["MAX_DRAWS", "MIN_HAND_CLEARANCE", "MIN_TOOL_START_RADIUS", "StartState", "sample_start"]
 
 MIN_TOOL_START_RADIUS = 100.0
 """px: a static tool's origin starts at least this far from the base (so an arm must exceed it / 0.9)."""
+MIN_HAND_CLEARANCE = 60.0
+"""px: the tool's origin and the ball's centre start more than this far from the hand."""
 MAX_DRAWS = 10_000
 """Draws per object before :func:`sample_start` gives up. Every geometry the env accepts
 keeps at least about 30 % of the draws, so this is reached only for geometries it refuses."""
@@ -132,7 +134,7 @@ class _Placement:
                 origin = self._in_disc(MIN_TOOL_START_RADIUS, 0.9 * self.arm)
             tip = origin + self.tool_length * np.array([math.cos(angle), math.sin(angle)])
             inside = np.all(np.abs(origin) <= half - margin) and np.all(np.abs(tip) <= half - margin)
-            if inside and np.hypot(*(origin - self.hand)) > 60.0:
+            if inside and np.hypot(*(origin - self.hand)) > MIN_HAND_CLEARANCE:
                 return origin, angle
         return None
 
@@ -144,6 +146,6 @@ class _Placement:
                 ball = self.rng.uniform(-half + radius, half - radius, size=2)
             else:
                 ball = self._in_disc(0.0, 0.9 * (self.arm + self.tool_length))
-            if np.all(np.abs(ball) <= half - radius) and np.hypot(*(ball - self.hand)) > 60.0:
+            if np.all(np.abs(ball) <= half - radius) and np.hypot(*(ball - self.hand)) > MIN_HAND_CLEARANCE:
                 return ball
         return None
