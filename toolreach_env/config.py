@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from toolreach_env.conditions import CONDITIONS, MAX_SPEED, Geometry, moving
-from toolreach_env.layout import MIN_TOOL_START_RADIUS
+from toolreach_env.layout import MIN_HAND_CLEARANCE, MIN_TOOL_START_RADIUS
 
 __all__ = [
     "DEFAULT_FRAME_SKIP",
@@ -140,6 +140,18 @@ def _start_angles(value: Any) -> tuple[float, ...] | str:
     return tuple(float(a) for a in check_vector("start_angles", value, (4,)))
 
 
+def _grasp_radius(value: Any) -> float:
+    radius = check_positive("grasp_radius", value)
+    # Every start puts the tool's origin more than MIN_HAND_CLEARANCE from the hand: a larger
+    # radius would grasp the tool before the arm has moved, and the task would be no reach.
+    if radius > MIN_HAND_CLEARANCE:
+        raise ValueError(
+            f"grasp_radius={value!r} is invalid: expected a float in (0, {MIN_HAND_CLEARANCE:g}] px (the tool"
+            f" starts more than {MIN_HAND_CLEARANCE:g} px from the hand; a larger radius could grasp it before the arm moves)"
+        )
+    return radius
+
+
 def _max_joint_speed(value: Any) -> float:
     speed = check_positive("max_joint_speed", value)
     if speed > 0.5:
@@ -235,7 +247,7 @@ class EnvConfig(Geometry):
         checked["tool_length"] = check_positive("tool_length", self.tool_length)
         checked["link_lengths"] = _link_lengths(self.link_lengths)
         checked["start_angles"] = _start_angles(self.start_angles)
-        checked["grasp_radius"] = check_positive("grasp_radius", self.grasp_radius)
+        checked["grasp_radius"] = _grasp_radius(self.grasp_radius)
         checked["max_joint_speed"] = _max_joint_speed(self.max_joint_speed)
         checked["arena_size"] = _arena_size(self.arena_size, checked["link_lengths"], checked["tool_length"])
         checked["frame_skip"] = check_int("frame_skip", self.frame_skip, 1, 100)

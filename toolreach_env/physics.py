@@ -22,8 +22,12 @@ Grasp
 When the hand (end of the last link) comes within ``grasp_radius`` of the tool origin, checked
 after every substep, the tool is removed from the pymunk space and thereafter rides rigidly on
 the last link at the relative pose it had at that instant (its points are stored in the link's
-local frame, so the attachment is exact, with zero drift). A held tool passes through walls,
-like the arm.
+local frame, so the attachment is exact, with zero drift). The walls stop a held tool (the
+arm itself passes through them): a joint command that would carry either end of the held
+tool past a wall within the step is scaled down, every joint by one factor, until the tool
+just reaches the wall (:func:`held_tool_scale`); the sub-pixel remainder of the motors'
+tracking is slid back in the grip after the step. The grasp offset (up to ``grasp_radius``)
+is part of that rule, so the held tool stays inside for every grasp.
 
 Substeps (``frame_skip``)
 -------------------------
@@ -82,6 +86,7 @@ __all__ = [
     "Scene",
     "add_walls",
     "grasp_check_needed",
+    "held_tool_scale",
     "scene_from_start",
 ]
 
@@ -136,6 +141,57 @@ def add_walls(space: pymunk.Space, config: EnvConfig) -> None:
 def _inward_shift(a: float, b: float, radius: float, half: float) -> float:
     """Along one axis, how far the extent ``[min(a, b) - radius, max(a, b) + radius]`` lies outside ``[-half, half]``, signed inwards."""
     return max(-half - (min(a, b) - radius), 0.0) - max((max(a, b) + radius) - half, 0.0)
+
+
+def _held_excess(points: Sequence[float], half: float) -> float:
+    """px: how far the farther of the points ``(x0, y0, x1, y1, ...)`` lies beyond its nearest wall (<= 0 inside)."""
+    return max(abs(v) for v in points) - half
+
+
+def held_tool_scale(
+    state: Sequence[float],
+    tool_in_hand: tuple[tuple[float, float], tuple[float, float]],
+    absolute: Sequence[float],
+    lengths: Sequence[float],
+    half: float,
+) -> float:
+    """The factor in [0, 1] on a step's absolute link speeds that keeps a held tool inside the walls.
+
+    ``state`` is the scene's 26 floats, ``tool_in_hand`` the held tool's origin and tip in the
+    last link's frame (px), ``absolute`` the commanded absolute link speeds (rad/step),
+    ``lengths`` the links (px), ``half`` the arena's half-width (px). The held tool's ends
+    after the step are predicted from the joints' rotations; 1.0 when they stay inside (or
+    the tool is too far from every wall to reach one in a step), else the largest factor
+    found by bisection that brings them no farther out than they are now: the walls stop the
+    tool, and with it the arm.
+    """
+    now = state[TOOL_POINTS]
+    spin = sum(abs(a) for a in absolute)
+    extent = max(math.hypot(*tool_in_hand[0]), math.hypot(*tool_in_hand[1]))
+    if _held_excess(now, half) + spin * (sum(lengths) + extent) < 0.0:  # an arc is longer than its chord
+        return 1.0
+    angles = state[ANGLES]
+    allowed = max(_held_excess(now, half), 0.0)
+
+    def excess(scale: float) -> float:
+        dx = dy = 0.0
+        for length, a, w in zip(lengths[:-1], angles[:-1], absolute[:-1], strict=True):
+            dx += length * (math.cos(a + scale * w) - math.cos(a))
+            dy += length * (math.sin(a + scale * w) - math.sin(a))
+        a3, b3 = angles[-1], angles[-1] + scale * absolute[-1]
+        c0, s0, c1, s1 = math.cos(a3), math.sin(a3), math.cos(b3), math.sin(b3)
+        moved = []
+        for (px, py), x, y in zip(tool_in_hand, now[0::2], now[1::2], strict=True):
+            moved += [x + dx + (c1 - c0) * px - (s1 - s0) * py, y + dy + (s1 - s0) * px + (c1 - c0) * py]
+        return _held_excess(moved, half)
+
+    if excess(1.0) <= allowed:
+        return 1.0
+    low, high = 0.0, 1.0
+    for _ in range(40):  # to 1e-12 of the step
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if excess(mid) <= allowed else (low, mid)
+    return low
 
 
 def grasp_check_needed(
@@ -333,6 +389,12 @@ class Scene:
         a1 = a0 + w1
         a2 = a1 + w2
         a3 = a2 + w3
+        if self.grasped:
+            scale = held_tool_scale(
+                self.state, self.tool_in_hand, (a0, a1, a2, a3), self._lengths_list, self._half_width
+            )
+            if scale < 1.0:
+                a0, a1, a2, a3 = a0 * scale, a1 * scale, a2 * scale, a3 * scale
         inv = self._per_second
         set0, set1, set2, set3 = self.rate_setters
         # pymunk's SimpleMotor drives w_b - w_a towards -rate.
@@ -393,12 +455,13 @@ class Scene:
         Reads ``state``; returns whether a body was changed (``state`` is then stale).
         """
         st = self.state
+        held = self.grasped and self._hold_inside()
         # Impacts (and escapes) happen only near a wall: skip the checks elsewhere.
         clear = self._clear
         bx, by = st[BALL]
         if -clear < bx < clear and -clear < by < clear:
             if self.grasped:
-                return False
+                return held
             ox, oy, tx, ty = st[TOOL_POINTS]
             if -clear < ox < clear and -clear < oy < clear and -clear < tx < clear and -clear < ty < clear:
                 return False
@@ -410,7 +473,26 @@ class Scene:
             changed |= self._restore(
                 self.tool_body, self.tool_nominal_speed, st[TOOL_ORIGIN], st[TOOL_TIP], 0.0, st[TOOL_VELOCITY]
             )
-        return changed
+        return changed | held
+
+    def _hold_inside(self) -> bool:
+        """Slide a held tool that ended the step beyond a wall back onto it, in the grip.
+
+        :func:`held_tool_scale` stops the arm at the wall as the joints' rotations predict it;
+        what the motors' tracking leaves beyond it (a fraction of a px), or a tool grasped
+        while it touched a wall, is moved inside here. Returns whether the grip changed.
+        """
+        ox, oy, tx, ty = self.state[TOOL_POINTS]
+        h = self._half_width
+        if max(abs(ox), abs(oy), abs(tx), abs(ty)) <= h:
+            return False
+        sx, sy = _inward_shift(ox, tx, 0.0, h), _inward_shift(oy, ty, 0.0, h)
+        a = self.state[ANGLES][3]
+        c, s = math.cos(a), math.sin(a)
+        lx, ly = c * sx + s * sy, c * sy - s * sx  # the world shift in the last link's frame
+        (px, py), (qx, qy) = self.tool_in_hand
+        self.tool_in_hand = ((px + lx, py + ly), (qx + lx, qy + ly))
+        return True
 
     def _restore(
         self,
