@@ -59,6 +59,7 @@ from toolreach_env.physics import (
     Scene,
     add_walls,
     grasp_check_needed,
+    held_tool_scale,
     scene_from_start,
 )
 
@@ -253,11 +254,31 @@ class BatchedScenes:
                 self._cmd_spin[i] = scene.commanded_spin
             return
         absolute = np.cumsum(rel_velocity, axis=1)  # left to right, as the scene's running sum
+        if self.grasped.any():
+            self._stop_held_tools(absolute)
         self._cmd_spin = np.abs(absolute).sum(axis=1)
         # pymunk's SimpleMotor drives w_b - w_a towards -rate
         rates = (-absolute * (1.0 / self.config.step_dt)).ravel().tolist()
         for set_rate, rate in zip(self._set_rates, rates, strict=True):
             set_rate(rate)
+
+    def _stop_held_tools(self, absolute: np.ndarray) -> None:
+        """Scene.set_joint_velocities's wall stop of a held tool (:func:`held_tool_scale`), in place on ``absolute``.
+
+        Only the scenes whose held tool may reach a wall within the step are asked (a test
+        1 px looser than the function's own, so it skips none the function would stop).
+        """
+        st = self.state
+        extent = np.hypot(self._tool_in_hand[:, :, 0], self._tool_in_hand[:, :, 1]).max(axis=1)
+        travel = np.abs(absolute).sum(axis=1) * (self._lengths.sum() + extent)
+        half = self.config.arena_size / 2.0
+        near = self.grasped & (_largest(np.abs(st[:, TOOL_POINTS])) + travel >= half - 1.0)
+        lengths = self._lengths.tolist()
+        for i in np.flatnonzero(near).tolist():
+            scene = self.scenes[i]
+            scale = held_tool_scale(st[i].tolist(), scene.tool_in_hand, absolute[i].tolist(), lengths, half)
+            if scale < 1.0:
+                absolute[i] = [w * scale for w in absolute[i].tolist()]
 
     def step(self) -> None:
         """Advance every scene one env step (``frame_skip`` substeps), grasping on contact."""
@@ -291,7 +312,8 @@ class BatchedScenes:
         ball_extent = _largest(np.abs(st[:, BALL]))  # the farthest coordinate from the centre
         tool_extent = _largest(np.abs(st[:, TOOL_POINTS]))
         clear = self._clear
-        near = (ball_extent >= clear) | (~self.grasped & (tool_extent >= clear))
+        held_out = self.grasped & (tool_extent >= self.config.arena_size / 2.0 - 1e-6)
+        near = (ball_extent >= clear) | (~self.grasped & (tool_extent >= clear)) | held_out
         if near.any():
             # Of those, only the ones the scene's method would change: a speed off its nominal
             # value (an impact) or a body outside the arena. The test is looser than the
@@ -301,12 +323,14 @@ class BatchedScenes:
             tool_off = _off_nominal(st[:, TOOL_VELOCITY], self._tool_speed, k)
             ball_out = ball_extent + r >= h - 1e-6
             tool_out = tool_extent >= h - 1e-6
-            near &= ball_off | ball_out | (~self.grasped & (tool_off | tool_out))
+            near &= ball_off | ball_out | (~self.grasped & (tool_off | tool_out)) | held_out
         changed = False
         for i in np.flatnonzero(near).tolist():
             scene = self.scenes[i]
             scene.state = st[i].tolist()
             changed |= scene.keep_objects_nominal()
+            if scene.grasped:  # its grip may have slid: the held tool's points are read from it
+                self._tool_in_hand[i] = scene.tool_in_hand
         if changed:
             self._read()
 
