@@ -174,7 +174,7 @@ class ToolReachEnv(gym.Env):
     | `tool_length`      | float                 | 150                | px                                                   |
     | `link_lengths`     | 4 floats              | (100,140,180,80)   | px; their sum over 111.1 (see Starting State)        |
     | `start_angles`     | 4 floats or "random"  | (-40, 0, 0, 0)     | relative joint angles at reset, degrees              |
-    | `grasp_radius`     | float                 | 15                 | px: hand-origin distance that grasps the tool        |
+    | `grasp_radius`     | float                 | 15                 | px in (0, 60]: hand-origin distance that grasps the tool |
     | `max_joint_speed`  | float                 | 0.05               | rad/step at action 1                                 |
     | `arena_size`       | float                 | 1300               | px, side of the square arena, >= 2 x (arm + tool)    |
     | `frame_skip`       | int                   | 5                  | pymunk substeps per env step (see `physics`)          |

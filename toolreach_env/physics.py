@@ -25,9 +25,11 @@ the last link at the relative pose it had at that instant (its points are stored
 local frame, so the attachment is exact, with zero drift). The walls stop a held tool (the
 arm itself passes through them): a joint command that would carry either end of the held
 tool past a wall within the step is scaled down, every joint by one factor, until the tool
-just reaches the wall (:func:`held_tool_scale`); the sub-pixel remainder of the motors'
-tracking is slid back in the grip after the step. The grasp offset (up to ``grasp_radius``)
-is part of that rule, so the held tool stays inside for every grasp.
+just reaches the wall (:func:`held_tool_scale`). The motors follow a changed command within
+a few steps, not at once, so a tool swung at a wall can still end a step beyond it: it is
+then slid back to the wall in the grip (``scripts/soak_arena.py`` measures the slides: a few
+px over an episode at the default joint speed, tens of px at 0.5 rad/step). The grasp offset
+(up to ``grasp_radius``) is part of the rule, so the held tool stays inside for every grasp.
 
 Substeps (``frame_skip``)
 -------------------------
@@ -478,8 +480,8 @@ class Scene:
     def _hold_inside(self) -> bool:
         """Slide a held tool that ended the step beyond a wall back onto it, in the grip.
 
-        :func:`held_tool_scale` stops the arm at the wall as the joints' rotations predict it;
-        what the motors' tracking leaves beyond it (a fraction of a px), or a tool grasped
+        :func:`held_tool_scale` stops the arm at the wall as the commanded rotations predict
+        it; what the motors' lag behind a changed command carries beyond it, or a tool grasped
         while it touched a wall, is moved inside here. Returns whether the grip changed.
         """
         ox, oy, tx, ty = self.state[TOOL_POINTS]
