@@ -86,6 +86,7 @@ from baselines.rl.saving import (
 from toolreach_env.benchmark.files import (
     DirectoryLocked,
     directory_lock,
+    remove_stale_temporaries,
     shield_signals,
     write_atomic,
 )
@@ -178,6 +179,8 @@ def training_lock(out: Path) -> Iterator[None]:
 
     The lock is the directory's own (:func:`~toolreach_env.benchmark.files.directory_lock`);
     ``train.lock`` only names its holder (``pid N``) for the message the next one gets.
+    Holding it, the temporary files of killed writers in ``out`` and its checkpoints are
+    removed.
     """
     with contextlib.ExitStack() as held:
         try:
@@ -188,6 +191,10 @@ def training_lock(out: Path) -> Iterator[None]:
                 "{where} is being trained by " + _literal(_lock_holder(out)) + "; wait for it to finish"
                 " or choose another {option}",
             ) from None
+        # what killed writers left (a torn model save can be tens of MB): no live writer now
+        remove_stale_temporaries(out)
+        if (out / CHECKPOINT_DIR).is_dir():
+            remove_stale_temporaries(out / CHECKPOINT_DIR)
         write_atomic(out / LOCK_FILE, f"pid {os.getpid()}")
         yield
 
@@ -327,12 +334,33 @@ def _comparable(config: Mapping[str, Any]) -> Any:
     return json.loads(json.dumps(subset))
 
 
+def _flat(config: Any, prefix: str = "") -> dict[str, Any]:
+    """A nested mapping as ``{"hyperparams.learning_rate": value, ...}`` (an empty one kept as a value)."""
+    if not isinstance(config, Mapping) or not config:
+        return {prefix: config}
+    flat: dict[str, Any] = {}
+    for key, value in config.items():
+        flat.update(_flat(value, f"{prefix}.{key}" if prefix else str(key)))
+    return flat
+
+
+def _differences(stored: Any, now: Any) -> str:
+    """The keys whose values differ, as ``key: stored there, new now`` (``-`` for an absent one)."""
+    before, after = _flat(stored), _flat(now)
+    keys = sorted(k for k in before.keys() | after.keys() if before.get(k, "-") != after.get(k, "-"))
+    return "; ".join(
+        f"{k}: {json.dumps(before.get(k, '-'))} there, {json.dumps(after.get(k, '-'))} now" for k in keys
+    )
+
+
 def _check_resumable(out: Path, record: Mapping[str, Any]) -> None:
-    if _comparable(_stored_config(out)) != _comparable(record):
+    stored, now = _comparable(_stored_config(out)), _comparable(record)
+    if stored != now:
         raise OutDirError(
             out,
-            "{resume}: {where} was trained with another config or seed; resume with the same ones"
-            " or choose another {option}",
+            "{resume}: {where} was trained with another config or seed ("
+            + _literal(_differences(stored, now))
+            + "); resume with the same ones or choose another {option}",
         )
 
 
