@@ -58,14 +58,25 @@ def _worker_main(
             if job is None:
                 return
             try:
-                conn.send(("ok", runner.run_batch(job)))
+                sent = _send(conn, ("ok", runner.run_batch(job)))
             except RunInterrupted:
                 return
-            except BaseException as exc:
-                conn.send(("error", f"{type(exc).__name__}: {exc}", traceback.format_exc()))
+            except BaseException as exc:  # of the batch, or records that do not pickle
+                _send(conn, ("error", f"{type(exc).__name__}: {exc}", traceback.format_exc()))
+                return
+            if not sent:
                 return
     finally:
         runner.close()
+
+
+def _send(conn: Any, message: tuple[Any, ...]) -> bool:  # pragma: no cover - runs in a child process
+    """Send ``message`` to the parent; False, quietly, if the parent is gone (killed: a broken pipe)."""
+    try:
+        conn.send(message)
+    except OSError:
+        return False
+    return True
 
 
 def _has_main_guard(source: str) -> bool:

@@ -544,10 +544,31 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def _environment_error() -> str | None:
+    """What makes every command fail before it starts, as one line: a deleted working directory, a bad MPLBACKEND."""
+    try:
+        cwd = os.getcwd()
+    except FileNotFoundError:
+        return "the working directory no longer exists (deleted?): cd to an existing directory and rerun"
+    if cwd not in sys.path:  # so that --agent mymodule:make_policy finds ./mymodule.py
+        sys.path.insert(0, cwd)
+    backend = os.environ.get("MPLBACKEND")
+    if backend:  # matplotlib refuses a bad one on import, which the figures of a run need
+        try:
+            import matplotlib  # noqa: F401
+        except ValueError:
+            return f"MPLBACKEND={backend!r} is not a matplotlib backend: unset it or set one, e.g. MPLBACKEND=Agg"
+        except ImportError:
+            pass
+    return None
+
+
 def _main(argv: Sequence[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if os.getcwd() not in sys.path:  # so that --agent mymodule:make_policy finds ./mymodule.py
-        sys.path.insert(0, os.getcwd())
+    problem = _environment_error()
+    if problem is not None:
+        print(f"toolreach: error: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     try:
         args = build_parser().parse_args(argv)
         return int(args.handler(args))
