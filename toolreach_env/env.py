@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NoReturn, SupportsIndex
 
 import gymnasium as gym
 import numpy as np
@@ -31,7 +31,7 @@ from toolreach_env.physics import (
 )
 from toolreach_env.planar import wrap_angle
 
-__all__ = ["RESET_OPTION_KEYS", "ToolReachEnv", "drawing_state", "grip_angle", "reward_terms"]
+__all__ = ["RESET_OPTION_KEYS", "ToolReachEnv", "drawing_state", "grip_angle", "refuse_copy", "reward_terms"]
 
 RESET_OPTION_KEYS = (
     "tool_pos",
@@ -77,6 +77,20 @@ def grip_angle(tool_direction: Any, last_link_angle: Any) -> Any:
 def reward_terms(hand_to_origin: Any, tip_to_ball: Any, half_width: float) -> tuple[Any, Any]:
     """The dense reward's terms (floats or arrays): ``reward_reach`` before the grasp, ``reward_track`` after it."""
     return -hand_to_origin / half_width, 1.0 - tip_to_ball / half_width
+
+
+def refuse_copy(env: object) -> NoReturn:
+    """Raise the TypeError of a pickle or copy of ``env``: its pymunk space is C state.
+
+    A copy would share that space or lose the solver's cached impulses, so it would not go on
+    as the original does; a new env of the same arguments reset with the same seed and
+    options replays an episode exactly.
+    """
+    name = type(env).__name__
+    raise TypeError(
+        f"a {name} cannot be pickled or copied (its pymunk space is C state): make a new {name} with"
+        " the same arguments (gym.make(env.spec) for an env of gym.make) and reset it with the same seed and options"
+    )
 
 
 class ToolReachEnv(gym.Env):
@@ -198,6 +212,13 @@ class ToolReachEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": round(1.0 / STEP_DT)}
+
+    def __reduce_ex__(self, protocol: SupportsIndex) -> NoReturn:
+        """Pickling and copying are refused in one clear error (see :func:`refuse_copy`)."""
+        refuse_copy(self)
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> NoReturn:
+        refuse_copy(self)
 
     def __init__(
         self,
