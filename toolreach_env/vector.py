@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, NoReturn, SupportsIndex
 
 import gymnasium as gym
 import numpy as np
@@ -36,7 +36,7 @@ from gymnasium.vector.utils import batch_space
 
 from toolreach_env.conditions import MAX_EPISODE_STEPS, SUCCESS_DISTANCE, moving
 from toolreach_env.config import EnvConfig
-from toolreach_env.env import ToolReachEnv, drawing_state, grip_angle, reward_terms
+from toolreach_env.env import ToolReachEnv, drawing_state, grip_angle, refuse_copy, reward_terms
 from toolreach_env.layout import StartState
 from toolreach_env.observation import (
     add_sensor_noise,
@@ -424,6 +424,13 @@ class ToolReachVectorEnv(VectorEnv):
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __reduce_ex__(self, protocol: SupportsIndex) -> NoReturn:
+        """Pickling and copying are refused in one clear error (:func:`~toolreach_env.env.refuse_copy`)."""
+        refuse_copy(self)
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> NoReturn:
+        refuse_copy(self)
 
     def __init__(
         self,
