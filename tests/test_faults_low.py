@@ -32,15 +32,24 @@ QUICK = ["evaluate", "--agent", "random", "--conditions", "static", "--trials", 
 QUICK += ["--workers", "1", "--no-progress"]
 
 
-def _toolreach(args: list[str], cwd: Path | str, **env: str) -> subprocess.CompletedProcess:
-    """``toolreach ARGS`` in a subprocess run from ``cwd``, the environment updated by ``env``."""
-    environ = {
+def _environ(**extra: str) -> dict[str, str]:
+    """This environment with the repository's code first on the path, updated by ``extra``."""
+    return {
         **os.environ,
         "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]),
-        **env,
+        **extra,
     }
+
+
+def _toolreach(args: list[str], cwd: Path | str, **env: str) -> subprocess.CompletedProcess:
+    """``toolreach ARGS`` in a subprocess run from ``cwd``, the environment updated by ``env``."""
     return subprocess.run(
-        [sys.executable, "-c", CLI, *args], cwd=cwd, env=environ, capture_output=True, text=True, timeout=300
+        [sys.executable, "-c", CLI, *args],
+        cwd=cwd,
+        env=_environ(**env),
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
 
 
@@ -73,11 +82,10 @@ def test_workers_orphaned_by_a_kill_9_of_their_parent_exit_without_a_traceback(t
     out = tmp_path / "run"
     args = ["evaluate", "--agent", "random", "--conditions", "static", "--trials", "40", "--steps", "1500"]
     args += ["--workers", "2", "--batch-size", "2", "--no-progress", "--out", str(out)]
-    environ = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
     proc = subprocess.Popen(
         [sys.executable, "-c", CLI, *args],
         cwd=tmp_path,
-        env=environ,
+        env=_environ(),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
@@ -100,12 +108,11 @@ def test_a_deleted_working_directory_is_one_error_line(tmp_path):
     gone.mkdir()
     code = f"import os, runpy, sys; os.chdir({str(gone)!r}); os.rmdir({str(gone)!r}); sys.argv = ['toolreach'] + sys.argv[1:]; "
     code += "from toolreach_env.benchmark.cli import main; sys.exit(main(sys.argv[1:]))"
-    environ = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])}
     args = [*QUICK, "--out", str(tmp_path / "run")]
     result = subprocess.run(
         [sys.executable, "-c", code, *args],
         cwd=tmp_path,
-        env=environ,
+        env=_environ(),
         capture_output=True,
         text=True,
         timeout=300,
