@@ -79,22 +79,40 @@ def test_the_torn_temporaries_of_a_killed_training_run_are_removed_when_the_lock
 
 
 def test_workers_orphaned_by_a_kill_9_of_their_parent_exit_without_a_traceback(tmp_path):
-    out = tmp_path / "run"
-    args = ["evaluate", "--agent", "random", "--conditions", "static", "--trials", "40", "--steps", "1500"]
-    args += ["--workers", "2", "--batch-size", "2", "--no-progress", "--out", str(out)]
+    """The workers finish their batch after the parent is gone (fewer steps than the stop check's period)."""
+    out, hold = tmp_path / "run", tmp_path / "hold"
+    hold.touch()
+    args = ["evaluate", "--agent", "fault_tools:make_held_policy", "--agent-option", f"hold={hold}"]
+    args += [
+        "--conditions",
+        "static",
+        "--trials",
+        "8",
+        "--steps",
+        "40",
+        "--workers",
+        "2",
+        "--batch-size",
+        "2",
+    ]
+    args += ["--no-progress", "--out", str(out)]
     proc = subprocess.Popen(
         [sys.executable, "-c", CLI, *args],
-        cwd=tmp_path,
+        cwd=REPO / "tests",
         env=_environ(),
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
-    trials = out / "trials.jsonl"
+    started = Path(f"{hold}.started")
     deadline = time.monotonic() + 120
-    while not (trials.is_file() and trials.read_bytes().strip()) and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert proc.poll() is None, "the run ended before it could be killed"
-    os.kill(proc.pid, signal.SIGKILL)
+    while not started.exists() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    try:
+        assert started.exists() and proc.poll() is None, "the workers did not start their batches"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        hold.unlink()  # the orphans finish their batch and find the pipe broken
     _, err = proc.communicate(timeout=180)  # the pipe closes when the orphans are gone too
     text = err.decode()
     assert "Traceback" not in text and "BrokenPipeError" not in text, text
