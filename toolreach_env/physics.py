@@ -29,8 +29,8 @@ just reaches the wall (:func:`held_tool_scale`). The motors follow a changed com
 a few steps, not at once, so a tool swung at a wall can still end a step beyond it: it is
 then slid back to the wall in the grip (``scripts/soak_arena.py`` measures the slides: up to
 about 30 px over an episode of full-force pushes at the default joint speed, 70 px at 0.5
-rad/step; ``results/soak_arena.json``). The grasp offset
-(up to ``grasp_radius``) is part of the rule, so the held tool stays inside for every grasp.
+rad/step; ``results/soak_arena.json``). The grasp offset (up to ``grasp_radius``) is part of
+the rule, so the held tool stays inside for every grasp.
 
 Substeps (``frame_skip``)
 -------------------------
