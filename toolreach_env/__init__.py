@@ -7,7 +7,11 @@ Importing the package registers the ids ``toolreach/ToolReach-v0`` (moving tool 
 ``toolreach/ToolReachStatic-v0``, ``toolreach/ToolReachMovingTool-v0``,
 ``toolreach/ToolReachMovingBall-v0`` and ``toolreach/ToolReachMovingBoth-v0``, and the
 goal-conditioned ``toolreach/ToolReachGoal-v0`` (sparse reward) and
-``toolreach/ToolReachGoalDense-v0`` (:mod:`toolreach_env.goal`). Each id's
+``toolreach/ToolReachGoalDense-v0`` (:mod:`toolreach_env.goal`). Each has a ``-v1`` beside
+it, the world where the walls stop a held tool (``held_tool_walls=True``,
+:data:`ID_VERSIONS`); the ``-v0`` ids keep the world in which it passes through them, so
+their episodes stay as they were. The goal ids are new in this development version and
+unreleased: their ``-v1`` has the same wall rule as the others'. Each id's
 ``vector_entry_point`` is the batched env (:mod:`toolreach_env.vector`, and its goal form), so
 ``gym.make_vec(id, num_envs=8, vectorization_mode="vector_entry_point")`` steps 8 scenes in
 one call.
@@ -26,19 +30,31 @@ from toolreach_env.layout import sample_start
 from toolreach_env.planar import forward_kinematics, wrap_angle
 from toolreach_env.wrappers import VectorObservation, vector_observation
 
+ID_VERSIONS = MappingProxyType({0: MappingProxyType({}), 1: MappingProxyType({"held_tool_walls": True})})
+"""Id version -> the env arguments it fixes (besides the condition or reward mode); any change
+that alters episodes is a new version (CHANGELOG.md), the older ones stay as they were."""
+_CONDITION_NAMES = {
+    "ToolReach": "moving_both",
+    "ToolReachStatic": "static",
+    "ToolReachMovingTool": "moving_tool",
+    "ToolReachMovingBall": "moving_ball",
+    "ToolReachMovingBoth": "moving_both",
+}
+_GOAL_NAMES = {"ToolReachGoal": "sparse", "ToolReachGoalDense": "dense"}
 ENV_IDS = MappingProxyType(
-    {
-        "toolreach/ToolReach-v0": "moving_both",
-        "toolreach/ToolReachStatic-v0": "static",
-        "toolreach/ToolReachMovingTool-v0": "moving_tool",
-        "toolreach/ToolReachMovingBall-v0": "moving_ball",
-        "toolreach/ToolReachMovingBoth-v0": "moving_both",
-    }
+    {f"toolreach/{name}-v{v}": c for v in ID_VERSIONS for name, c in _CONDITION_NAMES.items()}
 )
+"""Ids -> their condition, every version."""
 GOAL_ENV_IDS = MappingProxyType(
-    {"toolreach/ToolReachGoal-v0": "sparse", "toolreach/ToolReachGoalDense-v0": "dense"}
+    {f"toolreach/{name}-v{v}": r for v in ID_VERSIONS for name, r in _GOAL_NAMES.items()}
 )
-"""Goal-conditioned ids -> their reward mode (condition ``static`` unless given)."""
+"""Goal-conditioned ids -> their reward mode (condition ``static`` unless given), every version."""
+
+
+def id_kwargs(env_id: str) -> dict[str, object]:
+    """The env arguments that version ``-vN`` of ``env_id`` fixes (empty for ``-v0``)."""
+    return dict(ID_VERSIONS[int(env_id.rsplit("-v", 1)[1])])
+
 
 try:
     __version__ = metadata.version("toolreach")
@@ -52,7 +68,7 @@ for _id, _condition in ENV_IDS.items():
             entry_point="toolreach_env.env:ToolReachEnv",
             vector_entry_point="toolreach_env.vector:ToolReachVectorEnv",
             max_episode_steps=MAX_EPISODE_STEPS,
-            kwargs={"condition": _condition},
+            kwargs={"condition": _condition, **id_kwargs(_id)},
         )
 for _id, _reward in GOAL_ENV_IDS.items():
     if _id not in registry:
@@ -61,7 +77,7 @@ for _id, _reward in GOAL_ENV_IDS.items():
             entry_point="toolreach_env.goal:ToolReachGoalEnv",
             vector_entry_point="toolreach_env.goal:ToolReachGoalVectorEnv",
             max_episode_steps=MAX_EPISODE_STEPS,
-            kwargs={"reward_mode": _reward},
+            kwargs={"reward_mode": _reward, **id_kwargs(_id)},
         )
 
 __all__ = [
@@ -71,12 +87,14 @@ __all__ = [
     "EnvConfig",
     "GOAL_ENV_IDS",
     "Geometry",
+    "ID_VERSIONS",
     "MAX_EPISODE_STEPS",
     "ToolReachEnv",
     "ToolReachGoalEnv",
     "VectorObservation",
     "__version__",
     "forward_kinematics",
+    "id_kwargs",
     "sample_start",
     "vector_observation",
     "wrap_angle",

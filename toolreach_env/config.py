@@ -25,6 +25,7 @@ __all__ = [
     "STEP_DT",
     "REWARD_MODES",
     "EnvConfig",
+    "check_bool",
     "check_choice",
     "check_speed",
     "check_vector",
@@ -105,6 +106,13 @@ def check_int(name: str, value: Any, low: int, high: int) -> int:
     if _is_bool(value) or not isinstance(value, int | np.integer) or not low <= value <= high:
         raise ValueError(f"{name}={value!r} is invalid: expected an int in [{low}, {high}]")
     return int(value)
+
+
+def check_bool(name: str, value: Any) -> bool:
+    """True or False (numpy's bools included; 0, 1 and strings refused)."""
+    if not _is_bool(value):
+        raise ValueError(f"{name}={value!r} is invalid: expected True or False")
+    return bool(value)
 
 
 def _object_speed(obj: str, value: Any, condition: str, obj_moves: bool) -> float | None:
@@ -201,6 +209,8 @@ class EnvConfig(Geometry):
         solver_iterations: pymunk's solver iterations per substep.
         pivot_error_bias: joint error left after 1 s (pymunk's default: 0.9**60).
         start_radians: ``start_angles`` in rad, None when they are ``"random"`` (derived).
+        held_tool_walls: whether the walls stop a held tool (the ``-v1`` world); False, the
+            ``-v0`` world, lets it pass through them as the arm does.
         joint_limit_radians: ``joint_limits`` in rad (derived).
 
     Raises:
@@ -217,6 +227,7 @@ class EnvConfig(Geometry):
     obs_mode: str = "dict"
     joint_limits: tuple[tuple[float, float], ...] | None = None
     render_size: int = 650
+    held_tool_walls: bool = False
     step_dt: float = STEP_DT
     motor_max_force: float = 5.0e7
     solver_iterations: int = 30
@@ -257,6 +268,7 @@ class EnvConfig(Geometry):
         checked["obs_mode"] = check_choice("obs_mode", self.obs_mode, OBS_MODES)
         checked["joint_limits"] = _joint_limits(self.joint_limits)
         checked["render_size"] = check_int("render_size", self.render_size, 64, 4096)
+        checked["held_tool_walls"] = check_bool("held_tool_walls", self.held_tool_walls)
         for name in ("ball_radius", "step_dt", "motor_max_force", "pivot_error_bias"):
             checked[name] = check_positive(name, getattr(self, name))
         checked["solver_iterations"] = check_int("solver_iterations", self.solver_iterations, 1, 10_000)

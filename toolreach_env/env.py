@@ -199,6 +199,7 @@ class ToolReachEnv(gym.Env):
     | `render_mode`      | str or None           | None               | `rgb_array` or `human`                               |
     | `joint_limits`     | 4 (lo, hi) or None    | None               | relative joint limits, degrees                       |
     | `render_size`      | int                   | 650                | side of the rendered image, px                       |
+    | `held_tool_walls`  | bool                  | False              | the walls stop a held tool (True in the -v1 ids)     |
 
     The settings, validated, are `env.config` (a frozen `toolreach_env.config.EnvConfig`).
     The batched form of every id is `gym.make_vec(id, num_envs=n,
@@ -240,6 +241,7 @@ class ToolReachEnv(gym.Env):
         render_mode: str | None = None,
         joint_limits: tuple[tuple[float, float], ...] | None = None,
         render_size: int = 650,
+        held_tool_walls: bool = False,
     ) -> None:
         self._config = EnvConfig(
             condition=condition,
@@ -258,6 +260,7 @@ class ToolReachEnv(gym.Env):
             obs_mode=obs_mode,
             joint_limits=joint_limits,
             render_size=render_size,
+            held_tool_walls=held_tool_walls,
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is invalid: expected None, 'rgb_array' or 'human'")

@@ -22,8 +22,10 @@ Grasp
 When the hand (end of the last link) comes within ``grasp_radius`` of the tool origin, checked
 after every substep, the tool is removed from the pymunk space and thereafter rides rigidly on
 the last link at the relative pose it had at that instant (its points are stored in the link's
-local frame, so the attachment is exact, with zero drift). The walls stop a held tool (the
-arm itself passes through them): a joint command that would carry either end of the held
+local frame, so the attachment is exact, with zero drift). In the ``-v0`` world (the default,
+``held_tool_walls=False``) a held tool passes through walls, like the arm. With
+``held_tool_walls=True`` (the ``-v1`` ids) the walls stop a held tool (the arm itself
+passes through them): a joint command that would carry either end of the held
 tool past a wall within the step is scaled down, every joint by one factor, until the tool
 just reaches the wall (:func:`held_tool_scale`). The motors follow a changed command within
 a few steps, not at once, so a tool swung at a wall can still end a step beyond it: it is
@@ -269,6 +271,7 @@ class Scene:
         self._half_width = config.arena_size / 2.0
         self._per_second = 1.0 / config.step_dt  # rad/step -> rad/s
         self._grasp_radius_squared = config.grasp_radius**2
+        self._held_tool_walls = config.held_tool_walls
         self.shared = space is not None
         if space is None:
             space = pymunk.Space()
@@ -392,7 +395,7 @@ class Scene:
         a1 = a0 + w1
         a2 = a1 + w2
         a3 = a2 + w3
-        if self.grasped:
+        if self.grasped and self._held_tool_walls:
             scale = held_tool_scale(
                 self.state, self.tool_in_hand, (a0, a1, a2, a3), self._lengths_list, self._half_width
             )
@@ -458,7 +461,7 @@ class Scene:
         Reads ``state``; returns whether a body was changed (``state`` is then stale).
         """
         st = self.state
-        held = self.grasped and self._hold_inside()
+        held = self.grasped and self._held_tool_walls and self._hold_inside()
         # Impacts (and escapes) happen only near a wall: skip the checks elsewhere.
         clear = self._clear
         bx, by = st[BALL]

@@ -254,7 +254,7 @@ class BatchedScenes:
                 self._cmd_spin[i] = scene.commanded_spin
             return
         absolute = np.cumsum(rel_velocity, axis=1)  # left to right, as the scene's running sum
-        if self.grasped.any():
+        if self.config.held_tool_walls and self.grasped.any():
             self._stop_held_tools(absolute)
         self._cmd_spin = np.abs(absolute).sum(axis=1)
         # pymunk's SimpleMotor drives w_b - w_a towards -rate
@@ -312,7 +312,8 @@ class BatchedScenes:
         ball_extent = _largest(np.abs(st[:, BALL]))  # the farthest coordinate from the centre
         tool_extent = _largest(np.abs(st[:, TOOL_POINTS]))
         clear = self._clear
-        held_out = self.grasped & (tool_extent >= self.config.arena_size / 2.0 - 1e-6)
+        walls = self.config.held_tool_walls  # False (-v0): a held tool passes through the walls
+        held_out = self.grasped & (tool_extent >= self.config.arena_size / 2.0 - 1e-6) & walls
         near = (ball_extent >= clear) | (~self.grasped & (tool_extent >= clear)) | held_out
         if near.any():
             # Of those, only the ones the scene's method would change: a speed off its nominal
@@ -329,7 +330,7 @@ class BatchedScenes:
             scene = self.scenes[i]
             scene.state = st[i].tolist()
             changed |= scene.keep_objects_nominal()
-            if scene.grasped:  # its grip may have slid: the held tool's points are read from it
+            if walls and scene.grasped:  # its grip may have slid: the held tool's points are read from it
                 self._tool_in_hand[i] = scene.tool_in_hand
         if changed:
             self._read()

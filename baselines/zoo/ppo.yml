@@ -33,6 +33,12 @@ toolreach/ToolReachStatic-v0: *vector
 toolreach/ToolReachMovingTool-v0: *vector
 toolreach/ToolReachMovingBall-v0: *vector
 toolreach/ToolReachMovingBoth-v0: *vector
+# -v1: the same world but the walls stop a held tool (held_tool_walls=True); the same settings
+toolreach/ToolReach-v1: *vector
+toolreach/ToolReachStatic-v1: *vector
+toolreach/ToolReachMovingTool-v1: *vector
+toolreach/ToolReachMovingBall-v1: *vector
+toolreach/ToolReachMovingBoth-v1: *vector
 
 # The goal-conditioned ids keep their Dict observation (MultiInputPolicy); every entry is
 # already in [-1, 1], so only rewards are normalised.
@@ -44,3 +50,5 @@ goal: &goal
 
 toolreach/ToolReachGoal-v0: *goal
 toolreach/ToolReachGoalDense-v0: *goal
+toolreach/ToolReachGoal-v1: *goal
+toolreach/ToolReachGoalDense-v1: *goal

@@ -32,6 +32,12 @@ toolreach/ToolReachStatic-v0: *vector
 toolreach/ToolReachMovingTool-v0: *vector
 toolreach/ToolReachMovingBall-v0: *vector
 toolreach/ToolReachMovingBoth-v0: *vector
+# -v1: the same world but the walls stop a held tool (held_tool_walls=True); the same settings
+toolreach/ToolReach-v1: *vector
+toolreach/ToolReachStatic-v1: *vector
+toolreach/ToolReachMovingTool-v1: *vector
+toolreach/ToolReachMovingBall-v1: *vector
+toolreach/ToolReachMovingBoth-v1: *vector
 
 # The goal-conditioned ids: Dict observation (MultiInputPolicy, every entry already in
 # [-1, 1], so no normalisation) and hindsight relabelling of the goals.
@@ -45,3 +51,5 @@ goal: &goal
 
 toolreach/ToolReachGoal-v0: *goal
 toolreach/ToolReachGoalDense-v0: *goal
+toolreach/ToolReachGoal-v1: *goal
+toolreach/ToolReachGoalDense-v1: *goal
