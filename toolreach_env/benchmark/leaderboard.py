@@ -51,7 +51,7 @@ from typing import Any
 
 from gymnasium.envs.registration import registry
 
-from toolreach_env import ENV_IDS
+from toolreach_env import ENV_IDS, ID_VERSIONS, EnvConfig, id_kwargs
 from toolreach_env.benchmark import files
 from toolreach_env.benchmark.agents import load_agent, registered_agents
 from toolreach_env.benchmark.errors import AgentNotFoundError, RunError
@@ -289,13 +289,25 @@ def training_budget(config: Mapping[str, Any], models_dir: Path = Path("models")
 def env_ids(config: Mapping[str, Any]) -> dict[str, str]:
     """condition -> the registered id of the run's env class for that condition (the id's
     ``-vN`` is the env's version), the most specific id where several name one condition;
-    empty for an env class registered under no id."""
+    empty for an env class registered under no id. Only ids of the run's world count: the
+    options an id's version fixes (``held_tool_walls``) must have the run's values."""
+    run_kwargs = config["protocol"].get("env_kwargs") or {}
     by_condition = {  # the last id of a condition wins: ToolReach-v0 also names moving_both
         condition: env_id
         for env_id, condition in ENV_IDS.items()
-        if registry[env_id].entry_point == config.get("env")
+        if registry[env_id].entry_point == config.get("env") and _same_world(id_kwargs(env_id), run_kwargs)
     }
     return {c: by_condition[c] for c in config["protocol"]["conditions"] if c in by_condition}
+
+
+def _same_world(fixed: Mapping[str, Any], run_kwargs: Mapping[str, Any]) -> bool:
+    """Whether a run of env arguments ``run_kwargs`` plays the world of an id fixing ``fixed``:
+    every option some id version fixes agrees, at EnvConfig's default where one gives none."""
+    options = {name for version in ID_VERSIONS.values() for name in version}
+    return all(
+        fixed.get(name, getattr(EnvConfig, name)) == run_kwargs.get(name, getattr(EnvConfig, name))
+        for name in options
+    )
 
 
 def command_line(config: Mapping[str, Any], run_dir: Path, model: str | None = None) -> str:
