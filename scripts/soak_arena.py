@@ -3,6 +3,8 @@
     python scripts/soak_arena.py                        # 10^6 env steps, writes results/soak_arena.json
     python scripts/soak_arena.py --steps 20000 --out /tmp/soak.json
 
+It soaks the world of the ``-v1`` ids, where the walls stop a held tool
+(``held_tool_walls=True``; in the ``-v0`` world a held tool passes through them by design).
 Batched scenes (:class:`toolreach_env.vector.BatchedScenes`, which step every sub-env the way
 the single env does) run in each of eight configurations: ``grasp_radius`` at its default
 (15 px) and at its maximum (60 px), ``max_joint_speed`` at its default (0.05 rad/step) and
@@ -75,6 +77,7 @@ class Setting:
             grasp_radius=self.grasp_radius,
             max_joint_speed=self.max_joint_speed,
             joint_limits=limits,
+            held_tool_walls=True,
         )
 
 

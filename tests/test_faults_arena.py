@@ -1,8 +1,11 @@
-"""Fault injection, the arena: a held tool swung at the walls stays inside them.
+"""Fault injection, the arena: with ``held_tool_walls`` (the ``-v1`` ids) a held tool swung at
+the walls stays inside them.
 
 The probe of the red-team review: a tool grasped at the edge of ``grasp_radius`` and pointing
 along the last link, then the stretched arm swung at a wall, carried the tip 10.8 px beyond
-it with every default and 56-108 px with a larger radius (which had no upper bound).
+it with every default and 56-108 px with a larger radius (which had no upper bound). The
+``-v0`` world (``held_tool_walls=False``, the default) keeps that behaviour, so its episodes
+and every record made with it stay as they were.
 """
 
 from __future__ import annotations
@@ -12,9 +15,11 @@ import math
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
+from toolreach_env import ENV_IDS, GOAL_ENV_IDS
 from toolreach_env.config import EnvConfig
 from toolreach_env.env import ToolReachEnv
 from toolreach_env.vector import ToolReachVectorEnv
@@ -22,7 +27,11 @@ from toolreach_env.vector import ToolReachVectorEnv
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _swing_at_the_wall(env: ToolReachEnv | ToolReachVectorEnv, radius: float, steps: int = 300) -> float:
+WALLS = {"condition": "static", "start_angles": (0, 0, 0, 90), "held_tool_walls": True}
+"""The swing's env arguments, in the -v1 world."""
+
+
+def _swing_at_the_wall(env: gym.Env | ToolReachVectorEnv, radius: float, steps: int = 300) -> float:
     """px: the farthest a held tool got beyond a wall (<= 0: inside) over ``steps`` steps.
 
     The last link points up, the tool's origin sits 0.99 x ``radius`` above the hand and the
@@ -54,12 +63,12 @@ def _swing_at_the_wall(env: ToolReachEnv | ToolReachVectorEnv, radius: float, st
 
 @pytest.mark.parametrize("radius", [15.0, 60.0])
 def test_a_held_tool_swung_at_a_wall_stays_inside_the_arena(radius):
-    env = ToolReachEnv(condition="static", grasp_radius=radius, start_angles=(0, 0, 0, 90))
+    env = ToolReachEnv(grasp_radius=radius, **WALLS)
     assert _swing_at_the_wall(env, radius) <= 1e-9
 
 
 def test_the_batched_env_stops_a_held_tool_at_the_wall_as_the_single_env_does():
-    kwargs = dict(condition="static", grasp_radius=60.0, start_angles=(0, 0, 0, 90))
+    kwargs = dict(WALLS, grasp_radius=60.0)
     single = _swing_at_the_wall(ToolReachEnv(**kwargs), 60.0)
     batched = _swing_at_the_wall(ToolReachVectorEnv(1, **kwargs), 60.0)
     assert batched == single and batched <= 1e-9
@@ -67,8 +76,44 @@ def test_the_batched_env_stops_a_held_tool_at_the_wall_as_the_single_env_does():
 
 def test_a_held_tool_touches_the_wall_it_is_pushed_against():
     """The wall stops the tool at the wall, not short of it: the arm moves until the tip touches."""
-    env = ToolReachEnv(condition="static", grasp_radius=15.0, start_angles=(0, 0, 0, 90))
+    env = ToolReachEnv(grasp_radius=15.0, **WALLS)
     assert _swing_at_the_wall(env, 15.0, steps=100) == pytest.approx(0.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("radius", [15.0, 60.0])
+def test_by_default_a_held_tool_passes_the_wall_by_its_grasp_offset_as_in_v0(radius):
+    """The -v0 world (the default): arm and tool stretched reach the half-width exactly, so a
+    tool grasped 0.99 x radius beyond the hand ends about that far beyond the wall, in the
+    single and the batched env alike."""
+    kwargs = dict(WALLS, grasp_radius=radius, held_tool_walls=False)
+    default = {k: v for k, v in kwargs.items() if k != "held_tool_walls"}
+    single = _swing_at_the_wall(ToolReachEnv(**default), radius)
+    assert single == _swing_at_the_wall(ToolReachEnv(**kwargs), radius)
+    assert single == _swing_at_the_wall(ToolReachVectorEnv(1, **default), radius)
+    assert single == pytest.approx(0.99 * radius, abs=0.01 * radius)
+
+
+@pytest.mark.parametrize("version", ["v0", "v1"])
+def test_the_v1_ids_stop_a_held_tool_at_the_walls_and_the_v0_ids_let_it_pass(version):
+    ids = [env_id for env_id in (*ENV_IDS, *GOAL_ENV_IDS) if env_id.endswith(version)]
+    assert len(ids) == 7
+    for env_id in ids:
+        env = gym.make(env_id).unwrapped
+        inner = env._env if env_id in GOAL_ENV_IDS else env
+        assert inner.config.held_tool_walls is (version == "v1")
+        envs = gym.make_vec(env_id, num_envs=1, vectorization_mode="vector_entry_point")
+        batched = envs._vec if env_id in GOAL_ENV_IDS else envs
+        assert batched.config.held_tool_walls is (version == "v1")
+    swing = gym.make(f"toolreach/ToolReachStatic-{version}", grasp_radius=60.0, start_angles=(0, 0, 0, 90))
+    beyond = _swing_at_the_wall(swing, 60.0)
+    assert beyond <= 1e-9 if version == "v1" else beyond > 59.0
+
+
+@pytest.mark.parametrize("value", [1, 0, 1.0, "true", None])
+def test_a_held_tool_walls_other_than_a_bool_is_refused_in_one_line(value):
+    with pytest.raises(ValueError, match=r"^held_tool_walls=.* is invalid: expected True or False$"):
+        ToolReachEnv(held_tool_walls=value)
+    assert EnvConfig(held_tool_walls=np.bool_(True)).held_tool_walls is True
 
 
 @pytest.mark.parametrize("radius", [60.0001, 100.0, 1e9])
