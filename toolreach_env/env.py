@@ -209,7 +209,10 @@ class ToolReachEnv(gym.Env):
     * v0: initial version (pymunk 7, Gymnasium 1.x). Package 0.2.0 adds `info["is_success"]`
       (episodes unchanged). Package 0.3.0: `info` gains the reward's terms `reward_reach`,
       `reward_track` and `reward_success` (episodes unchanged). Any change that alters
-      episodes bumps the version (CHANGELOG.md).
+      episodes bumps the version (CHANGELOG.md). A held tool passes through the walls, as
+      the arm does (`held_tool_walls=False`, the default).
+    * v1: the walls stop a held tool (`held_tool_walls=True`); otherwise as v0, which stays
+      registered and reproducible.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": round(1.0 / STEP_DT)}

@@ -19,7 +19,10 @@ if the grasp state differs from the goal's.
 The registered ids use the ``static`` condition by default, so that the desired goal is
 fixed within an episode as hindsight relabelling assumes; ``condition=...`` gives the
 moving ones (the desired goal then moves with the ball). Episodes are truncated after 3000
-steps and never terminate.
+steps and never terminate. ``toolreach/ToolReachGoal-v1`` and ``toolreach/ToolReachGoalDense-v1``
+are the same tasks in the world where the walls stop a held tool (``held_tool_walls=True``),
+as every other ``-v1`` id; the goal ids are new in this development version and unreleased,
+and their ``-v0`` keeps the world of the other ``-v0`` ids.
 
 :class:`ToolReachGoalVectorEnv` is the batched form (the ids' ``vector_entry_point``): the
 same observations, rewards and ``compute_reward`` on :class:`~toolreach_env.vector.ToolReachVectorEnv`.
