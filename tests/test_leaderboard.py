@@ -269,3 +269,17 @@ def test_a_directory_that_is_no_run_is_refused_with_one_line(
 ) -> None:
     assert main(["leaderboard", "--board", str(tmp_path / "b.json"), "add", str(tmp_path)]) == 2
     assert "not a run directory (no config.json)" in _one_error_line(capsys)
+
+
+@pytest.mark.parametrize("walls, version", [(None, "v0"), (False, "v0"), (True, "v1")])
+def test_a_row_names_the_ids_of_the_world_its_run_played(walls: bool | None, version: str) -> None:
+    """A run with ``--env held_tool_walls=true`` played the -v1 world; one without it the -v0 one."""
+    env_kwargs = {} if walls is None else {"held_tool_walls": walls}
+    config = {
+        "env": "toolreach_env.env:ToolReachEnv",
+        "protocol": {"conditions": ["static", "moving_both"], "env_kwargs": env_kwargs},
+    }
+    assert leaderboard.env_ids(config) == {
+        "static": f"toolreach/ToolReachStatic-{version}",
+        "moving_both": f"toolreach/ToolReachMovingBoth-{version}",
+    }
