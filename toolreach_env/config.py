@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from toolreach_env.conditions import CONDITIONS, MAX_SPEED, Geometry, moving
-from toolreach_env.layout import MIN_TOOL_START_RADIUS, START_LAYOUTS
+from toolreach_env.layout import MIN_HAND_CLEARANCE, MIN_TOOL_START_RADIUS, START_LAYOUTS
 
 __all__ = [
     "DEFAULT_FRAME_SKIP",
@@ -26,6 +26,7 @@ __all__ = [
     "REWARD_MODES",
     "VELOCITY_NOISE_MODES",
     "EnvConfig",
+    "check_bool",
     "check_choice",
     "check_speed",
     "check_vector",
@@ -110,6 +111,13 @@ def check_int(name: str, value: Any, low: int, high: int) -> int:
     return int(value)
 
 
+def check_bool(name: str, value: Any) -> bool:
+    """True or False (numpy's bools included; 0, 1 and strings refused)."""
+    if not _is_bool(value):
+        raise ValueError(f"{name}={value!r} is invalid: expected True or False")
+    return bool(value)
+
+
 def _object_speed(obj: str, value: Any, condition: str, obj_moves: bool) -> float | None:
     speed = check_speed(f"{obj}_speed", value)
     if not obj_moves and speed not in (None, 0.0):
@@ -141,6 +149,18 @@ def _start_angles(value: Any) -> tuple[float, ...] | str:
             raise ValueError(f"start_angles={value!r} is invalid: expected 4 floats (degrees) or 'random'")
         return value
     return tuple(float(a) for a in check_vector("start_angles", value, (4,)))
+
+
+def _grasp_radius(value: Any) -> float:
+    radius = check_positive("grasp_radius", value)
+    # Every start puts the tool's origin more than MIN_HAND_CLEARANCE from the hand: a larger
+    # radius would grasp the tool before the arm has moved, and the task would be no reach.
+    if radius > MIN_HAND_CLEARANCE:
+        raise ValueError(
+            f"grasp_radius={value!r} is invalid: expected a float in (0, {MIN_HAND_CLEARANCE:g}] px (the tool"
+            f" starts more than {MIN_HAND_CLEARANCE:g} px from the hand; a larger radius could grasp it before the arm moves)"
+        )
+    return radius
 
 
 def _max_joint_speed(value: Any) -> float:
@@ -209,6 +229,8 @@ class EnvConfig(Geometry):
         speed_scale: px/step per unit of the speeds given or drawn, in (0, 1]; 1/6 reads them
             as px/s of a world that advances 1/6 s per step.
         start_radians: ``start_angles`` in rad, None when they are ``"random"`` (derived).
+        held_tool_walls: whether the walls stop a held tool (the ``-v1`` world); False, the
+            ``-v0`` world, lets it pass through them as the arm does.
         joint_limit_radians: ``joint_limits`` in rad (derived).
 
     Raises:
@@ -225,6 +247,7 @@ class EnvConfig(Geometry):
     obs_mode: str = "dict"
     joint_limits: tuple[tuple[float, float], ...] | None = None
     render_size: int = 650
+    held_tool_walls: bool = False
     step_dt: float = STEP_DT
     motor_max_force: float = 5.0e7
     solver_iterations: int = 30
@@ -258,7 +281,7 @@ class EnvConfig(Geometry):
         checked["tool_length"] = check_positive("tool_length", self.tool_length)
         checked["link_lengths"] = _link_lengths(self.link_lengths)
         checked["start_angles"] = _start_angles(self.start_angles)
-        checked["grasp_radius"] = check_positive("grasp_radius", self.grasp_radius)
+        checked["grasp_radius"] = _grasp_radius(self.grasp_radius)
         checked["max_joint_speed"] = _max_joint_speed(self.max_joint_speed)
         checked["arena_size"] = _arena_size(self.arena_size, checked["link_lengths"], checked["tool_length"])
         checked["frame_skip"] = check_int("frame_skip", self.frame_skip, 1, 100)
@@ -268,6 +291,7 @@ class EnvConfig(Geometry):
         checked["obs_mode"] = check_choice("obs_mode", self.obs_mode, OBS_MODES)
         checked["joint_limits"] = _joint_limits(self.joint_limits)
         checked["render_size"] = check_int("render_size", self.render_size, 64, 4096)
+        checked["held_tool_walls"] = check_bool("held_tool_walls", self.held_tool_walls)
         for name in ("ball_radius", "step_dt", "motor_max_force", "pivot_error_bias"):
             checked[name] = check_positive(name, getattr(self, name))
         checked["solver_iterations"] = check_int("solver_iterations", self.solver_iterations, 1, 10_000)

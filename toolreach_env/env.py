@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NoReturn, SupportsIndex
 
 import gymnasium as gym
 import numpy as np
@@ -32,7 +32,7 @@ from toolreach_env.physics import (
 from toolreach_env.planar import wrap_angle
 from toolreach_env.success import RunningSuccess
 
-__all__ = ["RESET_OPTION_KEYS", "ToolReachEnv", "drawing_state", "grip_angle", "reward_terms"]
+__all__ = ["RESET_OPTION_KEYS", "ToolReachEnv", "drawing_state", "grip_angle", "refuse_copy", "reward_terms"]
 
 RESET_OPTION_KEYS = (
     "tool_pos",
@@ -78,6 +78,20 @@ def grip_angle(tool_direction: Any, last_link_angle: Any) -> Any:
 def reward_terms(hand_to_origin: Any, tip_to_ball: Any, half_width: float) -> tuple[Any, Any]:
     """The dense reward's terms (floats or arrays): ``reward_reach`` before the grasp, ``reward_track`` after it."""
     return -hand_to_origin / half_width, 1.0 - tip_to_ball / half_width
+
+
+def refuse_copy(env: object) -> NoReturn:
+    """Raise the TypeError of a pickle or copy of ``env``: its pymunk space is C state.
+
+    A copy would share that space or lose the solver's cached impulses, so it would not go on
+    as the original does; a new env of the same arguments reset with the same seed and
+    options replays an episode exactly.
+    """
+    name = type(env).__name__
+    raise TypeError(
+        f"a {name} cannot be pickled or copied (its pymunk space is C state): make a new {name} with"
+        " the same arguments (gym.make(env.spec) for an env of gym.make) and reset it with the same seed and options"
+    )
 
 
 class ToolReachEnv(gym.Env):
@@ -184,7 +198,7 @@ class ToolReachEnv(gym.Env):
     | `tool_length`      | float                 | 150                | px                                                   |
     | `link_lengths`     | 4 floats              | (100,140,180,80)   | px; their sum over 111.1 (see Starting State)        |
     | `start_angles`     | 4 floats or "random"  | (-40, 0, 0, 0)     | relative joint angles at reset, degrees              |
-    | `grasp_radius`     | float                 | 15                 | px: hand-origin distance that grasps the tool        |
+    | `grasp_radius`     | float                 | 15                 | px in (0, 60]: hand-origin distance that grasps the tool |
     | `max_joint_speed`  | float                 | 0.05               | rad/step at action 1                                 |
     | `arena_size`       | float                 | 1300               | px, side of the square arena, >= 2 x (arm + tool)    |
     | `frame_skip`       | int                   | 5                  | pymunk substeps per env step (see `physics`)          |
@@ -198,6 +212,7 @@ class ToolReachEnv(gym.Env):
     | `velocity_noise`   | str                   | `"exact"`          | `exact` or `finite_difference` (see Observation Space) |
     | `start_layout`     | str                   | `"reachable"`      | `reachable` or `arena` (see Starting State)          |
     | `speed_scale`      | float                 | 1                  | in (0, 1]: px/step per unit of speed; 1/6: px/s of the authors' code |
+    | `held_tool_walls`  | bool                  | False              | the walls stop a held tool (True in the -v1 ids)     |
 
     The settings, validated, are `env.config` (a frozen `toolreach_env.config.EnvConfig`).
     The batched form of every id is `gym.make_vec(id, num_envs=n,
@@ -208,11 +223,20 @@ class ToolReachEnv(gym.Env):
       (episodes unchanged). Package 0.3.0: `info` gains the reward's terms `reward_reach`,
       `reward_track` and `reward_success`, and `info["is_success"]` becomes the episode's
       success by the benchmark's rule (the per-step value stays `success_now`; episodes
-      unchanged). Any change that alters
-      episodes bumps the version (CHANGELOG.md).
+      unchanged). Any change that alters episodes bumps the version (CHANGELOG.md). A held
+      tool passes through the walls, as the arm does (`held_tool_walls=False`, the default).
+    * v1: the walls stop a held tool (`held_tool_walls=True`); otherwise as v0, which stays
+      registered and reproducible.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": round(1.0 / STEP_DT)}
+
+    def __reduce_ex__(self, protocol: SupportsIndex) -> NoReturn:
+        """Pickling and copying are refused in one clear error (see :func:`refuse_copy`)."""
+        refuse_copy(self)
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> NoReturn:
+        refuse_copy(self)
 
     def __init__(
         self,
@@ -237,6 +261,7 @@ class ToolReachEnv(gym.Env):
         velocity_noise: str = "exact",
         start_layout: str = "reachable",
         speed_scale: float = 1.0,
+        held_tool_walls: bool = False,
     ) -> None:
         self._config = EnvConfig(
             condition=condition,
@@ -258,6 +283,7 @@ class ToolReachEnv(gym.Env):
             velocity_noise=velocity_noise,
             start_layout=start_layout,
             speed_scale=speed_scale,
+            held_tool_walls=held_tool_walls,
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r} is invalid: expected None, 'rgb_array' or 'human'")

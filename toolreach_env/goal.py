@@ -34,6 +34,9 @@ ball). Episodes are truncated after 3000 steps and never terminate; ``info`` is 
 ToolReach env's (``is_success``: the episode's success by the benchmark's rule,
 :mod:`toolreach_env.success`; ``success_now``: this step's), except that the ``-v0`` ids
 keep their per-step ``is_success``, the goal reached.
+Every goal ``-v1`` id is also in the world where the walls stop a held tool
+(``held_tool_walls=True``), as every other ``-v1`` id; the goal ``-v1`` ids are new in this
+development version and unreleased, and their ``-v0`` keeps the world of the other ``-v0`` ids.
 
 :class:`ToolReachGoalVectorEnv` is the batched form (the ids' ``vector_entry_point``): the
 same observations, rewards and ``compute_reward`` on :class:`~toolreach_env.vector.ToolReachVectorEnv`.
