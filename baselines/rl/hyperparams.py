@@ -10,7 +10,13 @@ when the model is built. Two notations of the zoo are understood:
 
 * ``learning_rate: lin_3e-4`` (also ``clip_range``, ``clip_range_vf``): SB3's
   ``LinearSchedule`` from that value to 0 over the run;
-* ``policy_kwargs: {activation_fn: ReLU}``: a class of ``torch.nn`` by name.
+* ``policy_kwargs: {activation_fn: ReLU}``: a class of ``torch.nn`` by name (with
+  ``impl: sbx``, the ``flax.linen`` function of that name in lower case, ``relu``).
+
+The training key ``impl`` (default ``sb3``) chooses the implementation: ``sbx`` trains an
+off-policy algorithm with sbx's JAX class (:data:`~baselines.rl.algos.SBX_ALGOS`), whose
+signature the names are then checked against (it lacks ``optimize_memory_usage`` and
+``target_update_interval``, and adds ``policy_delay`` and ``qf_learning_rate``).
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from baselines.rl.algos import ALGOS, algo_class, hyperparams_path
+from baselines.rl.algos import ALGOS, IMPLS, algo_class, hyperparams_path
 from baselines.rl.envs import ENV_ID
 from toolreach_env.benchmark.errors import RunError, did_you_mean
 from toolreach_env.conditions import CONDITIONS
@@ -37,6 +43,7 @@ __all__ = [
     "algo_kwargs",
     "check_non_negative_int",
     "check_positive_int",
+    "impl_of",
     "normalize_kwargs",
     "parse_value",
     "read_hyperparameters",
@@ -132,6 +139,12 @@ def _fraction(name: str, value: Any) -> float | None:
     return float(value)
 
 
+def _impl(name: str, value: Any) -> str:
+    if value not in IMPLS:
+        raise HyperparameterError(f"{name}={value!r} is invalid: expected one of {', '.join(IMPLS)}")
+    return str(value)
+
+
 TRAINING_KEYS: Mapping[str, tuple[Callable[[str, Any], Any], str]] = {
     "n_timesteps": (_positive_count, "env-step budget (toolreach train --timesteps overrides it)"),
     "n_envs": (_positive_count, "scenes stepped at once (batched) or worker processes (subproc)"),
@@ -167,9 +180,10 @@ TRAINING_KEYS: Mapping[str, tuple[Callable[[str, Any], Any], str]] = {
     ),
     "curve_freq": (_positive_count, "env steps between lines of curve.jsonl (at the next rollout end)"),
     "save_replay_buffer": (_bool, "checkpoints of an off-policy algorithm include its replay buffer"),
+    "impl": (_impl, "sb3 (stable-baselines3, torch) or sbx (its JAX port; SAC and TQC only)"),
 }
 """The keys of a section that are not SB3 arguments: name -> (check, meaning). All required but :data:`TRAINING_DEFAULTS`."""
-TRAINING_DEFAULTS: Mapping[str, Any] = {"speed_zero_fraction": None}
+TRAINING_DEFAULTS: Mapping[str, Any] = {"speed_zero_fraction": None, "impl": "sb3"}
 """Training keys a section may omit, and the value it then has (today's training, unchanged)."""
 
 
@@ -189,22 +203,35 @@ def _check_names(where: str, values: Mapping[str, Any], known: list[str], owner:
         raise HyperparameterError(f"{where}: unknown key(s) {unknown}; {owner} takes {', '.join(known)}")
 
 
-def _check_known(algo: str, keys: Any, where: str) -> None:
-    """Every top-level name of ``keys`` (``a`` of ``a.b``) is an SB3 argument or a training key."""
-    cls = algo_class(algo)
+def impl_of(hyperparams: Mapping[str, Any]) -> str:
+    """The implementation a hyperparameter section trains with (``impl``; a section without it: ``sb3``)."""
+    return str(hyperparams.get("impl", TRAINING_DEFAULTS["impl"]))
+
+
+def _algo_class(algo: str, impl: str, where: str) -> Any:
+    """:func:`~baselines.rl.algos.algo_class`, its refusal a :class:`HyperparameterError` naming ``where``."""
+    try:
+        return algo_class(algo, _impl("impl", impl))
+    except ValueError as exc:
+        raise HyperparameterError(f"{where}: {exc}") from None
+
+
+def _check_known(algo: str, keys: Any, where: str, impl: str = "sb3") -> None:
+    """Every top-level name of ``keys`` (``a`` of ``a.b``) is an argument of the class or a training key."""
+    cls = _algo_class(algo, impl, where)
     sb3_names = _parameters(cls, SET_BY_TRAINING)
     unknown = sorted(key for key in keys if key.split(".")[0] not in (*sb3_names, *TRAINING_KEYS))
     if unknown:
         hint = did_you_mean(unknown[0].split(".")[0], (*sb3_names, *TRAINING_KEYS))
         raise HyperparameterError(
-            f"{where}: unknown hyperparameter(s) {unknown}{hint}; use the arguments of stable_baselines3"
+            f"{where}: unknown hyperparameter(s) {unknown}{hint}; use the arguments of {cls.__module__.split('.')[0]}"
             f" {cls.__name__} ({', '.join(sb3_names)}) or the training keys ({', '.join(TRAINING_KEYS)})"
         )
 
 
 def _check(algo: str, section: Mapping[str, Any], where: str) -> dict[str, Any]:
-    cls = algo_class(algo)
-    _check_known(algo, section, where)
+    cls = _algo_class(algo, impl_of(section), where)
+    _check_known(algo, section, where, impl_of(section))
     missing = [key for key in TRAINING_KEYS if key not in section and key not in TRAINING_DEFAULTS]
     if missing:
         raise HyperparameterError(f"{where}: missing training key(s) {missing}; see {hyperparams_path(algo)}")
@@ -295,7 +322,7 @@ def read_hyperparameters(
     section = dict(data[ENV_ID])
     section = _check(algo, section, str(source))
     if overrides:
-        _check_known(algo, overrides, "overrides")
+        _check_known(algo, overrides, "overrides", str(overrides.get("impl", impl_of(section))))
         for key, value in overrides.items():
             _override(section, key, value)
         section = _check(algo, section, "overrides")
@@ -318,13 +345,12 @@ def normalize_kwargs(hyperparams: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def algo_kwargs(hyperparams: Mapping[str, Any]) -> dict[str, Any]:
-    """Keyword arguments of the SB3 class: the section without :data:`TRAINING_KEYS`, zoo notations resolved.
+    """Keyword arguments of the algorithm's class: the section without :data:`TRAINING_KEYS`, zoo notations resolved.
 
     Raises:
         HyperparameterError: a ``lin_`` value that is not a number, or an unknown
-            ``torch.nn`` class.
+            ``torch.nn`` class (``flax.linen`` function with ``impl: sbx``).
     """
-    import torch
     from stable_baselines3.common.utils import LinearSchedule
 
     kwargs = {k: v for k, v in hyperparams.items() if k not in TRAINING_KEYS}
@@ -341,10 +367,24 @@ def algo_kwargs(hyperparams: Mapping[str, Any]) -> dict[str, Any]:
     policy_kwargs = dict(kwargs.get("policy_kwargs") or {})
     activation = policy_kwargs.get("activation_fn")
     if isinstance(activation, str):
-        found = getattr(torch.nn, activation.removeprefix("nn."), None)
-        if not (isinstance(found, type) and issubclass(found, torch.nn.Module)):
-            raise HyperparameterError(f"policy_kwargs.activation_fn: {activation!r} is not a torch.nn class")
-        policy_kwargs["activation_fn"] = found
+        policy_kwargs["activation_fn"] = _activation(activation.removeprefix("nn."), impl_of(hyperparams))
     if "policy_kwargs" in kwargs:
         kwargs["policy_kwargs"] = policy_kwargs
     return kwargs
+
+
+def _activation(name: str, impl: str) -> Any:
+    """The activation named ``name``: a ``torch.nn`` class, or (sbx) the ``flax.linen`` function ``name.lower()``."""
+    if impl == "sbx":
+        import flax.linen
+
+        function = getattr(flax.linen, name.lower(), None)
+        if not callable(function) or isinstance(function, type):
+            raise HyperparameterError(f"policy_kwargs.activation_fn: {name!r} is not a flax.linen activation")
+        return function
+    import torch
+
+    found = getattr(torch.nn, name, None)
+    if not (isinstance(found, type) and issubclass(found, torch.nn.Module)):
+        raise HyperparameterError(f"policy_kwargs.activation_fn: {name!r} is not a torch.nn class")
+    return found

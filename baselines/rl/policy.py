@@ -1,9 +1,11 @@
-"""A trained model as the benchmark's policy: the ``ppo`` agent.
+"""A trained model as the benchmark's policy: the ``ppo`` and ``sac`` agents.
 
 ``toolreach evaluate --agent ppo --model PATH`` loads ``PATH`` and the VecNormalize
 statistics saved beside it (:func:`stats_path`), applies them to every observation (no
 further updates, no reward normalisation) and predicts deterministic actions for the whole
-batch at once. Only the policy network is needed: the training-time schedules stored in
+batch at once. A SAC model trained with sbx (``impl: sbx``, JAX) loads through the same
+agent: the file says which implementation saved it (:func:`model_implementation`). Only the
+policy network is needed: the training-time schedules stored in
 the model file are not unpickled (``custom_objects``), so a model whose schedule class no
 longer exists still loads.
 """
@@ -35,6 +37,7 @@ __all__ = [
     "make_sac_policy",
     "model_algo",
     "model_files",
+    "model_implementation",
     "policy_from_model",
     "replay_buffer_path",
     "stats_path",
@@ -87,11 +90,20 @@ def model_files(model_path: str | os.PathLike[str]) -> tuple[Path, Path]:
 
 
 def model_algo(path: str | os.PathLike[str]) -> str | None:
-    """The algorithm (a key of :data:`~baselines.rl.algos.ALGOS`) a stable-baselines3 model file was saved by, if readable."""
+    """The algorithm (a key of :data:`~baselines.rl.algos.ALGOS`) a model file was saved by, if readable."""
+    found = model_implementation(path)
+    return None if found is None else found[0]
+
+
+def model_implementation(path: str | os.PathLike[str]) -> tuple[str, str] | None:
+    """``(algorithm, implementation)`` of a model file (``("sac", "sbx")``), if readable.
+
+    Read from the policy class's module that SB3's file format records (``sbx.sac.policies``).
+    """
     import json
     import zipfile
 
-    from baselines.rl.algos import ALGOS
+    from baselines.rl.algos import ALGOS, SBX_ALGOS
 
     try:
         with zipfile.ZipFile(path) as archive:
@@ -99,10 +111,11 @@ def model_algo(path: str | os.PathLike[str]) -> str | None:
         module = str(data["policy_class"]["__module__"])
     except Exception:  # noqa: BLE001 - not a readable SB3 file: load_model says so
         return None
-    for name, target in ALGOS.items():
-        package = target.partition(":")[0]
-        if module.startswith(f"{package}.{name}."):
-            return name
+    for impl, targets in (("sb3", ALGOS), ("sbx", SBX_ALGOS)):
+        for name, target in targets.items():
+            package = target.partition(":")[0]
+            if module.startswith(f"{package}.{name}."):
+                return name, impl
     return None
 
 
@@ -187,19 +200,23 @@ def load_model(path: str | os.PathLike[str], algo: str = "ppo") -> tuple[Any, Ob
     model_path = Path(path)
     if not model_path.is_file():
         raise ModelError(f"model={str(model_path)!r}: the model file does not exist")
-    saved_by = model_algo(model_path)
+    saved_by, impl = model_implementation(model_path) or (None, "sb3")
     if saved_by is not None and saved_by != algo:
         raise ModelError(
             f"model={str(model_path)!r} is a {saved_by.upper()} model, not {algo.upper()}:"
             f" evaluate it with --agent {saved_by}"
         )
     _check_saved_together(model_path)
-    cls = algo_class(algo)
+    try:
+        cls = algo_class(algo, impl)
+    except ValueError as exc:
+        raise ModelError(f"model={str(model_path)!r}: {exc}") from None
     try:
         model = cls.load(model_path, device="cpu", custom_objects=_PREDICTION_ONLY)
     except Exception as exc:  # noqa: BLE001 - SB3 raises many kinds for a bad zip
         raise ModelError(
-            f"model={str(model_path)!r}: not a stable-baselines3 {cls.__name__} model ({exc})"
+            f"model={str(model_path)!r}: not a {'sbx' if impl == 'sbx' else 'stable-baselines3'} {cls.__name__}"
+            f" model ({exc})"
         ) from exc
     obs_shape = getattr(model.observation_space, "shape", None)
     if obs_shape != (VECTOR_OBS_SIZE,):

@@ -67,6 +67,7 @@ from baselines.rl.hyperparams import (
     algo_kwargs,
     check_non_negative_int,
     check_positive_int,
+    impl_of,
     normalize_kwargs,
 )
 from baselines.rl.policy import replay_buffer_path, stats_path
@@ -218,7 +219,7 @@ def build_model(
 
     kwargs = algo_kwargs(hyperparams)
     venv = VecNormalize(training_vec_env(hyperparams), **normalize_kwargs(hyperparams))
-    cls = algo_class(algo)
+    cls = algo_class(algo, impl_of(hyperparams))
     try:
         return cls(
             env=venv, seed=seed, device="cpu", verbose=verbose, tensorboard_log=tensorboard_log, **kwargs
@@ -226,7 +227,7 @@ def build_model(
     except (AssertionError, TypeError, ValueError) as exc:
         venv.close()
         raise HyperparameterError(
-            f"stable_baselines3 {cls.__name__} rejected the hyperparameters: {exc}"
+            f"{cls.__module__.split('.')[0]} {cls.__name__} rejected the hyperparameters: {exc}"
         ) from exc
 
 
@@ -520,9 +521,12 @@ class Experiment:
     @property
     def _keeps_buffer(self) -> bool:
         """The algorithm has a replay buffer and the run saves it with every state."""
-        return bool(self.hyperparams["save_replay_buffer"]) and hasattr(
-            algo_class(self.algo), "load_replay_buffer"
-        )
+        return bool(self.hyperparams["save_replay_buffer"]) and hasattr(self._class, "load_replay_buffer")
+
+    @property
+    def _class(self) -> Any:
+        """The algorithm's class in the run's implementation (``impl``: stable-baselines3 or sbx)."""
+        return algo_class(self.algo, impl_of(self.hyperparams))
 
     def _already_trained(self, steps: int, path: Path) -> TrainResult:
         """A run at its budget: nothing is trained; a missing or damaged final model is republished from ``path``."""
@@ -575,7 +579,7 @@ class Experiment:
         venv.training = True
         venv.norm_reward = normalize_kwargs(self.hyperparams).get("norm_reward", True)
         try:
-            model = algo_class(self.algo).load(
+            model = self._class.load(
                 path, env=venv, device="cpu", verbose=self.verbose, tensorboard_log=self._tensorboard_log
             )
             self._check_loaded(model, steps_done, path)
@@ -592,7 +596,7 @@ class Experiment:
 
     def _check_loaded(self, model: Any, steps_done: int, path: Path) -> None:
         """Refuse a loaded ``model`` of another algorithm, or whose step count is not ``steps_done``."""
-        policies = tuple(algo_class(self.algo).policy_aliases.values())
+        policies = tuple(self._class.policy_aliases.values())
         if not isinstance(model.policy, policies):
             raise self._foreign(
                 path, f"holds a {type(model.policy).__name__}, not a {self.algo.upper()} policy"
