@@ -4,7 +4,9 @@
 that reserves the CPUs it trains on (one, or ``n_envs`` with ``vec_env: subproc``, a
 process per scene); ``--grid KEY=V1,V2`` and
 ``--search KEY=DIST:ARGS`` (with ``--samples``) vary hyperparameters (the keys of ``--set``,
-e.g. ``learning_rate`` or ``policy_kwargs.net_arch``). Each trial calls
+e.g. ``learning_rate`` or ``policy_kwargs.net_arch``); ``--space FILE`` runs a search declared
+in a file (:mod:`baselines.rl.search`: algorithm, tuning seeds, budget, fixed and varied
+hyperparameters; ``baselines/rl/search/<algo>.yml`` are the committed ones). Each trial calls
 :func:`baselines.rl.train.train` into ``OUT/<point>/seed<N>`` (an ordinary training run
 directory) and reports every protocol evaluation of ``eval.jsonl`` to Tune (``success``,
 ``score``) at ``steps``, so ASHA or median stopping (``--scheduler``) can end poor trials
@@ -346,10 +348,14 @@ def add_tune_rl(commands: Any) -> None:
             " --scheduler asha or median stops poor trials early."
         ),
     )
-    parser.add_argument("--algo", choices=tuple(ALGOS), default="ppo", help="algorithm (default ppo)")
     parser.add_argument(
-        "--seeds", type=non_negative_int, nargs="+", default=[0], help="training seeds (default 0)"
+        "--space",
+        type=Path,
+        help="a declared search (e.g. baselines/rl/search/sac.yml): its algo, seeds, timesteps, samples,"
+        " objective, scheduler, set and search; options given here win over the file's",
     )
+    parser.add_argument("--algo", choices=tuple(ALGOS), help="algorithm (default ppo, or the --space file's)")
+    parser.add_argument("--seeds", type=non_negative_int, nargs="+", help="training seeds (default 0)")
     parser.add_argument(
         "--timesteps", type=positive_int, help="env-step budget per trial (default: the file's n_timesteps)"
     )
@@ -370,14 +376,12 @@ def _add_search_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a hyperparameter and its values; every combination x every seed is a trial")  # fmt: skip
     parser.add_argument("--search", type=parse_search, action="append", default=[], metavar="KEY=DIST:ARGS",
                         help="a hyperparameter Optuna draws: uniform/loguniform/int:LOW:HIGH or choice:A,B")  # fmt: skip
-    parser.add_argument("--samples", type=positive_int, default=8, help="points of a --search (default 8)")
+    parser.add_argument("--samples", type=positive_int, help="points of a --search (default 8)")
     parser.add_argument(
-        "--objective", choices=OBJECTIVES, default="success",
+        "--objective", choices=OBJECTIVES,
         help="what ranks the trials: the evaluation's success, or score = success + picked/10 - error/10000 (default success)",
     )  # fmt: skip
-    parser.add_argument(
-        "--scheduler", choices=SCHEDULERS, default="fifo", help="trial scheduler (default fifo)"
-    )
+    parser.add_argument("--scheduler", choices=SCHEDULERS, help="trial scheduler (default fifo)")
 
 
 def _hyperparameter_value(raw: str) -> Any:
@@ -387,8 +391,33 @@ def _hyperparameter_value(raw: str) -> Any:
     return parse_value(raw)
 
 
+_TUNE_DEFAULTS = {"algo": "ppo", "seeds": [0], "samples": 8, "objective": "success", "scheduler": "fifo"}
+
+
 def _tune_rl(args: argparse.Namespace) -> int:
-    return run_training_trials(args, overrides=dict(args.set))
+    overrides: dict[str, Any] = {}
+    if args.space is not None:
+        overrides = _from_search_file(args)
+    for key, value in _TUNE_DEFAULTS.items():
+        if getattr(args, key) is None:
+            setattr(args, key, value)
+    return run_training_trials(args, overrides={**overrides, **dict(args.set)})
+
+
+def _from_search_file(args: argparse.Namespace) -> dict[str, Any]:
+    """Fill ``args`` from the ``--space`` file where the command line left them unset; its fixed hyperparameters."""
+    from baselines.rl.search import read_search_file
+
+    if args.grid or args.search:
+        raise RunError("--space declares the search: give no --grid or --search with it")
+    declared = read_search_file(args.space)
+    if args.algo is not None and args.algo != declared.algo:
+        raise RunError(f"--algo {args.algo}: the --space file {args.space} searches {declared.algo}")
+    args.search = list(declared.space.search)
+    for key in ("algo", "seeds", "timesteps", "samples", "objective", "scheduler"):
+        if getattr(args, key) is None:
+            setattr(args, key, list(declared.seeds) if key == "seeds" else getattr(declared, key))
+    return dict(declared.overrides)
 
 
 def _trials_table(rows: Sequence[Mapping[str, Any]], out: Path, objective: str = "success") -> str:
