@@ -188,3 +188,52 @@ def test_n_step_returns_train_and_resume_with_their_n_step_buffer(impl: str, tmp
     with (tmp_path / "run" / "checkpoints" / "model_replay_buffer_256_steps.pkl").open("rb") as handle:
         buffer = pickle.load(handle)
     assert type(buffer).__name__ == "NStepReplayBuffer" and buffer.n_steps == 3 and buffer.pos == 256 // 2
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny SAC run with three checkpoints kept and its final model."""
+    from baselines.rl.train import train
+
+    tiny = {"n_envs": 2, "learning_starts": 32, "buffer_size": 500, "batch_size": 16, "eval_freq": 0,
+            "max_episode_steps": 40, "checkpoint_freq": 64, "curve_freq": 64, "keep_checkpoints": 3,
+            "policy_kwargs.net_arch": [8, 8]}  # fmt: skip
+    run = tmp_path_factory.mktemp("select") / "run"
+    train("sac", read_hyperparameters("sac", overrides=tiny), run, 256, 0)
+    return run
+
+
+def test_selection_scores_every_saved_state_on_tuning_trials_and_publishes_the_best(
+    small_run: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import json
+
+    from baselines.rl import selection
+
+    lines: list[str] = []
+    chosen = selection.select_checkpoint(small_run, seed=100, n_trials=1, n_steps=30, log=lines.append)
+    steps = [row["steps"] for row in chosen.rows]
+    assert steps == [128, 192, 256] and len(lines) == 3  # 3 checkpoints kept; the final one is model.zip
+    best_row = max(chosen.rows, key=lambda row: (row["score"], row["steps"]))
+    assert (chosen.steps, chosen.score) == (best_row["steps"], best_row["score"])
+    assert chosen.best.read_bytes() == (small_run / best_row["file"]).read_bytes()
+    assert selection.stats_path(chosen.best).is_file()
+    stored = json.loads((small_run / selection.SELECTION_FILE).read_text())
+    assert stored["chosen"] == chosen.steps and stored["trials"] == {
+        "seed": 100,
+        "n_trials": 1,
+        "n_steps": 30,
+    }
+    # a rerun on the same trials evaluates nothing again
+    monkeypatch.setattr(selection, "_evaluate", lambda *a: pytest.fail("evaluated again"))
+    assert (
+        selection.select_checkpoint(small_run, seed=100, n_trials=1, n_steps=30, log=lines.append).rows
+        == chosen.rows
+    )
+
+
+def test_selection_on_a_comparison_seed_is_refused(small_run: Path) -> None:
+    from baselines.rl import selection
+
+    with pytest.raises(RunError, match="seed=0 is a comparison seed"):
+        selection.select_checkpoint(small_run, seed=0)
