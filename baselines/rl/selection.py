@@ -131,7 +131,7 @@ def select_checkpoint(
         raise RunError(f"run={str(run)!r} has no intact saved state to select from")
     trials = {"seed": seed, "n_trials": n_trials, "n_steps": n_steps}
     done = _previous(run, trials)
-    rows = []
+    rows: list[dict[str, Any]] = []
     for steps, path in states:
         digest = file_sha256(path)
         result = done.get(digest)
