@@ -354,10 +354,14 @@ def add_tune_rl(commands: Any) -> None:
         help="a declared search (e.g. baselines/rl/search/sac.yml): its algo, seeds, timesteps, samples,"
         " objective, scheduler, set and search; options given here win over the file's",
     )
-    parser.add_argument("--algo", choices=tuple(ALGOS), help="algorithm (default ppo, or the --space file's)")
-    parser.add_argument("--seeds", type=non_negative_int, nargs="+", help="training seeds (default 0)")
+    parser.add_argument("--algo", choices=tuple(ALGOS), help="algorithm (the --space file's, else ppo)")
     parser.add_argument(
-        "--timesteps", type=positive_int, help="env-step budget per trial (default: the file's n_timesteps)"
+        "--seeds", type=non_negative_int, nargs="+", help="training seeds (the --space file's, else 0)"
+    )
+    parser.add_argument(
+        "--timesteps",
+        type=positive_int,
+        help="env-step budget per trial (the --space file's, else the hyperparameter file's n_timesteps)",
     )
     parser.add_argument("--config", type=Path, help="hyperparameter file (default: the committed one)")
     add_key_values(
@@ -376,12 +380,16 @@ def _add_search_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a hyperparameter and its values; every combination x every seed is a trial")  # fmt: skip
     parser.add_argument("--search", type=parse_search, action="append", default=[], metavar="KEY=DIST:ARGS",
                         help="a hyperparameter Optuna draws: uniform/loguniform/int:LOW:HIGH or choice:A,B")  # fmt: skip
-    parser.add_argument("--samples", type=positive_int, help="points of a --search (default 8)")
+    parser.add_argument(
+        "--samples", type=positive_int, help="points of a --search (the --space file's, else 8)"
+    )
     parser.add_argument(
         "--objective", choices=OBJECTIVES,
-        help="what ranks the trials: the evaluation's success, or score = success + picked/10 - error/10000 (default success)",
+        help="what ranks the trials: the evaluation's success, or score = success + picked/10 - error/10000 (the --space file's, else success)",
     )  # fmt: skip
-    parser.add_argument("--scheduler", choices=SCHEDULERS, help="trial scheduler (default fifo)")
+    parser.add_argument(
+        "--scheduler", choices=SCHEDULERS, help="trial scheduler (the --space file's, else fifo)"
+    )
 
 
 def _hyperparameter_value(raw: str) -> Any:
