@@ -22,7 +22,7 @@ $(CORE): pyproject.toml | $(PY)
 # torch first and pinned to the tested CPU build: a bare `torch` pulls several GB of CUDA libraries
 $(FULL): pyproject.toml | $(PY)
 	$(PY) -m pip install --quiet "torch==2.13.0"
-	$(PY) -m pip install --quiet -e ".[rl,dev,docs,ray,data]"
+	$(PY) -m pip install --quiet -e ".[rl,dev,docs,ray,data,sbx]"
 	touch $(FULL) $(CORE)
 
 install: $(FULL)

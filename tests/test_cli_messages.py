@@ -269,7 +269,7 @@ def test_make_demo_installs_the_package_alone_and_make_test_every_extra(tmp_path
     installs = [line for line in demo.splitlines() if "pip install" in line and "--upgrade pip" not in line]
     assert installs and all("[" not in line and "torch" not in line for line in installs), demo
     full = _make_dry_run(tmp_path, "test")
-    assert full.index('"torch==') < full.index('-e ".[rl,dev,docs,ray,data]"'), full
+    assert full.index('"torch==') < full.index('-e ".[rl,dev,docs,ray,data,sbx]"'), full
     # after `make demo` (its stamp made), `make test` still installs every extra
     (tmp_path / ".venv" / "bin").mkdir(parents=True)
     (tmp_path / ".venv" / "bin" / "python").touch()
@@ -277,4 +277,4 @@ def test_make_demo_installs_the_package_alone_and_make_test_every_extra(tmp_path
     stamp.touch()
     os.utime(stamp, (os.path.getmtime(tmp_path / "pyproject.toml") + 5,) * 2)
     assert "pip install" not in _make_dry_run(tmp_path, "demo")
-    assert '-e ".[rl,dev,docs,ray,data]"' in _make_dry_run(tmp_path, "test")
+    assert '-e ".[rl,dev,docs,ray,data,sbx]"' in _make_dry_run(tmp_path, "test")
