@@ -32,6 +32,7 @@ The committed ``results/leaderboard.{json,md}`` are made, from the repository's 
         results/comparison/runs-fresh/aif-seed1 results/comparison/runs-fresh/aif-seed2
         results/comparison/runs-fresh/aif-seed3 results/comparison/runs-fresh/oracle-seed1
         results/comparison/runs-fresh/oracle-seed2 results/comparison/runs-fresh/oracle-seed3
+        results/comparison/runs/planner
 
 (one command, its lines joined; the ``-static`` runs beside them are of another protocol).
 Those runs predate the current digest scheme, hence ``--allow-old-digests``.
