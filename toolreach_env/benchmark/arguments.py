@@ -28,6 +28,7 @@ from toolreach_env.env import ToolReachEnv
 
 __all__ = [
     "COMMANDS_GROUP",
+    "MODEL_HELP",
     "add_backend_arguments",
     "add_key_values",
     "add_protocol_arguments",
@@ -44,6 +45,8 @@ __all__ = [
 
 COMMANDS_GROUP = "toolreach.commands"
 """The entry-point group of contributed subcommands."""
+MODEL_HELP = "model file, for agents that need one (the RL agents: ppo, sac)"
+"""The help of every command's ``--model``."""
 
 
 def positive_int(text: str) -> int:

@@ -32,6 +32,7 @@ from toolreach_env.benchmark.agents import (
 )
 from toolreach_env.benchmark.arguments import (
     COMMANDS_GROUP,
+    MODEL_HELP,
     add_backend_arguments,
     add_key_values,
     add_protocol_arguments,
@@ -152,7 +153,7 @@ def _add_evaluate(commands: Any) -> None:
     evaluate.add_argument(
         "--resume", action="store_true", help="continue the run in --out, rerunning nothing"
     )
-    evaluate.add_argument("--model", type=Path, help=_MODEL_HELP)
+    evaluate.add_argument("--model", type=Path, help=MODEL_HELP)
     add_key_values(
         evaluate, "--agent-option", "extra keyword option for the agent factory (JSON value), repeatable"
     )
@@ -185,7 +186,6 @@ def _add_compare(commands: Any) -> None:
     compare.set_defaults(handler=_compare)
 
 
-_MODEL_HELP = "model file, for agents that need one (the RL agents: ppo, sac)"
 _DEMO_WORK = len(ProtocolConfig().conditions) * DEMO_TRIALS * DEMO_STEPS
 
 
@@ -240,7 +240,7 @@ def _add_video(commands: Any) -> None:
         "--every", type=positive_int, default=3, help="keep one frame every N steps (default 3)"
     )
     video.add_argument("--fps", type=positive_int, default=30, help="frames per second (default 30)")
-    video.add_argument("--model", type=Path, help=_MODEL_HELP)
+    video.add_argument("--model", type=Path, help=MODEL_HELP)
     add_key_values(video, "--env", "env keyword argument (JSON value), repeatable", keys=env_argument_names())
     video.add_argument("--out", type=Path, required=True, help="output file, .mp4 or .gif")
     video.add_argument("--no-progress", action="store_true", help="no progress bar")

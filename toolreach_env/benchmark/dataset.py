@@ -44,6 +44,7 @@ import numpy as np
 from toolreach_env import MAX_EPISODE_STEPS, __version__
 from toolreach_env.benchmark.agents import Agent, check_option_names, load_agent
 from toolreach_env.benchmark.arguments import (
+    MODEL_HELP,
     add_key_values,
     agent_help,
     conditions,
@@ -659,7 +660,7 @@ def add_command(commands: Any) -> None:
         default=DEFAULT_BATCH,
         help=f"episodes collected (and written) together, at most (default {DEFAULT_BATCH})",
     )
-    parser.add_argument("--model", type=Path, help="model file, for agents that need one (e.g. ppo, sac)")
+    parser.add_argument("--model", type=Path, help=MODEL_HELP)
     add_key_values(
         parser, "--agent-option", "extra keyword option for the agent factory (JSON value), repeatable"
     )

@@ -20,6 +20,7 @@ from typing import Any
 
 from toolreach_env.benchmark.agents import check_option_names
 from toolreach_env.benchmark.arguments import (
+    MODEL_HELP,
     add_key_values,
     add_protocol_arguments,
     add_ray_arguments,
@@ -58,7 +59,7 @@ def add_sweep(commands: Any) -> None:
     parser.add_argument("--agent", required=True, help=agent_help())
     _add_space_arguments(parser)
     add_protocol_arguments(parser, trials=45, steps=3000, seed=DEFAULT_SEED)
-    parser.add_argument("--model", type=Path, help="model file, for agents that need one")
+    parser.add_argument("--model", type=Path, help=MODEL_HELP)
     add_key_values(parser, "--agent-option", "option common to every point (JSON value), repeatable")
     add_ray_arguments(parser)
     parser.add_argument(
